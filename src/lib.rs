@@ -1,0 +1,23 @@
+//! # footfall
+//!
+//! Character locomotion for games: stride retargeting, footstep prediction and motion
+//! matching, after Valve's SIGGRAPH 2021 talk "The Right Foot in the Wrong Place".
+//!
+//! The crate has two halves, as `../shared/DESIGN.md` lays out:
+//!
+//! * [`offline`]: import (BVH), leg-rig detection, root-motion extraction and the synthetic
+//!   data generator. It may allocate, log and take its time.
+//! * the runtime half, which works on caller-owned buffers, never allocates per frame and
+//!   never panics on bad input, grows out of [`anim`], the core both halves share:
+//!   skeletons, pose columns, forward kinematics, leg rigs and root motion.
+//!
+//! Units are metres, seconds and radians; Y is up; right-handed; heading 0 faces +Z.
+
+#![deny(unsafe_op_in_unsafe_fn)]
+#![warn(missing_docs)]
+
+pub mod anim;
+pub mod error;
+pub mod offline;
+
+pub use error::{BvhError, Error, Result};

@@ -1,0 +1,120 @@
+//! Importing a clip: parse, find the legs, convert to metres, extract root motion.
+
+use std::path::{Path, PathBuf};
+
+use crate::anim::{Clip, PoseColumns, Rig, RootMotion};
+use crate::error::Result;
+use crate::offline::bvh::{parse_bvh, parse_bvh_file};
+use crate::offline::rig_detect::{LegChain, build_rig, detect_legs, find_rig_file, read_rig_file};
+use crate::offline::root_motion::{RootMotionOptions, extract_root_motion};
+use crate::offline::units::{
+    BIPED_STANDING_HEIGHT, QUADRUPED_STANDING_HEIGHT, Unit, guess_unit, standing_height,
+};
+
+/// How to import a clip.
+#[derive(Debug, Clone, Default)]
+pub struct ImportOptions {
+    /// Metres per file unit. `None` guesses from the standing height (see
+    /// [`crate::offline::units`]).
+    pub scale_to_metres: Option<f32>,
+    /// A rig file to use instead of name-based leg detection. `None` looks for one beside
+    /// the clip, then detects.
+    pub rig_file: Option<PathBuf>,
+    /// Root-motion extraction settings.
+    pub root_motion: RootMotionOptions,
+}
+
+/// How the unit was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum UnitSource {
+    /// Given by the caller.
+    Explicit,
+    /// Guessed from the standing height.
+    Guessed {
+        /// The unit guessed.
+        unit: Unit,
+    },
+}
+
+/// A clip ready for analysis: in metres, with its legs and root motion.
+#[derive(Debug, Clone)]
+pub struct ImportedClip {
+    /// The clip, in metres.
+    pub clip: Clip,
+    /// Model-space poses (metres).
+    pub model: PoseColumns,
+    /// Metres per file unit.
+    pub scale_to_metres: f32,
+    /// How the scale was chosen.
+    pub unit_source: UnitSource,
+    /// Standing height in metres (median vertical extent of the joints).
+    pub standing_height: f32,
+    /// The legs.
+    pub rig: Rig,
+    /// The simulation bone.
+    pub root_motion: RootMotion,
+    /// The rig file used, if any.
+    pub rig_file: Option<PathBuf>,
+}
+
+/// Imports a BVH file.
+pub fn import_bvh(path: &Path, options: &ImportOptions) -> Result<ImportedClip> {
+    let clip = parse_bvh_file(path)?;
+    let rig_file = options.rig_file.clone().or_else(|| find_rig_file(path));
+    import_clip(clip, &path.display().to_string(), rig_file, options)
+}
+
+/// Imports BVH text (no rig file lookup beyond `options.rig_file`).
+pub fn import_bvh_str(text: &str, name: &str, options: &ImportOptions) -> Result<ImportedClip> {
+    let mut clip = parse_bvh(text, name)?;
+    clip.name = name.to_string();
+    import_clip(clip, name, options.rig_file.clone(), options)
+}
+
+/// Imports a parsed clip whose lengths are still in file units.
+pub fn import_clip(
+    mut clip: Clip,
+    source: &str,
+    rig_file: Option<PathBuf>,
+    options: &ImportOptions,
+) -> Result<ImportedClip> {
+    let model_file_units = clip.model_poses();
+    let height_file_units = standing_height(&model_file_units);
+    let chains: Vec<LegChain> = match &rig_file {
+        Some(p) => read_rig_file(p, &clip.skeleton)?,
+        None => detect_legs(&clip.skeleton, &model_file_units, height_file_units, source)?,
+    };
+    let quadruped = chains.iter().any(|c| c.kind == crate::anim::LegKind::Front);
+    let (scale, unit_source) = match options.scale_to_metres {
+        Some(s) => (s, UnitSource::Explicit),
+        None => {
+            let expected = if quadruped {
+                QUADRUPED_STANDING_HEIGHT
+            } else {
+                BIPED_STANDING_HEIGHT
+            };
+            let unit = guess_unit(height_file_units, expected);
+            (unit.to_metres(), UnitSource::Guessed { unit })
+        }
+    };
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(crate::Error::InvalidArgument(format!(
+            "scale_to_metres must be positive, got {scale}"
+        )));
+    }
+    clip.scale(scale);
+    let model = clip.model_poses();
+    let rig = build_rig(&clip, &model, &chains);
+    let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);
+    Ok(ImportedClip {
+        clip,
+        model,
+        scale_to_metres: scale,
+        unit_source,
+        standing_height: height_file_units * scale,
+        rig,
+        root_motion,
+        rig_file,
+    })
+}
