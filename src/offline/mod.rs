@@ -5,6 +5,7 @@ pub mod bvh;
 pub mod import;
 pub mod rig_detect;
 pub mod root_motion;
+pub mod synth;
 pub mod units;
 
 pub use import::{ImportOptions, ImportedClip, import_bvh};

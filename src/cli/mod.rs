@@ -1,0 +1,79 @@
+//! Subcommands of the `footfall` binary.
+
+mod demo;
+mod inspect;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+use footfall::Result;
+
+/// footfall: character locomotion with feet that land where they should.
+#[derive(Debug, Parser)]
+#[command(version, about, long_about = None)]
+pub struct Args {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print a clip's skeleton, units, frame rate, legs and root motion.
+    Inspect {
+        /// A BVH file.
+        file: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Metres per file unit (default: guessed from the standing height).
+        #[arg(long)]
+        scale: Option<f32>,
+        /// Rig file to use instead of leg detection.
+        #[arg(long)]
+        rig: Option<PathBuf>,
+    },
+    /// Generate the synthetic locomotion set with ground-truth footsteps.
+    Synth {
+        /// Output folder (the bundled set lives in data/synth).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The main job: run the pipeline on the bundled data and print what it finds.
+    Demo {
+        /// Folder of the bundled synthetic set.
+        #[arg(long, default_value = "data/synth")]
+        data: PathBuf,
+    },
+}
+
+/// Runs the parsed command line.
+pub fn run(args: Args) -> Result<()> {
+    match args.command {
+        Some(Command::Inspect {
+            file,
+            json,
+            scale,
+            rig,
+        }) => inspect::run(&file, json, scale, rig),
+        Some(Command::Synth { out }) => {
+            let written = footfall::offline::synth::write_standard_set(&out)?;
+            let frames: usize = written.iter().map(|c| c.frames).sum();
+            let plants: usize = written.iter().map(|c| c.plants).sum();
+            for c in &written {
+                println!(
+                    "{:18} {:5} frames @ {:3} fps  {:3} plants  {}",
+                    c.name, c.frames, c.fps, c.plants, c.description
+                );
+            }
+            println!(
+                "wrote {} clips ({frames} frames, {plants} ground-truth plants) to {}",
+                written.len(),
+                out.display()
+            );
+            Ok(())
+        }
+        Some(Command::Demo { data }) => demo::run(&data),
+        None => demo::run(&PathBuf::from("data/synth")),
+    }
+}
