@@ -23,12 +23,12 @@ pub fn run(data: &Path) -> Result<()> {
             data.display()
         )));
     }
-    println!(
+    say!(
         "footfall: importing {} bundled clips from {}\n",
         files.len(),
         data.display()
     );
-    println!(
+    say!(
         "{:18} {:>6} {:>4} {:>5} {:>8} {:>12} {:>7} {:>12}",
         "clip", "frames", "fps", "legs", "path m", "speed m/s", "plants", "max slide mm"
     );
@@ -44,7 +44,7 @@ pub fn run(data: &Path) -> Result<()> {
         let vmax = speeds.iter().copied().fold(0.0f32, f32::max);
         let vmin = speeds.iter().copied().fold(f32::INFINITY, f32::min);
         let plants: usize = truth.feet.iter().map(|f| f.plants.len()).sum();
-        println!(
+        say!(
             "{:18} {:>6} {:>4.0} {:>5} {:>8.2} {:>5.2}..{:<5.2} {:>7} {:>12.4}",
             c.clip.name,
             c.clip.frames(),
@@ -57,16 +57,16 @@ pub fn run(data: &Path) -> Result<()> {
             slide * 1000.0
         );
     }
-    println!(
+    say!(
         "\n{} frames imported, legs found, root motion extracted in {:.2} s.",
         total_frames,
         started.elapsed().as_secs_f64()
     );
-    println!(
+    say!(
         "Worst horizontal slide of a ground-truth pivot during stance: {:.4} mm (exact data: below 0.1 mm).",
         worst_slide * 1000.0
     );
-    println!(
+    say!(
         "Next stages (stride analysis, database, search, locomotion) are not built yet; see the README."
     );
     Ok(())

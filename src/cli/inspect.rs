@@ -60,11 +60,11 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             "speed_min_mps": vmin,
             "speed_max_mps": vmax,
         });
-        println!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        say!("{}", serde_json::to_string_pretty(&v).expect("json"));
         return Ok(());
     }
-    println!("{}", file.display());
-    println!(
+    say!("{}", file.display());
+    say!(
         "  skeleton   {} joints, {} end sites, {} channels",
         skel.joint_count(),
         skel.end_sites.len(),
@@ -76,7 +76,7 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             .rotation_order()
             .map(|o| o.name())
             .unwrap_or_else(|| "-".into());
-        println!(
+        say!(
             "  {:3} {}{} ({} ch, {order})",
             j,
             "  ".repeat(depth),
@@ -84,11 +84,11 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             joint.channels.len()
         );
     }
-    println!(
+    say!(
         "  units      {unit}: {} m per unit (standing height {:.2} m)",
         c.scale_to_metres, c.standing_height
     );
-    println!(
+    say!(
         "  motion     {} frames at {:.3} fps ({:.2} s)",
         c.clip.frames(),
         c.clip.fps(),
@@ -100,14 +100,14 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             .into_iter()
             .map(|j| skel.joints[j].name.as_str())
             .collect();
-        println!(
+        say!(
             "  leg        {:12} {}  (foot length {:.3} m)",
             l.name,
             chain.join(" → "),
             l.foot_length
         );
     }
-    println!(
+    say!(
         "  root path  {:.2} m, speed {:.2} to {:.2} m/s",
         c.root_motion.path_length(),
         vmin,

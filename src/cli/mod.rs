@@ -1,5 +1,19 @@
 //! Subcommands of the `footfall` binary.
 
+/// `println!` that ends the program quietly when the reader of stdout has gone away
+/// (`footfall inspect x.bvh | head`).
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            panic!("cannot write to stdout: {e}");
+        }
+    }};
+}
+
 mod demo;
 mod inspect;
 
@@ -61,12 +75,12 @@ pub fn run(args: Args) -> Result<()> {
             let frames: usize = written.iter().map(|c| c.frames).sum();
             let plants: usize = written.iter().map(|c| c.plants).sum();
             for c in &written {
-                println!(
+                say!(
                     "{:18} {:5} frames @ {:3} fps  {:3} plants  {}",
                     c.name, c.frames, c.fps, c.plants, c.description
                 );
             }
-            println!(
+            say!(
                 "wrote {} clips ({frames} frames, {plants} ground-truth plants) to {}",
                 written.len(),
                 out.display()

@@ -250,6 +250,15 @@ fn describe(text: &str) -> String {
     format!("`{s}`")
 }
 
+/// `1 frame`, `2 frames`.
+fn count(n: usize, what: &str) -> String {
+    if n == 1 {
+        format!("1 {what}")
+    } else {
+        format!("{n} {what}s")
+    }
+}
+
 /// A finite number in any notation Rust accepts for `f32` (`1`, `-0.5`, `.0083`, `1e-05`).
 fn parse_number(s: &str) -> Option<f32> {
     s.parse::<f32>().ok().filter(|v| v.is_finite())
@@ -381,8 +390,11 @@ fn parse_hierarchy(cur: &mut Cursor<'_>) -> Result<Skeleton, BvhError> {
                 Some(Some(j)) => {
                     if !has_offset[j] {
                         return Err(cur.error(
-                            opened_at[j],
-                            format!("an OFFSET in joint `{}`", skeleton.joints[j].name),
+                            t,
+                            format!(
+                                "an OFFSET in joint `{}` (opened on line {}) before its `}}`",
+                                skeleton.joints[j].name, opened_at[j].line
+                            ),
                         ));
                     }
                 }
@@ -459,7 +471,11 @@ fn parse_motion_header(cur: &mut Cursor<'_>) -> Result<(usize, usize, f64), BvhE
     let t = cur.expect_token("`Time:`")?;
     let time_tok = if t.text.eq_ignore_ascii_case("Time:") {
         cur.expect_token("the frame time in seconds")?
-    } else if t.text.len() > 5 && t.text[..5].eq_ignore_ascii_case("Time:") {
+    } else if t.text.len() > 5
+        && t.text
+            .get(..5)
+            .is_some_and(|p| p.eq_ignore_ascii_case("Time:"))
+    {
         Token {
             text: &t.text[5..],
             line: t.line,
@@ -497,14 +513,12 @@ fn parse_frames(
         .unwrap_or(body.len() / 2 + 1);
     let mut values = Vec::with_capacity(capacity);
     let mut frame = 0usize;
-    let mut last_line = cur.line;
     for (this_line, raw) in (cur.line..).zip(body.split('\n')) {
         // The first piece is the remainder of the `Frame Time:` line (blank, checked above).
         let line = raw.strip_suffix('\r').unwrap_or(raw);
         if line.trim().is_empty() {
             continue;
         }
-        last_line = this_line;
         if frame == frames {
             let col = line.len() - line.trim_start().len() + 1;
             return Err(error_at(
@@ -512,9 +526,10 @@ fn parse_frames(
                 this_line,
                 col,
                 format!(
-                    "end of motion data after {frames} frames (`Frames: {frames}` on line {frames_line})"
+                    "end of motion data after {} (`Frames: {frames}` on line {frames_line})",
+                    count(frames, "frame")
                 ),
-                format!("frame {} values", frames + 1),
+                format!("a line of values for frame {}", frames + 1),
             ));
         }
         let mut n = 0usize;
@@ -526,7 +541,8 @@ fn parse_frames(
                     this_line,
                     column,
                     format!(
-                        "{channels} values in frame {} (one per channel), then the end of the line",
+                        "{} in frame {} (one per channel), then the end of the line",
+                        count(channels, "value"),
                         frame + 1
                     ),
                     format!("an extra value {}", describe(tok)),
@@ -549,19 +565,33 @@ fn parse_frames(
                 cur.file,
                 this_line,
                 line.trim_end().len() + 1,
-                format!("{channels} values in frame {} (one per channel)", frame + 1),
-                format!("only {n} values before the end of the line"),
+                format!(
+                    "{} in frame {} (one per channel)",
+                    count(channels, "value"),
+                    frame + 1
+                ),
+                format!("only {} before the end of the line", count(n, "value")),
             ));
         }
         frame += 1;
     }
     if frame < frames {
+        // Point at the end of the text, where the missing frames should have been.
+        let last_piece = body.rsplit('\n').next().unwrap_or("");
+        let eof_line = cur.line + body.bytes().filter(|&b| b == b'\n').count();
+        let eof_column = last_piece.trim_end_matches('\r').chars().count() + 1;
         return Err(error_at(
             cur.file,
-            last_line,
-            1,
-            format!("{frames} frames (`Frames: {frames}` on line {frames_line})"),
-            format!("end of file after {frame} frames (truncated motion)"),
+            eof_line,
+            eof_column,
+            format!(
+                "{} (`Frames: {frames}` on line {frames_line})",
+                count(frames, "frame")
+            ),
+            format!(
+                "end of file after {} (truncated motion)",
+                count(frame, "frame")
+            ),
         ));
     }
     Ok(values)

@@ -23,6 +23,9 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
     let skel = &clip.skeleton;
     skel.validate().map_err(Error::Unsupported)?;
     check_depth_first(clip)?;
+    for j in &skel.joints {
+        check_name(&j.name)?;
+    }
     let orders: Vec<_> = skel
         .joints
         .iter()
@@ -126,6 +129,25 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
 fn close_block(out: &mut String, depth: usize) {
     out.push_str(&"\t".repeat(depth));
     out.push_str("}\n");
+}
+
+/// A name is written as the rest of its `ROOT`/`JOINT` line, which the parser reads back
+/// without leading blanks, trailing whitespace or an attached `{`: names that would change
+/// on the way are refused rather than written wrong.
+fn check_name(name: &str) -> Result<()> {
+    let reads_back = !name.is_empty()
+        && name != "}"
+        && !name.contains('\n')
+        && !name.starts_with([' ', '\t'])
+        && !name.ends_with(|c: char| c.is_whitespace() || c == '{');
+    if reads_back {
+        Ok(())
+    } else {
+        Err(Error::Unsupported(format!(
+            "joint name {name:?}: BVH cannot store an empty name, a line break, leading or \
+             trailing whitespace or a trailing `{{`"
+        )))
+    }
 }
 
 fn check_depth_first(clip: &Clip) -> Result<()> {

@@ -161,6 +161,8 @@ pub struct SynthClip {
     pub spec: ClipSpec,
     /// Lowest pelvis height used (IK reachability).
     pub min_pelvis_height: f32,
+    /// The root path the clip was driven along, per frame: ground position and heading.
+    pub root_truth: Vec<(glam::Vec3, f32)>,
 }
 
 fn keys_constant(speed: f32, duration: f32) -> Vec<Key> {
@@ -619,6 +621,9 @@ pub fn generate(spec: &ClipSpec) -> Result<SynthClip> {
         truth,
         spec: spec.clone(),
         min_pelvis_height,
+        root_truth: (0..frames)
+            .map(|f| (path.position(time(f)), path.heading(time(f))))
+            .collect(),
     })
 }
 

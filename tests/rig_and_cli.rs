@@ -1,0 +1,163 @@
+//! Rig files, leg-detection errors, and the `footfall inspect` command.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use footfall::offline::{ImportOptions, import_bvh, import::import_bvh_str};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("footfall-test-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A two-legged skeleton whose joint names say nothing about legs.
+const ANONYMOUS: &str = "HIERARCHY
+ROOT a
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT b
+  {
+    OFFSET 10 -5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT c
+    {
+      OFFSET 0 -44 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT d
+      {
+        OFFSET 0 -43 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        End Site
+        {
+          OFFSET 0 -8 15
+        }
+      }
+    }
+  }
+  JOINT e
+  {
+    OFFSET -10 -5 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT f
+    {
+      OFFSET 0 -44 0
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      JOINT g
+      {
+        OFFSET 0 -43 0
+        CHANNELS 3 Zrotation Xrotation Yrotation
+        End Site
+        {
+          OFFSET 0 -8 15
+        }
+      }
+    }
+  }
+  JOINT h
+  {
+    OFFSET 0 60 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+0 100 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0
+0 100 1 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0
+";
+
+#[test]
+fn unknown_skeleton_says_which_rig_file_to_write() {
+    let err = import_bvh_str(ANONYMOUS, "robot.bvh", &ImportOptions::default()).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("no legs found"), "{msg}");
+    assert!(msg.contains("robot.rig.toml"), "{msg}");
+    assert!(msg.contains("--rig"), "{msg}");
+}
+
+#[test]
+fn a_rig_file_beside_the_clip_overrides_detection() {
+    let dir = temp_dir("rigfile");
+    let clip = dir.join("robot.bvh");
+    std::fs::write(&clip, ANONYMOUS).unwrap();
+    std::fs::write(
+        dir.join("robot.rig.toml"),
+        r#"
+[[leg]]
+name = "left"
+chain = ["b", "c", "d"]
+
+[[leg]]
+name = "right"
+chain = ["e", "f", "g"]
+toe = { joint = "g", offset = [0.0, -0.08, 0.15] }
+"#,
+    )
+    .unwrap();
+    let imported = import_bvh(&clip, &ImportOptions::default()).unwrap();
+    assert_eq!(imported.rig.legs.len(), 2);
+    assert_eq!(imported.rig.legs[0].name, "left");
+    assert_eq!(imported.rig.legs[1].toe_tip.offset, glam::Vec3::new(0.0, -0.08, 0.15));
+    assert_eq!(imported.rig_file.as_deref(), Some(dir.join("robot.rig.toml").as_path()));
+
+    // JSON works too, passed explicitly; a wrong joint name is a clear error.
+    let json = dir.join("other.json");
+    std::fs::write(&json, r#"{"leg": [{"name": "left", "chain": ["b", "c", "nope"]}]}"#).unwrap();
+    let err = import_bvh(
+        &clip,
+        &ImportOptions {
+            rig_file: Some(json),
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("`nope`"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+fn footfall(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_footfall"))
+        .args(args)
+        .current_dir(repo())
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn inspect_json_reports_the_clip() {
+    let out = footfall(&["inspect", "data/synth/walk.bvh", "--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["joints"], 21);
+    assert_eq!(v["frames"], 360);
+    assert!((v["fps"].as_f64().unwrap() - 60.0).abs() < 1e-6);
+    assert!((v["scale_to_metres"].as_f64().unwrap() - 0.01).abs() < 1e-9);
+    let legs = v["legs"].as_array().unwrap();
+    assert_eq!(legs.len(), 2);
+    assert_eq!(legs[0]["name"], "left");
+    assert_eq!(legs[0]["chain"][0], "LeftUpLeg");
+    assert_eq!(legs[0]["foot"], "LeftFoot");
+    assert_eq!(legs[0]["toe"], "LeftToe");
+    let path = v["root_path_m"].as_f64().unwrap();
+    assert!((path - 7.8).abs() < 0.2, "{path}");
+}
+
+#[test]
+fn inspect_fails_with_the_parse_error() {
+    let dir = temp_dir("badbvh");
+    let bad = dir.join("bad.bvh");
+    std::fs::write(&bad, ANONYMOUS.replace("Frames: 2", "Frames: 3")).unwrap();
+    let out = footfall(&["inspect", bad.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.bvh:"), "{err}");
+    assert!(err.contains("truncated motion"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+    assert!(!Path::new("bad.bvh").exists());
+}
