@@ -8,6 +8,7 @@ pub mod rig;
 pub mod root_motion;
 pub mod rotation;
 pub mod skeleton;
+pub mod stride;
 
 pub use clip::Clip;
 pub use poses::PoseColumns;

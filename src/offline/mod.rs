@@ -5,6 +5,7 @@ pub mod bvh;
 pub mod import;
 pub mod rig_detect;
 pub mod root_motion;
+pub mod strides;
 pub mod synth;
 pub mod units;
 

@@ -311,7 +311,26 @@ pub fn build_rig(clip: &Clip, model: &PoseColumns, chains: &[LegChain]) -> Rig {
                 }
                 None => (c.ankle, limb_tip(skel, c.ankle)),
             };
-            let reference = (0..model.frames())
+            // The reference frame: the foot lowest and flattest while planted (slow ankle),
+            // so calibration poses (a T-pose first frame) are never chosen.
+            let frames = model.frames();
+            let ankle_speed = |f: usize| {
+                let (a, b) = (f.saturating_sub(1), (f + 1).min(frames.saturating_sub(1)));
+                let d = model.translation(c.ankle, b) - model.translation(c.ankle, a);
+                d.length() / (b - a).max(1) as f32 / clip.frame_time as f32
+            };
+            let leg_scale =
+                skel.joints[c.knee].offset.length() + skel.joints[c.ankle].offset.length();
+            let planted: Vec<usize> = (0..frames)
+                .filter(|&f| ankle_speed(f) < 0.25 * leg_scale)
+                .collect();
+            let candidates = if planted.is_empty() {
+                (0..frames).collect()
+            } else {
+                planted
+            };
+            let reference = candidates
+                .into_iter()
                 .min_by(|&a, &b| {
                     let s = |f| {
                         model.translation(c.ankle, f).y

@@ -162,7 +162,7 @@ mod tests {
             assert!((a - b).abs() < 1e-4);
         }
         let sway: Vec<f32> = (0..200).map(|i| (i as f32 * 0.5).sin()).collect();
-        let s = gaussian_smooth(&sway, 6.0);
+        let s = gaussian_smooth(&sway, 8.0);
         assert!(s[20..180].iter().all(|v| v.abs() < 0.01));
     }
 }

@@ -1,0 +1,209 @@
+//! Foot-plant detection from the footbase: height and horizontal speed with hysteresis,
+//! a majority filter, minimum durations and gap filling.
+//!
+//! All thresholds are given for a human leg (0.87 m hip to ankle) and scaled by the leg's
+//! own length; speed thresholds also grow with the body's speed (a fraction of it), so
+//! fast gaits with brief, rolling contacts are found; all windows are in seconds, so the same settings serve a dog and a human
+//! at 30, 60, 100 or 120 fps. Heights are measured above the *local floor*, the lowest
+//! footbase within ±0.3 s, so plants on steps and obstacles count as plants.
+
+use glam::Vec3;
+
+use super::footbase::FootbaseTrack;
+
+/// Reference leg length the default thresholds are given for, metres.
+pub const REFERENCE_LEG_LENGTH: f32 = 0.87;
+
+/// Settings of plant detection (human-scale values; scaled by leg length).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactOptions {
+    /// Enter contact below this height above the local floor, metres.
+    pub height_on: f32,
+    /// Leave contact above this height.
+    pub height_off: f32,
+    /// Enter contact below this footbase speed, m/s.
+    pub speed_on: f32,
+    /// Leave contact above this speed.
+    pub speed_off: f32,
+    /// Also enter contact below this fraction of the body's speed (fast gaits: a galloping
+    /// dog's paw rolls over the ground at a fraction of a metre per second).
+    pub relative_speed_on: f32,
+    /// Also stay in contact below this fraction of the body's speed.
+    pub relative_speed_off: f32,
+    /// Half-width of the local-floor window, seconds.
+    pub floor_window: f32,
+    /// Majority filter width, seconds.
+    pub majority_window: f32,
+    /// Shortest plant kept, seconds.
+    pub min_duration: f32,
+    /// Longest gap inside a plant that is filled, seconds.
+    pub max_gap: f32,
+}
+
+impl Default for ContactOptions {
+    fn default() -> Self {
+        ContactOptions {
+            height_on: 0.03,
+            height_off: 0.05,
+            speed_on: 0.3,
+            speed_off: 0.5,
+            relative_speed_on: 0.15,
+            relative_speed_off: 0.25,
+            floor_window: 0.3,
+            majority_window: 0.1,
+            min_duration: 0.05,
+            max_gap: 0.05,
+        }
+    }
+}
+
+/// One detected plant of one foot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plant {
+    /// First frame in contact (strike).
+    pub start: usize,
+    /// Last frame in contact (off).
+    pub end: usize,
+    /// The stance frame: flattest, near the middle.
+    pub stance: usize,
+    /// First frame with heel and toe both down (land), or the stance frame.
+    pub land: usize,
+    /// First frame after the last one with both down (heel lift), or the stance frame.
+    pub lift: usize,
+    /// Footbase at the stance frame.
+    pub position: Vec3,
+    /// Footbase yaw at the stance frame.
+    pub yaw: f32,
+}
+
+fn window(fps: f32, seconds: f32) -> usize {
+    (seconds * fps).round().max(0.0) as usize
+}
+
+/// Lowest value within ±`radius` samples.
+fn rolling_min(x: &[f32], radius: usize) -> Vec<f32> {
+    (0..x.len())
+        .map(|i| {
+            x[i.saturating_sub(radius)..(i + radius + 1).min(x.len())]
+                .iter()
+                .copied()
+                .fold(f32::INFINITY, f32::min)
+        })
+        .collect()
+}
+
+/// Detects the plants of one foot. `leg_length` (hip to ankle) scales the thresholds;
+/// `body_speed` is the root's speed per frame (m/s).
+pub fn detect_plants(
+    track: &FootbaseTrack,
+    body_speed: &[f32],
+    fps: f32,
+    leg_length: f32,
+    options: &ContactOptions,
+) -> Vec<Plant> {
+    let n = track.frames();
+    if n == 0 {
+        return Vec::new();
+    }
+    let s = (leg_length / REFERENCE_LEG_LENGTH).max(0.05);
+    let (h_on, h_off) = (options.height_on * s, options.height_off * s);
+    let (v_on, v_off) = (options.speed_on * s, options.speed_off * s);
+
+    let heights: Vec<f32> = track.position.iter().map(|p| p.y).collect();
+    let floor = rolling_min(&heights, window(fps, options.floor_window).max(1));
+    let above = |f: usize, y: f32| y - floor[f];
+    // Footbase speed (3D: a foot coming down is not planted yet) by central differences over
+    // about 25 ms (one frame at 30-60 fps).
+    let k = ((0.025 * fps).floor() as usize).max(1);
+    let speed: Vec<f32> = (0..n)
+        .map(|f| {
+            let (a, b) = (f.saturating_sub(k), (f + k).min(n - 1));
+            if a == b {
+                return 0.0;
+            }
+            (track.position[b] - track.position[a]).length() * fps / (b - a) as f32
+        })
+        .collect();
+
+    // Hysteresis.
+    let mut contact = vec![false; n];
+    let mut state = false;
+    for f in 0..n {
+        let h = above(f, heights[f]);
+        let body = body_speed.get(f).copied().unwrap_or(0.0);
+        state = if state {
+            h < h_off && speed[f] < v_off.max(options.relative_speed_off * body)
+        } else {
+            h < h_on && speed[f] < v_on.max(options.relative_speed_on * body)
+        };
+        contact[f] = state;
+    }
+    // Majority filter over an odd window, shrunk symmetrically at the clip ends.
+    let half = window(fps, options.majority_window) / 2;
+    if half > 0 {
+        let c = contact.clone();
+        for (f, out) in contact.iter_mut().enumerate() {
+            let h = half.min(f).min(n - 1 - f);
+            let w = &c[f - h..=f + h];
+            *out = 2 * w.iter().filter(|&&x| x).count() > w.len();
+        }
+    }
+    // Intervals; fill short gaps; drop short plants.
+    let mut intervals: Vec<(usize, usize)> = Vec::new();
+    let mut f = 0;
+    while f < n {
+        if contact[f] {
+            let start = f;
+            while f + 1 < n && contact[f + 1] {
+                f += 1;
+            }
+            intervals.push((start, f));
+        }
+        f += 1;
+    }
+    let max_gap = window(fps, options.max_gap);
+    let mut merged: Vec<(usize, usize)> = Vec::new();
+    for iv in intervals {
+        match merged.last_mut() {
+            Some(last) if iv.0 - last.1 - 1 <= max_gap => last.1 = iv.1,
+            _ => merged.push(iv),
+        }
+    }
+    let min_len = window(fps, options.min_duration).max(1);
+    merged.retain(|&(a, b)| b - a + 1 >= min_len || a == 0 || b == n - 1);
+
+    merged
+        .into_iter()
+        .map(|(start, end)| {
+            let heel_down = |f: usize| above(f, track.heel_height[f]) < h_on;
+            let toe_down = |f: usize| above(f, track.toe_height[f]) < h_on;
+            let mid = 0.5 * (start + end) as f32;
+            let half_len = (0.5 * (end - start) as f32).max(1.0);
+            let stance = (start..=end)
+                .min_by(|&a, &b| {
+                    let score = |f: usize| {
+                        above(f, track.heel_height[f]).max(above(f, track.toe_height[f]))
+                            + 0.1 * h_on * (f as f32 - mid).abs() / half_len
+                    };
+                    score(a).total_cmp(&score(b))
+                })
+                .unwrap_or(start);
+            let both = |f: usize| heel_down(f) && toe_down(f);
+            let land = (start..=end).find(|&f| both(f)).unwrap_or(stance);
+            let lift = (start..=end)
+                .rev()
+                .find(|&f| both(f))
+                .map(|f| (f + 1).min(end))
+                .unwrap_or(stance);
+            Plant {
+                start,
+                end,
+                stance,
+                land,
+                lift,
+                position: track.position[stance],
+                yaw: track.yaw[stance],
+            }
+        })
+        .collect()
+}
