@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use footfall::offline::{ImportOptions, import_bvh, import::import_bvh_str};
+use footfall::offline::{ImportOptions, import::import_bvh_str, import_bvh};
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -103,12 +103,22 @@ toe = { joint = "g", offset = [0.0, -0.08, 0.15] }
     let imported = import_bvh(&clip, &ImportOptions::default()).unwrap();
     assert_eq!(imported.rig.legs.len(), 2);
     assert_eq!(imported.rig.legs[0].name, "left");
-    assert_eq!(imported.rig.legs[1].toe_tip.offset, glam::Vec3::new(0.0, -0.08, 0.15));
-    assert_eq!(imported.rig_file.as_deref(), Some(dir.join("robot.rig.toml").as_path()));
+    assert_eq!(
+        imported.rig.legs[1].toe_tip.offset,
+        glam::Vec3::new(0.0, -0.08, 0.15)
+    );
+    assert_eq!(
+        imported.rig_file.as_deref(),
+        Some(dir.join("robot.rig.toml").as_path())
+    );
 
     // JSON works too, passed explicitly; a wrong joint name is a clear error.
     let json = dir.join("other.json");
-    std::fs::write(&json, r#"{"leg": [{"name": "left", "chain": ["b", "c", "nope"]}]}"#).unwrap();
+    std::fs::write(
+        &json,
+        r#"{"leg": [{"name": "left", "chain": ["b", "c", "nope"]}]}"#,
+    )
+    .unwrap();
     let err = import_bvh(
         &clip,
         &ImportOptions {
@@ -132,7 +142,11 @@ fn footfall(args: &[&str]) -> std::process::Output {
 #[test]
 fn inspect_json_reports_the_clip() {
     let out = footfall(&["inspect", "data/synth/walk.bvh", "--json"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["joints"], 21);
     assert_eq!(v["frames"], 360);

@@ -21,10 +21,21 @@ fn bundled_data_is_what_synth_generates() {
         let a = generate(&spec).unwrap();
         let b = generate(&spec).unwrap();
         let text = to_bvh_string(&a.clip, BUNDLED_SCALE).unwrap();
-        assert_eq!(text, to_bvh_string(&b.clip, BUNDLED_SCALE).unwrap(), "{}: not deterministic", spec.name);
+        assert_eq!(
+            text,
+            to_bvh_string(&b.clip, BUNDLED_SCALE).unwrap(),
+            "{}: not deterministic",
+            spec.name
+        );
         let bundled = std::fs::read_to_string(data_dir().join(format!("{}.bvh", spec.name)))
-            .unwrap_or_else(|e| panic!("{}: {e}; run `footfall synth --out data/synth`", spec.name));
-        assert!(text == bundled, "{}: data/synth is stale; run `footfall synth --out data/synth`", spec.name);
+            .unwrap_or_else(|e| {
+                panic!("{}: {e}; run `footfall synth --out data/synth`", spec.name)
+            });
+        assert!(
+            text == bundled,
+            "{}: data/synth is stale; run `footfall synth --out data/synth`",
+            spec.name
+        );
         let truth = read_truth(&data_dir().join(format!("{}.footsteps.json", spec.name))).unwrap();
         assert_eq!(truth, a.truth, "{}: truth file is stale", spec.name);
     }
@@ -74,11 +85,18 @@ fn rig_detection_names_the_synthetic_legs() {
             BodyKind::Biped => {
                 assert_eq!(names, ["left", "right"]);
                 for l in &clip.rig.legs {
-                    assert!((l.foot_length - 0.19).abs() < 1e-3, "foot length {}", l.foot_length);
+                    assert!(
+                        (l.foot_length - 0.19).abs() < 1e-3,
+                        "foot length {}",
+                        l.foot_length
+                    );
                 }
             }
             BodyKind::Quadruped => {
-                assert_eq!(names, ["front_left", "front_right", "hind_left", "hind_right"]);
+                assert_eq!(
+                    names,
+                    ["front_left", "front_right", "hind_left", "hind_right"]
+                );
                 assert!(clip.rig.legs[..2].iter().all(|l| l.kind == LegKind::Front));
             }
         }
@@ -99,7 +117,12 @@ fn the_set_covers_its_locomotion_cases() {
         for foot in &t.feet {
             assert!(!foot.plants.is_empty(), "{} {}", spec.name, foot.name);
             for w in foot.plants.windows(2) {
-                assert!(w[0].off_time < w[1].strike_time, "{} {}", spec.name, foot.name);
+                assert!(
+                    w[0].off_time < w[1].strike_time,
+                    "{} {}",
+                    spec.name,
+                    foot.name
+                );
                 assert!(w[0].end_frame < w[1].start_frame);
             }
         }
@@ -117,26 +140,39 @@ fn the_set_covers_its_locomotion_cases() {
     let spot = truth_of("turn_on_spot_90");
     for foot in &spot.feet {
         let yaw_change = foot.plants.last().unwrap().yaw - foot.plants[0].yaw;
-        assert!((yaw_change - std::f32::consts::FRAC_PI_2).abs() < 0.05, "{yaw_change}");
-        assert!(foot.plants.iter().all(|p| glam::Vec3::from(p.position).length() < 0.2));
+        assert!(
+            (yaw_change - std::f32::consts::FRAC_PI_2).abs() < 0.05,
+            "{yaw_change}"
+        );
+        assert!(
+            foot.plants
+                .iter()
+                .all(|p| glam::Vec3::from(p.position).length() < 0.2)
+        );
     }
     // Running has flight phases: moments when no foot is on the ground.
     let run = truth_of("run");
     let in_stance = |t: f32| {
-        run.feet
-            .iter()
-            .any(|f| f.plants.iter().any(|p| p.strike_time <= t && t <= p.off_time))
+        run.feet.iter().any(|f| {
+            f.plants
+                .iter()
+                .any(|p| p.strike_time <= t && t <= p.off_time)
+        })
     };
-    let flight = (0..run.frames).filter(|&f| !in_stance(f as f32 / run.fps)).count();
+    let flight = (0..run.frames)
+        .filter(|&f| !in_stance(f as f32 / run.fps))
+        .count();
     assert!(flight > run.frames / 10, "only {flight} flight frames");
     // Walking has double support instead.
     let walk = truth_of("walk");
     let both = (0..walk.frames)
         .filter(|&f| {
             let t = f as f32 / walk.fps;
-            walk.feet
-                .iter()
-                .all(|ft| ft.plants.iter().any(|p| p.strike_time <= t && t <= p.off_time))
+            walk.feet.iter().all(|ft| {
+                ft.plants
+                    .iter()
+                    .any(|p| p.strike_time <= t && t <= p.off_time)
+            })
         })
         .count();
     assert!(both > walk.frames / 10);
@@ -154,12 +190,21 @@ fn the_set_covers_its_locomotion_cases() {
 
 #[test]
 fn extracted_root_motion_follows_the_driving_path() {
-    for name in ["walk", "turn_right_90", "turn_left_180", "walk_backward", "strafe_left", "run", "dog_walk"] {
+    for name in [
+        "walk",
+        "turn_right_90",
+        "turn_left_180",
+        "walk_backward",
+        "strafe_left",
+        "run",
+        "dog_walk",
+    ] {
         let spec = standard_set().into_iter().find(|s| s.name == name).unwrap();
         let generated = generate(&spec).unwrap();
         let text = to_bvh_string(&generated.clip, BUNDLED_SCALE).unwrap();
         let imported =
-            footfall::offline::import::import_bvh_str(&text, name, &ImportOptions::default()).unwrap();
+            footfall::offline::import::import_bvh_str(&text, name, &ImportOptions::default())
+                .unwrap();
         let rm = &imported.root_motion;
         // Skip the ends, where the centred smoothing window is one-sided.
         let n = rm.frames();
@@ -174,18 +219,40 @@ fn extracted_root_motion_follows_the_driving_path() {
             })
             .collect();
         let mean = offsets.iter().copied().sum::<glam::Vec3>() / offsets.len() as f32;
-        let expected_offset = if spec.body == BodyKind::Quadruped { 0.15 } else { 0.0 };
-        assert!((mean - glam::Vec3::Z * expected_offset).length() < 0.01, "{name}: mean offset {mean:?}");
+        let expected_offset = if spec.body == BodyKind::Quadruped {
+            0.15
+        } else {
+            0.0
+        };
+        assert!(
+            (mean - glam::Vec3::Z * expected_offset).length() < 0.01,
+            "{name}: mean offset {mean:?}"
+        );
         // The simulation bone follows the pelvis, which sways 2 cm over the stride.
-        let worst_pos = offsets.iter().map(|o| (*o - mean).length()).fold(0.0, f32::max);
-        let worst_yaw = range
-            .map(|f| footfall::anim::rotation::wrap_angle(rm.yaw[f] - generated.root_truth[f].1).abs())
+        let worst_pos = offsets
+            .iter()
+            .map(|o| (*o - mean).length())
             .fold(0.0, f32::max);
-        assert!(worst_pos < 0.03, "{name}: root wanders {worst_pos:.3} m around the driving path");
-        assert!(worst_yaw < 5f32.to_radians(), "{name}: heading off by {:.1} deg", worst_yaw.to_degrees());
+        let worst_yaw = range
+            .map(|f| {
+                footfall::anim::rotation::wrap_angle(rm.yaw[f] - generated.root_truth[f].1).abs()
+            })
+            .fold(0.0, f32::max);
+        assert!(
+            worst_pos < 0.03,
+            "{name}: root wanders {worst_pos:.3} m around the driving path"
+        );
+        assert!(
+            worst_yaw < 5f32.to_radians(),
+            "{name}: heading off by {:.1} deg",
+            worst_yaw.to_degrees()
+        );
         // In character space the pelvis sits above the root, facing forward.
         let cs = rm.character_space(&imported.model);
         let hips = cs.translation(0, n / 2) + glam::Vec3::Z * expected_offset;
-        assert!(hips.x.abs() < 0.05 && hips.z.abs() < 0.05, "{name}: hips at {hips:?} in character space");
+        assert!(
+            hips.x.abs() < 0.05 && hips.z.abs() < 0.05,
+            "{name}: hips at {hips:?} in character space"
+        );
     }
 }

@@ -30,7 +30,14 @@ pub fn run(data: &Path) -> Result<()> {
     );
     say!(
         "{:18} {:>6} {:>4} {:>5} {:>8} {:>12} {:>7} {:>12}",
-        "clip", "frames", "fps", "legs", "path m", "speed m/s", "plants", "max slide mm"
+        "clip",
+        "frames",
+        "fps",
+        "legs",
+        "path m",
+        "speed m/s",
+        "plants",
+        "max slide mm"
     );
     let mut worst_slide = 0.0f32;
     let mut total_frames = 0;

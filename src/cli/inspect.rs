@@ -86,7 +86,8 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
     }
     say!(
         "  units      {unit}: {} m per unit (standing height {:.2} m)",
-        c.scale_to_metres, c.standing_height
+        c.scale_to_metres,
+        c.standing_height
     );
     say!(
         "  motion     {} frames at {:.3} fps ({:.2} s)",

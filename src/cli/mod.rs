@@ -77,7 +77,11 @@ pub fn run(args: Args) -> Result<()> {
             for c in &written {
                 say!(
                     "{:18} {:5} frames @ {:3} fps  {:3} plants  {}",
-                    c.name, c.frames, c.fps, c.plants, c.description
+                    c.name,
+                    c.frames,
+                    c.fps,
+                    c.plants,
+                    c.description
                 );
             }
             say!(
