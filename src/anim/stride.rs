@@ -86,7 +86,9 @@ pub fn lerp_angle(a: f32, b: f32, t: f32) -> f32 {
 fn frame_yaw(prev: &Footstep, next: &Footstep, p: f32, stationary: bool) -> f32 {
     let d = next.position - prev.position;
     let horizontal = d.x * d.x + d.z * d.z;
-    if stationary || !(horizontal > 1e-12) {
+    // A zero-length (or non-finite) ordinary stride has no direction: use the foot yaw.
+    let has_direction = horizontal > 1e-12;
+    if stationary || !has_direction {
         lerp_angle(prev.yaw, next.yaw, p)
     } else {
         heading_of(d)

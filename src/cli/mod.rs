@@ -16,6 +16,7 @@ macro_rules! say {
 
 mod demo;
 mod inspect;
+mod strides;
 
 use std::path::PathBuf;
 
@@ -47,6 +48,26 @@ enum Command {
         #[arg(long)]
         rig: Option<PathBuf>,
     },
+    /// Find a clip's footsteps and strides.
+    Strides {
+        /// A BVH file.
+        file: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+        /// Write one row per frame and foot (progression, offsets) to this CSV file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Write a top-down SVG picture of footbase paths and footsteps.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        /// Metres per file unit (default: guessed).
+        #[arg(long)]
+        scale: Option<f32>,
+        /// Rig file to use instead of leg detection.
+        #[arg(long)]
+        rig: Option<PathBuf>,
+    },
     /// Generate the synthetic locomotion set with ground-truth footsteps.
     Synth {
         /// Output folder (the bundled set lives in data/synth).
@@ -70,6 +91,23 @@ pub fn run(args: Args) -> Result<()> {
             scale,
             rig,
         }) => inspect::run(&file, json, scale, rig),
+        Some(Command::Strides {
+            file,
+            json,
+            csv,
+            svg,
+            scale,
+            rig,
+        }) => strides::run(
+            &file,
+            strides::Options {
+                json,
+                csv,
+                svg,
+                scale,
+                rig,
+            },
+        ),
         Some(Command::Synth { out }) => {
             let written = footfall::offline::synth::write_standard_set(&out)?;
             let frames: usize = written.iter().map(|c| c.frames).sum();

@@ -3,7 +3,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
+use glam::{DQuat, EulerRot, Quat, Vec3};
+
 use crate::anim::Clip;
+use crate::anim::rotation::{Axis, RotationOrder};
 use crate::anim::skeleton::Channel;
 use crate::error::{Error, Result};
 
@@ -13,11 +16,21 @@ use crate::error::{Error, Result};
 /// Euler angles, equal to within float rounding).
 ///
 /// Joints must be in depth-first order (as every parsed skeleton is) and have either no
-/// rotation channels or three about distinct axes.
+/// rotation channels or three about distinct axes. Clips BVH cannot hold are refused with
+/// [`Error::Unsupported`] rather than written as text that would not read back: joint
+/// names that the parser would read differently (empty, with a line break, leading or
+/// trailing whitespace or a trailing `{`), values that are not finite after unit
+/// conversion, and a frame time that is not positive.
 pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
     if !(scale_to_metres.is_finite() && scale_to_metres > 0.0) {
         return Err(Error::InvalidArgument(format!(
             "scale_to_metres must be positive, got {scale_to_metres}"
+        )));
+    }
+    if !(clip.frame_time.is_finite() && clip.frame_time > 0.0) {
+        return Err(Error::Unsupported(format!(
+            "frame time {}: BVH needs a positive frame time",
+            clip.frame_time
         )));
     }
     let skel = &clip.skeleton;
@@ -67,7 +80,7 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
         } else {
             "JOINT"
         };
-        let o = joint.offset * inv;
+        let o = finite(joint.offset * inv, &joint.name, "OFFSET")?;
         let _ = writeln!(out, "{indent}{kw} {}\n{indent}{{", joint.name);
         let _ = writeln!(out, "{indent}\tOFFSET {} {} {}", o.x, o.y, o.z);
         if !joint.channels.is_empty() {
@@ -80,7 +93,7 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
             );
         }
         for e in skel.end_sites_of(j) {
-            let o = e.offset * inv;
+            let o = finite(e.offset * inv, &joint.name, "End Site OFFSET")?;
             let _ = writeln!(
                 out,
                 "{indent}\tEnd Site\n{indent}\t{{\n{indent}\t\tOFFSET {} {} {}\n{indent}\t}}",
@@ -103,17 +116,24 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
         let mut first = true;
         for (j, joint) in skel.joints.iter().enumerate() {
             let t = clip.local.translation(j, f) * inv;
-            let angles = orders[j].map(|o| o.from_quat(clip.local.rotation(j, f)));
+            let angles = orders[j].map(|o| euler_degrees(o, clip.local.rotation(j, f)));
             let mut rot_index = 0;
             for c in &joint.channels {
                 let v = match *c {
                     Channel::Position(a) => t[a.index()],
                     Channel::Rotation(_) => {
-                        let deg = angles.expect("order checked above")[rot_index].to_degrees();
+                        let deg = angles.expect("order checked above")[rot_index];
                         rot_index += 1;
                         deg
                     }
                 };
+                if !v.is_finite() {
+                    return Err(Error::Unsupported(format!(
+                        "joint `{}`, frame {f}: {} value {v} is not a finite number",
+                        joint.name,
+                        c.bvh_name()
+                    )));
+                }
                 if !first {
                     out.push(' ');
                 }
@@ -124,6 +144,49 @@ pub fn to_bvh_string(clip: &Clip, scale_to_metres: f32) -> Result<String> {
         out.push('\n');
     }
     Ok(out)
+}
+
+/// `q` as angles in degrees about the axes of `order` (composed left to right).
+///
+/// Near gimbal lock (the middle angle near ±90°) the first and last angles are
+/// ill-conditioned: computed in f32 they can compose back to a rotation up to ~1e-3 away
+/// from `q` (the error grows as 1 / cos(middle angle)). When the f32 angles miss `q` by more
+/// than rounding, they are computed again in f64, which keeps the error at the f32 rounding
+/// of the written angles. Angles f32 gets right are kept, so that files written before stay
+/// byte-for-byte the same.
+fn euler_degrees(order: RotationOrder, q: Quat) -> [f32; 3] {
+    let angles = order.from_quat(q);
+    let back = order.to_quat(angles);
+    let miss = (q - back).length().min((q + back).length());
+    if miss <= 1e-6 {
+        return angles.map(f32::to_degrees);
+    }
+    use Axis::*;
+    let euler = match order.0 {
+        [X, Y, Z] => EulerRot::XYZ,
+        [X, Z, Y] => EulerRot::XZY,
+        [Y, X, Z] => EulerRot::YXZ,
+        [Y, Z, X] => EulerRot::YZX,
+        [Z, X, Y] => EulerRot::ZXY,
+        [Z, Y, X] => EulerRot::ZYX,
+        _ => unreachable!("RotationOrder::new rejects repeated axes"),
+    };
+    let q = DQuat::from_xyzw(q.x.into(), q.y.into(), q.z.into(), q.w.into());
+    let n = q.length();
+    let q = if n.is_finite() && n > 0.0 { q / n } else { q };
+    let (a, b, c) = q.to_euler(euler);
+    [a, b, c].map(|r| r.to_degrees() as f32)
+}
+
+/// A length as written: it must be finite to read back.
+fn finite(v: Vec3, joint: &str, what: &str) -> Result<Vec3> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::Unsupported(format!(
+            "joint `{joint}`: {what} {v} is not finite (after unit conversion)"
+        )))
+    }
 }
 
 fn close_block(out: &mut String, depth: usize) {

@@ -1,0 +1,267 @@
+//! `footfall strides FILE.bvh`: stride analysis of one clip.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use footfall::Result;
+use footfall::anim::stride::flags;
+use footfall::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
+use footfall::offline::{ImportOptions, ImportedClip, import_bvh, write_atomically};
+
+pub struct Options {
+    pub json: bool,
+    pub csv: Option<PathBuf>,
+    pub svg: Option<PathBuf>,
+    pub scale: Option<f32>,
+    pub rig: Option<PathBuf>,
+}
+
+pub fn run(file: &Path, o: Options) -> Result<()> {
+    let clip = import_bvh(
+        file,
+        &ImportOptions {
+            scale_to_metres: o.scale,
+            rig_file: o.rig,
+            ..Default::default()
+        },
+    )?;
+    let a = analyse(&clip, &AnalysisOptions::default());
+    if let Some(path) = &o.csv {
+        write_atomically(path, csv(&clip, &a).as_bytes())?;
+    }
+    if let Some(path) = &o.svg {
+        write_atomically(path, svg(&clip, &a).as_bytes())?;
+    }
+    if o.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&json(file, &clip, &a)).expect("json")
+        );
+        return Ok(());
+    }
+    say!(
+        "{}: {} frames at {:.1} fps{}",
+        file.display(),
+        clip.clip.frames(),
+        clip.clip.fps(),
+        if a.looping.is_some() { ", looping" } else { "" }
+    );
+    for (foot, leg) in clip.rig.legs.iter().enumerate() {
+        let idx: Vec<usize> = (0..a.strides.len())
+            .filter(|&i| a.strides.foot[i] as usize == foot)
+            .collect();
+        let full: Vec<usize> = idx
+            .iter()
+            .copied()
+            .filter(|&i| a.strides.flags[i] & (flags::PARTIAL_START | flags::PARTIAL_END) == 0)
+            .collect();
+        let mean_len =
+            full.iter().map(|&i| a.strides.length[i]).sum::<f32>() / full.len().max(1) as f32;
+        let stationary = idx.iter().filter(|&&i| a.strides.is_stationary(i)).count();
+        say!(
+            "  {:12} {:3} plants, {:3} strides ({} full, {} stationary), mean stride {:.2} m",
+            leg.name,
+            a.plants[foot].len(),
+            idx.len(),
+            full.len(),
+            stationary,
+            mean_len
+        );
+        for p in &a.plants[foot] {
+            say!(
+                "      plant frames {:5}..{:<5} stance {:5}  at ({:7.3}, {:6.3}, {:7.3})  yaw {:7.1}°",
+                p.start,
+                p.end,
+                p.stance,
+                p.position.x,
+                p.position.y,
+                p.position.z,
+                p.yaw.to_degrees()
+            );
+        }
+    }
+    Ok(())
+}
+
+fn json(file: &Path, clip: &ImportedClip, a: &ClipAnalysis) -> serde_json::Value {
+    let feet: Vec<serde_json::Value> = clip
+        .rig
+        .legs
+        .iter()
+        .enumerate()
+        .map(|(foot, leg)| {
+            let plants: Vec<_> = a.plants[foot]
+                .iter()
+                .map(|p| {
+                    serde_json::json!({
+                        "frame": p.start,
+                        "end_frame": p.end,
+                        "stance_frame": p.stance,
+                        "land_frame": p.land,
+                        "lift_frame": p.lift,
+                        "position": p.position.to_array(),
+                        "yaw": p.yaw,
+                    })
+                })
+                .collect();
+            let s = &a.strides;
+            let strides: Vec<_> = (0..s.len())
+                .filter(|&i| s.foot[i] as usize == foot)
+                .map(|i| {
+                    serde_json::json!({
+                        "start": s.start[i],
+                        "end": s.end[i],
+                        "length_m": s.length[i],
+                        "duration_s": s.duration[i],
+                        "stationary": s.is_stationary(i),
+                        "partial_start": s.flags[i] & flags::PARTIAL_START != 0,
+                        "partial_end": s.flags[i] & flags::PARTIAL_END != 0,
+                        "wraps": s.flags[i] & flags::WRAPS != 0,
+                        "prev": { "position": s.prev[i].position.to_array(), "yaw": s.prev[i].yaw },
+                        "next": { "position": s.next[i].position.to_array(), "yaw": s.next[i].yaw },
+                        "end_offset": { "position": s.end_offset[i].position.to_array(), "yaw": s.end_offset[i].yaw },
+                        "events": { "lift": s.lift[i], "off": s.off[i], "strike": s.strike[i], "land": s.land[i] },
+                    })
+                })
+                .collect();
+            serde_json::json!({ "name": leg.name, "plants": plants, "strides": strides })
+        })
+        .collect();
+    serde_json::json!({
+        "file": file.display().to_string(),
+        "frames": clip.clip.frames(),
+        "fps": clip.clip.fps(),
+        "looping": a.looping.map(|l| serde_json::json!({ "period": l.period, "closed": l.closed })),
+        "feet": feet,
+    })
+}
+
+fn csv(clip: &ImportedClip, a: &ClipAnalysis) -> String {
+    let mut out = String::from(
+        "frame,foot,stride,planted,progression,offset_x,offset_y,offset_z,rotation_offset,footbase_x,footbase_y,footbase_z,footbase_yaw\n",
+    );
+    for f in 0..clip.clip.frames() {
+        for (foot, leg) in clip.rig.legs.iter().enumerate() {
+            let s = a.trajectories.sample(foot, f);
+            let planted = if s.flags & flags::PLANTED_PREV != 0 {
+                "prev"
+            } else if s.flags & flags::PLANTED_NEXT != 0 {
+                "next"
+            } else {
+                ""
+            };
+            let fb = &a.footbase[foot];
+            let _ = writeln!(
+                out,
+                "{f},{},{},{planted},{},{},{},{},{},{},{},{},{}",
+                leg.name,
+                a.trajectories.stride_of(foot, f),
+                s.progression,
+                s.offset.x,
+                s.offset.y,
+                s.offset.z,
+                s.rotation_offset,
+                fb.position[f].x,
+                fb.position[f].y,
+                fb.position[f].z,
+                fb.yaw[f]
+            );
+        }
+    }
+    out
+}
+
+const COLOURS: [&str; 8] = [
+    "#d62728", "#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+];
+
+/// A top-down picture, seen from above: +Z up the page and +X to the left (so the left foot
+/// is on the left and a right turn turns right). The root path, each foot's footbase path
+/// and its detected footsteps drawn as feet.
+fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
+    let mut pts: Vec<(f32, f32)> = clip
+        .root_motion
+        .position
+        .iter()
+        .map(|p| (p.x, p.z))
+        .collect();
+    for t in &a.footbase {
+        pts.extend(t.position.iter().map(|p| (p.x, p.z)));
+    }
+    let (mut x0, mut x1, mut z0, mut z1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
+    for &(x, z) in &pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        z0 = z0.min(z);
+        z1 = z1.max(z);
+    }
+    let pad = 0.4;
+    let (x0, x1, z0, z1) = (x0 - pad, x1 + pad, z0 - pad, z1 + pad);
+    let scale = (900.0 / (x1 - x0).max(z1 - z0)).min(400.0);
+    let (w, h) = ((x1 - x0) * scale, (z1 - z0) * scale);
+    let px = |x: f32| (x1 - x) * scale;
+    let pz = |z: f32| h - (z - z0) * scale;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" viewBox=\"0 0 {w:.1} {:.1}\" font-family=\"sans-serif\" font-size=\"12\">",
+        w,
+        h + 40.0,
+        h + 40.0
+    );
+    let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
+    let poly = |points: &mut dyn Iterator<Item = (f32, f32)>| -> String {
+        points
+            .map(|(x, z)| format!("{:.1},{:.1}", px(x), pz(z)))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    let _ = writeln!(
+        s,
+        "<polyline points=\"{}\" fill=\"none\" stroke=\"#888\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"/>",
+        poly(&mut clip.root_motion.position.iter().map(|p| (p.x, p.z)))
+    );
+    for (foot, leg) in clip.rig.legs.iter().enumerate() {
+        let c = COLOURS[foot % COLOURS.len()];
+        let _ = writeln!(
+            s,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{c}\" stroke-width=\"1\" opacity=\"0.6\"/>",
+            poly(&mut a.footbase[foot].position.iter().map(|p| (p.x, p.z)))
+        );
+        let len = leg.foot_length.max(0.04);
+        for p in &a.plants[foot] {
+            // A foot: from the footbase (heel side) forward along its yaw.
+            let (dx, dz) = (p.yaw.sin(), p.yaw.cos());
+            let (ax, az) = (p.position.x, p.position.z);
+            let (bx, bz) = (ax + dx * len, az + dz * len);
+            let _ = writeln!(
+                s,
+                "<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{c}\" stroke-width=\"{:.1}\" stroke-linecap=\"round\"/>",
+                px(ax),
+                pz(az),
+                px(bx),
+                pz(bz),
+                (0.07 * scale).clamp(3.0, 30.0)
+            );
+            let _ = writeln!(
+                s,
+                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" fill=\"black\"><title>{} frames {}-{}</title></circle>",
+                px(ax),
+                pz(az),
+                leg.name,
+                p.start,
+                p.end
+            );
+        }
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{:.0}\" fill=\"{c}\">{} ({} plants)</text>",
+            10 + 150 * foot,
+            h + 28.0,
+            leg.name,
+            a.plants[foot].len()
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}
