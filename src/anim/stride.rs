@@ -30,7 +30,7 @@
 
 use glam::Vec3;
 
-use super::rotation::{heading_of, wrap_angle, yaw_quat};
+use super::rotation::wrap_angle;
 
 /// Where a planted foot rests: footbase position and yaw.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -81,18 +81,30 @@ pub fn lerp_angle(a: f32, b: f32, t: f32) -> f32 {
     a + wrap_angle(b - a) * t
 }
 
-/// Yaw of the frame a sample's offset is expressed in.
+/// Sine and cosine of the yaw of the frame a sample's offset is expressed in: the stride
+/// direction for an ordinary stride, the interpolated foot yaw for a stationary one (or for
+/// an ordinary stride retargeted to zero length).
 #[inline]
-fn frame_yaw(prev: &Footstep, next: &Footstep, p: f32, stationary: bool) -> f32 {
-    let d = next.position - prev.position;
-    let horizontal = d.x * d.x + d.z * d.z;
+fn frame_sin_cos(prev: &Footstep, next: &Footstep, p: f32, stationary: bool) -> (f32, f32) {
+    let (dx, dz) = (
+        next.position.x - prev.position.x,
+        next.position.z - prev.position.z,
+    );
+    let horizontal = dx * dx + dz * dz;
     // A zero-length (or non-finite) ordinary stride has no direction: use the foot yaw.
     let has_direction = horizontal > 1e-12;
     if stationary || !has_direction {
-        lerp_angle(prev.yaw, next.yaw, p)
+        lerp_angle(prev.yaw, next.yaw, p).sin_cos()
     } else {
-        heading_of(d)
+        let inv = horizontal.sqrt().recip();
+        (dx * inv, dz * inv)
     }
+}
+
+/// Rotates `v` about +Y by the yaw whose sine and cosine are given.
+#[inline]
+fn rotate_yaw(v: Vec3, (sin, cos): (f32, f32)) -> Vec3 {
+    Vec3::new(v.x * cos + v.z * sin, v.y, v.z * cos - v.x * sin)
 }
 
 /// Rebuilds the footbase between two footsteps from a stored sample.
@@ -106,9 +118,9 @@ pub fn rebuild_footbase(prev: &Footstep, next: &Footstep, s: &TrajectorySample) 
     let p = s.progression;
     let stationary = s.flags & flags::STATIONARY != 0;
     let base = prev.position.lerp(next.position, p);
-    let frame = frame_yaw(prev, next, p, stationary);
+    let frame = frame_sin_cos(prev, next, p, stationary);
     Footstep {
-        position: base + yaw_quat(frame) * s.offset,
+        position: base + rotate_yaw(s.offset, frame),
         yaw: lerp_angle(prev.yaw, next.yaw, p) + s.rotation_offset,
     }
 }
@@ -124,10 +136,10 @@ pub fn encode_footbase(
 ) -> TrajectorySample {
     let stationary = flags & flags::STATIONARY != 0;
     let base = prev.position.lerp(next.position, progression);
-    let frame = frame_yaw(prev, next, progression, stationary);
+    let (sin, cos) = frame_sin_cos(prev, next, progression, stationary);
     TrajectorySample {
         progression,
-        offset: yaw_quat(frame).inverse() * (footbase.position - base),
+        offset: rotate_yaw(footbase.position - base, (-sin, cos)),
         rotation_offset: wrap_angle(footbase.yaw - lerp_angle(prev.yaw, next.yaw, progression)),
         flags,
     }
@@ -216,6 +228,16 @@ impl FootTrajectories {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rotate_yaw_matches_the_quaternion() {
+        let v = Vec3::new(0.3, -0.2, 1.1);
+        for yaw in [-2.5f32, -0.3, 0.0, 1.0, 3.0] {
+            let a = rotate_yaw(v, yaw.sin_cos());
+            let b = crate::anim::rotation::yaw_quat(yaw) * v;
+            assert!((a - b).length() < 1e-6);
+        }
+    }
 
     #[test]
     fn encode_then_rebuild_is_identity() {
