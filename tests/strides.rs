@@ -9,7 +9,7 @@ use footfall::anim::rotation::{wrap_angle, yaw_quat};
 use footfall::anim::stride::{Footstep, flags, rebuild_footbase};
 use footfall::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
 use footfall::offline::synth::gait::Key;
-use footfall::offline::synth::truth::read_truth;
+use footfall::offline::synth::truth::{match_plants, read_truth};
 use footfall::offline::synth::{BUNDLED_SCALE, generate, standard_set};
 use footfall::offline::{ImportOptions, ImportedClip, import::import_bvh_str, import_bvh};
 use glam::Vec3;
@@ -49,50 +49,20 @@ fn detected_plants_match_the_ground_truth() {
     for (clip, path) in bundled() {
         let truth = read_truth(&path.with_extension("footsteps.json")).unwrap();
         let a = analyse(&clip, &AnalysisOptions::default());
-        let (mut worst_pos, mut worst_start, mut n) = (0.0f32, 0usize, 0usize);
         for (foot, tf) in truth.feet.iter().enumerate() {
             assert_eq!(clip.rig.legs[foot].name, tf.name);
-            let found = &a.plants[foot];
-            assert_eq!(
-                found.len(),
-                tf.plants.len(),
-                "{} {}: found plants {:?}, truth {:?}",
-                truth.clip,
-                tf.name,
-                found.iter().map(|p| (p.start, p.end)).collect::<Vec<_>>(),
-                tf.plants
-                    .iter()
-                    .map(|p| (p.start_frame, p.end_frame))
-                    .collect::<Vec<_>>()
-            );
-            for (d, t) in found.iter().zip(&tf.plants) {
-                let err = (d.position - Vec3::from(t.position)).length();
-                assert!(
-                    err < 0.02,
-                    "{} {}: plant {err} m from truth",
-                    truth.clip,
-                    tf.name
-                );
-                worst_pos = worst_pos.max(err);
-                if !t.starts_before_clip {
-                    let ds = d.start.abs_diff(t.start_frame);
-                    assert!(
-                        ds <= 2,
-                        "{} {}: plant starts at {} not {}",
-                        truth.clip,
-                        tf.name,
-                        d.start,
-                        t.start_frame
-                    );
-                    worst_start = worst_start.max(ds);
-                }
-                n += 1;
-            }
         }
+        let m = match_plants(&a.plants, &truth);
+        assert_eq!((m.missing, m.extra), (0, 0), "{}: {m:?}", truth.clip);
+        assert_eq!(m.found, m.expected);
+        assert!(m.worst_position < 0.02, "{}: {m:?}", truth.clip);
+        assert!(m.worst_start <= 2, "{}: {m:?}", truth.clip);
         report.push(format!(
-            "{:18} {n:3} plants, worst position {:.2} mm, worst start {worst_start} frames",
+            "{:18} {:3} plants, worst position {:.2} mm, worst start {} frames",
             truth.clip,
-            worst_pos * 1e3
+            m.found,
+            m.worst_position * 1e3,
+            m.worst_start
         ));
     }
     println!("{}", report.join("\n"));

@@ -4,7 +4,8 @@
 use std::path::Path;
 use std::time::Instant;
 
-use footfall::offline::synth::truth::{check_stance, read_truth};
+use footfall::offline::strides::{AnalysisOptions, analyse};
+use footfall::offline::synth::truth::{check_stance, match_plants, read_truth};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::{Error, Result};
 
@@ -29,52 +30,71 @@ pub fn run(data: &Path) -> Result<()> {
         data.display()
     );
     say!(
-        "{:18} {:>6} {:>4} {:>5} {:>8} {:>12} {:>7} {:>12}",
+        "{:18} {:>6} {:>4} {:>4} {:>7} {:>11} {:>8} {:>9} {:>10} {:>10}",
         "clip",
         "frames",
         "fps",
         "legs",
         "path m",
-        "speed m/s",
-        "plants",
-        "max slide mm"
+        "plants/truth",
+        "strides",
+        "plant mm",
+        "rebuild mm",
+        "stance mm"
     );
     let mut worst_slide = 0.0f32;
+    let mut worst_rebuild = 0.0f32;
+    let mut worst_plant = 0.0f32;
+    let (mut found, mut expected, mut wrong) = (0usize, 0usize, 0usize);
     let mut total_frames = 0;
     for path in &files {
         let c = import_bvh(path, &ImportOptions::default())?;
         let truth = read_truth(&path.with_extension("footsteps.json"))?;
         let slide = check_stance(&c, &truth)?.max_slide;
+        let a = analyse(&c, &AnalysisOptions::default());
+        let m = match_plants(&a.plants, &truth);
+        let mut rebuild = 0.0f32;
+        for (foot, track) in a.footbase.iter().enumerate() {
+            for f in 0..c.clip.frames() {
+                rebuild =
+                    rebuild.max((a.rebuild_own(foot, f).position - track.position[f]).length());
+            }
+        }
         worst_slide = worst_slide.max(slide);
+        worst_rebuild = worst_rebuild.max(rebuild);
+        worst_plant = worst_plant.max(m.worst_position);
+        found += m.found;
+        expected += m.expected;
+        wrong += m.missing + m.extra;
         total_frames += c.clip.frames();
-        let speeds = c.root_motion.speeds();
-        let vmax = speeds.iter().copied().fold(0.0f32, f32::max);
-        let vmin = speeds.iter().copied().fold(f32::INFINITY, f32::min);
-        let plants: usize = truth.feet.iter().map(|f| f.plants.len()).sum();
         say!(
-            "{:18} {:>6} {:>4.0} {:>5} {:>8.2} {:>5.2}..{:<5.2} {:>7} {:>12.4}",
+            "{:18} {:>6} {:>4.0} {:>4} {:>7.2} {:>6}/{:<5} {:>8} {:>9.3} {:>10.4} {:>10.4}",
             c.clip.name,
             c.clip.frames(),
             c.clip.fps(),
             c.rig.legs.len(),
             c.root_motion.path_length(),
-            vmin,
-            vmax,
-            plants,
+            m.found,
+            m.expected,
+            a.strides.len(),
+            m.worst_position * 1000.0,
+            rebuild * 1000.0,
             slide * 1000.0
         );
     }
     say!(
-        "\n{} frames imported, legs found, root motion extracted in {:.2} s.",
-        total_frames,
+        "\n{total_frames} frames imported, legs found, root motion extracted and strides analysed in {:.2} s.",
         started.elapsed().as_secs_f64()
     );
     say!(
-        "Worst horizontal slide of a ground-truth pivot during stance: {:.4} mm (exact data: below 0.1 mm).",
-        worst_slide * 1000.0
+        "Plants: {found} found for {expected} in the ground truth ({wrong} missing or extra), worst position error {:.3} mm.",
+        worst_plant * 1000.0
     );
     say!(
-        "Next stages (stride analysis, database, search, locomotion) are not built yet; see the README."
+        "Footbase rebuilt from the clips' own footsteps: worst error {:.4} mm. Ground-truth pivots slide at most {:.4} mm in stance.",
+        worst_rebuild * 1000.0,
+        worst_slide * 1000.0
     );
+    say!("Next stages (database, search, locomotion, crowds) are not built yet; see the README.");
     Ok(())
 }

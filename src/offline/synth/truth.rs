@@ -78,3 +78,54 @@ pub fn check_stance(clip: &ImportedClip, truth: &Truth) -> Result<StanceCheck> {
     }
     Ok(out)
 }
+
+/// How detected plants compare with a clip's ground truth.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PlantMatch {
+    /// Ground-truth plants.
+    pub expected: usize,
+    /// Detected plants.
+    pub found: usize,
+    /// Ground-truth plants with no detected plant whose stance frame lies inside them.
+    pub missing: usize,
+    /// Detected plants whose stance frame lies in no ground-truth plant.
+    pub extra: usize,
+    /// Largest distance between a matched plant's position and the truth, metres.
+    pub worst_position: f32,
+    /// Largest difference of start frames of matched plants (truth plants that began
+    /// before the clip are not counted), frames.
+    pub worst_start: usize,
+}
+
+/// Matches detected plants (per foot, in the truth's foot order) to the ground truth: a
+/// detected plant matches the truth plant that contains its stance frame.
+pub fn match_plants(detected: &[Vec<crate::offline::strides::Plant>], truth: &Truth) -> PlantMatch {
+    let mut m = PlantMatch::default();
+    for (foot, tf) in truth.feet.iter().enumerate() {
+        let found = detected.get(foot).map(Vec::as_slice).unwrap_or(&[]);
+        m.expected += tf.plants.len();
+        m.found += found.len();
+        let mut used = vec![false; tf.plants.len()];
+        for d in found {
+            match tf
+                .plants
+                .iter()
+                .position(|t| t.start_frame <= d.stance && d.stance <= t.end_frame)
+            {
+                Some(i) if !used[i] => {
+                    used[i] = true;
+                    let t = &tf.plants[i];
+                    m.worst_position = m
+                        .worst_position
+                        .max((d.position - Vec3::from(t.position)).length());
+                    if !t.starts_before_clip {
+                        m.worst_start = m.worst_start.max(d.start.abs_diff(t.start_frame));
+                    }
+                }
+                _ => m.extra += 1,
+            }
+        }
+        m.missing += used.iter().filter(|u| !**u).count();
+    }
+    m
+}
