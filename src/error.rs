@@ -31,6 +31,10 @@ pub enum Error {
     #[error("unsupported: {0}")]
     Unsupported(String),
 
+    /// A database file is not valid (wrong magic or version, truncated, damaged).
+    #[error("invalid database: {0}")]
+    Database(String),
+
     /// An argument out of its documented range.
     #[error("invalid argument: {0}")]
     InvalidArgument(String),

@@ -17,6 +17,7 @@
 #![warn(missing_docs)]
 
 pub mod anim;
+pub mod db;
 pub mod error;
 pub mod offline;
 

@@ -14,6 +14,7 @@ macro_rules! say {
     }};
 }
 
+mod database;
 mod demo;
 mod inspect;
 mod strides;
@@ -34,9 +35,10 @@ pub struct Args {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print a clip's skeleton, units, frame rate, legs and root motion.
+    /// Print a clip's skeleton, units, frame rate, legs and root motion, or a database's
+    /// counts, sections, schema and feature statistics.
     Inspect {
-        /// A BVH file.
+        /// A BVH file or a `.ffdb` database.
         file: PathBuf,
         /// Print one JSON object instead of text.
         #[arg(long)]
@@ -47,6 +49,30 @@ enum Command {
         /// Rig file to use instead of leg detection.
         #[arg(long)]
         rig: Option<PathBuf>,
+        /// For a database: also check every checksum.
+        #[arg(long)]
+        verify: bool,
+    },
+    /// Bake BVH files and folders into a motion-matching database.
+    Bake {
+        /// Output `.ffdb` file.
+        #[arg(short, long)]
+        out: PathBuf,
+        /// Bake configuration (TOML).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// BVH files or folders (searched recursively).
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
+    /// Write a database's feature matrix as `.npy` (plus a `.json` with column names and the
+    /// frame-to-clip mapping).
+    ExportFeatures {
+        /// The database.
+        db: PathBuf,
+        /// Output `.npy` file.
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Find a clip's footsteps and strides.
     Strides {
@@ -90,7 +116,20 @@ pub fn run(args: Args) -> Result<()> {
             json,
             scale,
             rig,
-        }) => inspect::run(&file, json, scale, rig),
+            verify,
+        }) => {
+            if database::is_database(&file) {
+                database::inspect(&file, json, verify)
+            } else {
+                inspect::run(&file, json, scale, rig)
+            }
+        }
+        Some(Command::Bake {
+            out,
+            config,
+            inputs,
+        }) => database::bake(&out, config.as_deref(), &inputs),
+        Some(Command::ExportFeatures { db, out }) => database::export_features(&db, &out),
         Some(Command::Strides {
             file,
             json,

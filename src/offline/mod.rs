@@ -1,8 +1,11 @@
 //! The offline half: import, analysis and data generation. Code here may allocate and take
 //! its time; nothing here runs inside a game frame.
 
+pub mod bake;
 pub mod bvh;
+pub mod features;
 pub mod import;
+pub mod mirror;
 pub mod rig_detect;
 pub mod root_motion;
 pub mod strides;

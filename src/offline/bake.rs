@@ -1,0 +1,703 @@
+//! Baking a database: BVH files in, one `.ffdb` file out.
+//!
+//! Per clip, in parallel (rayon): import, optional mirror, stride analysis, raw features.
+//! Then, in input order (so the bytes never depend on thread count or timing): normalise
+//! the features per group, fold the weights in, lay every per-frame quantity out as a
+//! column, build the block-bounds index, quantise the poses, and write the file through a
+//! temporary name, synced and renamed into place.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use rayon::prelude::*;
+use zerocopy::IntoBytes;
+use zerocopy::little_endian::{F32, I32, U32, U64};
+
+use crate::anim::{Clip, PoseColumns, Skeleton};
+use crate::db::format::{
+    self, BLOCK, ClipRecord, HEADER_SIZE, Header, MAGIC, SECTION_ALIGN, SECTION_ENTRY_SIZE,
+    SectionEntry, SectionKind, StrideRecord, VERSION, align_up, clip_flags, dequantise,
+    frame_flags, quantise,
+};
+use crate::db::schema::{
+    FeatureGroup, JointInfo, LegInfo, PointInfo, PoseInfo, Schema, SkeletonInfo,
+};
+use crate::error::{Error, Result};
+use crate::offline::features::{ClipFeatures, FeatureConfig, clip_features, layout};
+use crate::offline::import::{ImportOptions, import_clip};
+use crate::offline::mirror::mirror_clip;
+use crate::offline::rig_detect::name_words;
+use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
+use crate::offline::{ImportedClip, import_bvh};
+
+/// Settings of a bake (`footfall bake --config CFG`, TOML).
+#[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BakeConfig {
+    /// Also bake the left/right mirror image of every clip.
+    pub mirror: bool,
+    /// Features, weights and channels.
+    pub features: FeatureConfig,
+}
+
+impl BakeConfig {
+    /// Reads a TOML configuration file.
+    pub fn read(path: &Path) -> Result<BakeConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        toml::from_str(&text)
+            .map_err(|e| Error::InvalidArgument(format!("{}: {e}", path.display())))
+    }
+}
+
+/// The BVH files named by `inputs`: files as given, folders searched recursively for
+/// `*.bvh`; sorted, without duplicates.
+pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
+        let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+        for e in entries {
+            let p = e.map_err(|e| Error::io(dir, e))?.path();
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh")) {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for i in inputs {
+        if i.is_dir() {
+            walk(i, &mut out)?;
+        } else if i.is_file() {
+            out.push(i.clone());
+        } else {
+            return Err(Error::InvalidArgument(format!(
+                "{}: no such file or folder",
+                i.display()
+            )));
+        }
+    }
+    out.sort();
+    out.dedup();
+    if out.is_empty() {
+        return Err(Error::InvalidArgument(
+            "no .bvh files among the inputs".into(),
+        ));
+    }
+    Ok(out)
+}
+
+/// One clip ready to be written.
+struct Prepared {
+    clip: ImportedClip,
+    analysis: ClipAnalysis,
+    features: ClipFeatures,
+    tags: Vec<String>,
+    mirrored: bool,
+}
+
+/// Tags of a clip: the words of its file name (without numbers), plus those listed in a
+/// `<clip>.tags` sidecar file (whitespace or comma separated).
+fn clip_tags(path: &Path, name: &str) -> Result<Vec<String>> {
+    let mut tags: Vec<String> = name_words(name)
+        .into_iter()
+        .filter(|w| w.len() > 1 && !w.chars().all(|c| c.is_ascii_digit()))
+        .collect();
+    let sidecar = path.with_extension("tags");
+    if sidecar.is_file() {
+        let text = std::fs::read_to_string(&sidecar).map_err(|e| Error::io(&sidecar, e))?;
+        tags.extend(
+            text.split(|c: char| c.is_whitespace() || c == ',')
+                .filter(|t| !t.is_empty())
+                .map(|t| t.to_lowercase()),
+        );
+    }
+    tags.sort();
+    tags.dedup();
+    Ok(tags)
+}
+
+fn prepare(path: &Path, config: &BakeConfig) -> Result<Vec<Prepared>> {
+    let clip = import_bvh(path, &ImportOptions::default())?;
+    let tags = clip_tags(path, &clip.clip.name)?;
+    let mut out = Vec::new();
+    let mut one = |clip: ImportedClip, mirrored: bool, mut tags: Vec<String>| {
+        let analysis = analyse(&clip, &AnalysisOptions::default());
+        let features = clip_features(&clip, &analysis, &config.features);
+        if mirrored {
+            tags.push("mirror".into());
+        }
+        out.push(Prepared {
+            clip,
+            analysis,
+            features,
+            tags,
+            mirrored,
+        });
+    };
+    let mirror = config.mirror.then(|| mirror_clip(&clip.clip));
+    let rig_file = clip.rig_file.clone();
+    one(clip, false, tags.clone());
+    if let Some(m) = mirror {
+        let mirrored = import_clip(
+            m,
+            &path.display().to_string(),
+            rig_file,
+            &ImportOptions {
+                scale_to_metres: Some(1.0),
+                ..Default::default()
+            },
+        )?;
+        one(mirrored, true, tags);
+    }
+    Ok(out)
+}
+
+/// What a bake produced.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BakeReport {
+    /// Clips baked (mirrors included).
+    pub clips: usize,
+    /// Frames baked.
+    pub frames: usize,
+    /// Feature dimensions.
+    pub dims: usize,
+    /// File size, bytes.
+    pub bytes: usize,
+    /// Bytes per section.
+    pub sections: Vec<(String, usize)>,
+    /// Largest joint position error of the stored poses, metres.
+    pub max_pose_error: f32,
+}
+
+/// Bakes the BVH files `inputs` (files or folders) into database bytes. `on_clip` is
+/// called once per imported file (for a progress bar).
+pub fn bake_to_bytes(
+    inputs: &[PathBuf],
+    config: &BakeConfig,
+    on_clip: &(dyn Fn() + Sync),
+) -> Result<(Vec<u8>, BakeReport)> {
+    let files = collect_inputs(inputs)?;
+    for (name, v) in [
+        ("distances", &config.features.distances),
+        ("times", &config.features.times),
+    ] {
+        if v.len() > 8 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+            return Err(Error::InvalidArgument(format!(
+                "features.{name}: at most 8 positive values, got {v:?}"
+            )));
+        }
+    }
+    let prepared: Vec<Vec<Prepared>> = files
+        .par_iter()
+        .map(|p| {
+            let r = prepare(p, config);
+            on_clip();
+            r
+        })
+        .collect::<Result<_>>()?;
+    let clips: Vec<Prepared> = prepared.into_iter().flatten().collect();
+    write_database(&clips, config)
+}
+
+/// Bakes and writes `out` atomically.
+pub fn bake_file(
+    inputs: &[PathBuf],
+    out: &Path,
+    config: &BakeConfig,
+    on_clip: &(dyn Fn() + Sync),
+) -> Result<BakeReport> {
+    let (bytes, report) = bake_to_bytes(inputs, config, on_clip)?;
+    crate::offline::write_atomically(out, &bytes)?;
+    Ok(report)
+}
+
+/// What makes two skeletons the same: joint names, parents and exact rest offsets.
+type SkeletonKey = Vec<(String, Option<usize>, [u32; 3])>;
+
+fn skeleton_key(s: &Skeleton) -> SkeletonKey {
+    s.joints
+        .iter()
+        .map(|j| {
+            (
+                j.name.clone(),
+                j.parent,
+                j.offset.to_array().map(f32::to_bits),
+            )
+        })
+        .collect()
+}
+
+/// Per-clip pose bytes and the largest joint error they introduce.
+fn encode_poses(clip: &Clip, translated: &[usize]) -> (Vec<u8>, f32) {
+    let n = clip.frames();
+    let joints = clip.skeleton.joint_count();
+    let mut bytes = Vec::with_capacity(align_up(n * (8 * joints + 12 * translated.len()), 8));
+    let mut decoded = PoseColumns::identity(joints, n);
+    for f in 0..n {
+        for j in 0..joints {
+            let q = quantise(clip.local.rotation(j, f));
+            for c in q {
+                bytes.extend_from_slice(&c.to_le_bytes());
+            }
+            decoded.set(j, f, dequantise(q), clip.skeleton.joints[j].offset);
+        }
+    }
+    for f in 0..n {
+        for &j in translated {
+            let t = clip.local.translation(j, f);
+            for c in t.to_array() {
+                bytes.extend_from_slice(&c.to_le_bytes());
+            }
+            decoded.set_translation(j, f, t);
+        }
+    }
+    bytes.resize(align_up(bytes.len(), 8), 0);
+    let mut a = PoseColumns::default();
+    let mut b = PoseColumns::default();
+    crate::anim::fk::forward_kinematics(&clip.skeleton, &clip.local, &mut a);
+    crate::anim::fk::forward_kinematics(&clip.skeleton, &decoded, &mut b);
+    let mut err = 0.0f32;
+    for f in 0..n {
+        for j in 0..joints {
+            err = err.max((a.translation(j, f) - b.translation(j, f)).length());
+        }
+    }
+    (bytes, err)
+}
+
+fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, BakeReport)> {
+    if clips.is_empty() {
+        return Err(Error::InvalidArgument("nothing to bake".into()));
+    }
+    let legs = clips[0].clip.rig.legs.len();
+    let leg_names: Vec<String> = clips[0]
+        .clip
+        .rig
+        .legs
+        .iter()
+        .map(|l| l.name.clone())
+        .collect();
+    if legs > 8 {
+        return Err(Error::Unsupported(format!(
+            "{legs} legs; a database holds at most 8"
+        )));
+    }
+    for c in clips {
+        let names: Vec<&String> = c.clip.rig.legs.iter().map(|l| &l.name).collect();
+        if names.len() != legs {
+            return Err(Error::InvalidArgument(format!(
+                "{} has {} legs ({names:?}) but {} has {legs} ({leg_names:?}); a database holds one kind of character",
+                c.clip.clip.name,
+                names.len(),
+                clips[0].clip.clip.name
+            )));
+        }
+    }
+    let fc = &config.features;
+    let groups_layout = layout(fc, &leg_names);
+    let dims: usize = groups_layout.iter().map(|(_, c)| c.len()).sum();
+    debug_assert!(clips.iter().all(|c| c.features.dims == dims));
+    let frames: usize = clips.iter().map(|c| c.clip.clip.frames()).sum();
+    if frames == 0 {
+        return Err(Error::InvalidArgument("the inputs have no frames".into()));
+    }
+    if frames > u32::MAX as usize / 2 {
+        return Err(Error::Unsupported(format!(
+            "{frames} frames is too many for one database"
+        )));
+    }
+    let padded = align_up(frames, BLOCK);
+
+    // Skeletons (deduplicated) and their animated-translation joints.
+    let mut skeleton_of: Vec<usize> = Vec::with_capacity(clips.len());
+    let mut skeletons: Vec<(&ImportedClip, Vec<bool>)> = Vec::new();
+    let mut keys: Vec<SkeletonKey> = Vec::new();
+    for c in clips {
+        let key = skeleton_key(&c.clip.clip.skeleton);
+        let idx = match keys.iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                keys.push(key);
+                skeletons.push((&c.clip, vec![false; c.clip.clip.skeleton.joint_count()]));
+                keys.len() - 1
+            }
+        };
+        let translated = &mut skeletons[idx].1;
+        let clip = &c.clip.clip;
+        for (j, joint) in clip.skeleton.joints.iter().enumerate() {
+            if translated[j] {
+                continue;
+            }
+            translated[j] = (0..clip.frames())
+                .any(|f| (clip.local.translation(j, f) - joint.offset).length() > 1e-5);
+        }
+        skeleton_of.push(idx);
+    }
+    let skeleton_infos: Vec<SkeletonInfo> = skeletons
+        .iter()
+        .map(|(c, translated)| SkeletonInfo {
+            joints: c
+                .clip
+                .skeleton
+                .joints
+                .iter()
+                .enumerate()
+                .map(|(j, joint)| JointInfo {
+                    name: joint.name.clone(),
+                    parent: joint.parent,
+                    offset: joint.offset.to_array(),
+                    translated: translated[j],
+                })
+                .collect(),
+            legs: c
+                .rig
+                .legs
+                .iter()
+                .map(|l| LegInfo {
+                    name: l.name.clone(),
+                    chain: [l.hip, l.knee, l.ankle],
+                    toe: l.toe,
+                    heel: PointInfo {
+                        joint: l.heel.joint,
+                        offset: l.heel.offset.to_array(),
+                    },
+                    toe_tip: PointInfo {
+                        joint: l.toe_tip.joint,
+                        offset: l.toe_tip.offset.to_array(),
+                    },
+                    foot_length: l.foot_length,
+                })
+                .collect(),
+        })
+        .collect();
+
+    // Tags: the most common 64.
+    let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
+    for c in clips {
+        for t in &c.tags {
+            *counts.entry(t.as_str()).or_default() += 1;
+        }
+    }
+    let mut by_count: Vec<(&str, usize)> = counts.into_iter().collect();
+    by_count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
+    let mut tags: Vec<String> = by_count
+        .iter()
+        .take(64)
+        .map(|(t, _)| t.to_string())
+        .collect();
+    tags.sort();
+    let tag_mask = |names: &[String]| -> u64 {
+        names
+            .iter()
+            .filter_map(|t| tags.iter().position(|x| x == t))
+            .fold(0u64, |m, i| m | (1 << i))
+    };
+
+    // Normalisation: mean per dimension, one standard deviation per group.
+    let mut mean = vec![0f64; dims];
+    for c in clips {
+        for row in c.features.values.chunks_exact(dims) {
+            for (m, v) in mean.iter_mut().zip(row) {
+                *m += *v as f64;
+            }
+        }
+    }
+    for m in &mut mean {
+        *m /= frames as f64;
+    }
+    let mut var = vec![0f64; dims];
+    for c in clips {
+        for row in c.features.values.chunks_exact(dims) {
+            for ((s, v), m) in var.iter_mut().zip(row).zip(&mean) {
+                let d = *v as f64 - m;
+                *s += d * d;
+            }
+        }
+    }
+    let mut groups = Vec::new();
+    let mut columns = Vec::new();
+    let mut start = 0;
+    for (name, cols) in &groups_layout {
+        let end = start + cols.len();
+        let group_var =
+            var[start..end].iter().sum::<f64>() / ((end - start).max(1) * frames) as f64;
+        let std = group_var.sqrt() as f32;
+        let weight = fc.weights.get(name);
+        groups.push(FeatureGroup {
+            name: name.to_string(),
+            start,
+            end,
+            folded_weight: if weight > 0.0 { weight } else { 1.0 },
+            scale: if std > 1e-6 { std } else { 1.0 },
+            default_multiplier: if weight > 0.0 { 1.0 } else { 0.0 },
+        });
+        columns.extend(cols.iter().cloned());
+        start = end;
+    }
+    let mut dim_factor = vec![0f32; dims];
+    for g in &groups {
+        for f in &mut dim_factor[g.start..g.end] {
+            *f = g.folded_weight / g.scale;
+        }
+    }
+    let mean32: Vec<f32> = mean.iter().map(|m| *m as f32).collect();
+
+    // Columns.
+    let mut features = vec![0f32; dims * padded];
+    let mut flags = vec![0u32; padded];
+    let mut frame_tags = vec![0u64; padded];
+    let mut stop = vec![0f32; padded];
+    let mut speed = vec![0f32; padded];
+    let mut root = vec![0f32; 4 * padded];
+    let mut traj = vec![0u8; 7 * legs * padded * 4];
+    let mut clip_records = Vec::with_capacity(clips.len());
+    let mut stride_records: Vec<StrideRecord> = Vec::new();
+    let mut clip_names = Vec::with_capacity(clips.len());
+
+    // Poses, in parallel per clip.
+    let pose_parts: Vec<(Vec<u8>, f32)> = clips
+        .par_iter()
+        .zip(skeleton_of.par_iter())
+        .map(|(c, &s)| {
+            let translated: Vec<usize> = skeleton_infos[s].translated_joints().collect();
+            encode_poses(&c.clip.clip, &translated)
+        })
+        .collect();
+    let max_pose_error = pose_parts.iter().map(|p| p.1).fold(0.0, f32::max);
+    let mut poses: Vec<u8> = Vec::new();
+
+    let mut first = 0usize;
+    for (ci, c) in clips.iter().enumerate() {
+        let n = c.clip.clip.frames();
+        let cf = &c.features;
+        for f in 0..n {
+            let g = first + f;
+            let row = &cf.values[f * dims..(f + 1) * dims];
+            for d in 0..dims {
+                features[d * padded + g] = (row[d] - mean32[d]) * dim_factor[d];
+            }
+            flags[g] = cf.flags[f] | if c.mirrored { frame_flags::MIRRORED } else { 0 };
+            frame_tags[g] = tag_mask(&c.tags);
+            stop[g] = cf.stop_distance[f];
+            speed[g] = cf.speed[f];
+            let rm = &c.clip.root_motion;
+            root[g] = rm.position[f].x;
+            root[padded + g] = rm.position[f].z;
+            root[2 * padded + g] = rm.yaw[f];
+            root[3 * padded + g] = rm.distance[f];
+        }
+        // Trajectories: progression, offset x y z, rotation offset, stride, flags.
+        let put = |traj: &mut Vec<u8>, col: usize, leg: usize, g: usize, bytes: [u8; 4]| {
+            let at = ((col * legs + leg) * padded + g) * 4;
+            traj[at..at + 4].copy_from_slice(&bytes);
+        };
+        let first_stride = stride_records.len();
+        for leg in 0..legs {
+            for f in 0..n {
+                let g = first + f;
+                let s = c.analysis.trajectories.sample(leg, f);
+                let si = c.analysis.trajectories.stride_of(leg, f) + first_stride;
+                put(&mut traj, 0, leg, g, s.progression.to_le_bytes());
+                put(&mut traj, 1, leg, g, s.offset.x.to_le_bytes());
+                put(&mut traj, 2, leg, g, s.offset.y.to_le_bytes());
+                put(&mut traj, 3, leg, g, s.offset.z.to_le_bytes());
+                put(&mut traj, 4, leg, g, s.rotation_offset.to_le_bytes());
+                put(&mut traj, 5, leg, g, (si as u32).to_le_bytes());
+                put(&mut traj, 6, leg, g, (s.flags as u32).to_le_bytes());
+            }
+        }
+        let st = &c.analysis.strides;
+        let fs4 = |p: Vec3, yaw: f32| [p.x, p.y, p.z, yaw].map(F32::new);
+        for i in 0..st.len() {
+            stride_records.push(StrideRecord {
+                foot: U32::new(st.foot[i] as u32),
+                flags: U32::new(st.flags[i] as u32),
+                start: I32::new(st.start[i] + first as i32),
+                end: I32::new(st.end[i] + first as i32),
+                prev: fs4(st.prev[i].position, st.prev[i].yaw),
+                next: fs4(st.next[i].position, st.next[i].yaw),
+                end_offset: fs4(st.end_offset[i].position, st.end_offset[i].yaw),
+                events: [st.lift[i], st.off[i], st.strike[i], st.land[i]]
+                    .map(|e| F32::new(e + first as f32)),
+                length: F32::new(st.length[i]),
+                duration: F32::new(st.duration[i]),
+                reserved: [0; 8],
+            });
+        }
+        let (pose_bytes, _) = &pose_parts[ci];
+        let pose_offset = poses.len();
+        poses.extend_from_slice(pose_bytes);
+        clip_records.push(ClipRecord {
+            first_frame: U32::new(first as u32),
+            frames: U32::new(n as u32),
+            fps: F32::new(c.clip.clip.fps() as f32),
+            skeleton: U32::new(skeleton_of[ci] as u32),
+            flags: U32::new(
+                if c.analysis.looping.is_some() {
+                    clip_flags::LOOPING
+                } else {
+                    0
+                } | if c.mirrored { clip_flags::MIRRORED } else { 0 },
+            ),
+            name: U32::new(ci as u32),
+            first_stride: U32::new(first_stride as u32),
+            strides: U32::new(st.len() as u32),
+            pose_offset: U64::new(pose_offset as u64),
+            pose_length: U64::new(pose_bytes.len() as u64),
+            tags: U64::new(tag_mask(&c.tags)),
+            reserved: [0; 8],
+        });
+        clip_names.push(c.clip.clip.name.clone());
+        first += n;
+    }
+
+    // Index: per 16-frame block and dimension, min and max over real frames.
+    let blocks = padded / BLOCK;
+    let mut bounds = vec![0f32; 2 * dims * blocks];
+    for d in 0..dims {
+        let col = &features[d * padded..(d + 1) * padded];
+        for b in 0..blocks {
+            let lo = b * BLOCK;
+            let hi = ((b + 1) * BLOCK).min(frames);
+            let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
+            for &v in &col[lo..hi.max(lo)] {
+                mn = mn.min(v);
+                mx = mx.max(v);
+            }
+            bounds[d * blocks + b] = mn;
+            bounds[(dims + d) * blocks + b] = mx;
+        }
+    }
+
+    let schema = Schema {
+        columns,
+        groups,
+        mean: mean32,
+        distances: fc.distances.clone(),
+        times: fc.times.clone(),
+        legs: leg_names,
+        tags,
+        clip_names,
+        skeletons: skeleton_infos,
+        poses: PoseInfo {
+            rotation_encoding: "i16x4".into(),
+            max_position_error: max_pose_error,
+        },
+        end_zone: fc.end_zone,
+        stop_speed: fc.stop_speed,
+    };
+    let schema_json = serde_json::to_vec(&schema).expect("schema serialises");
+
+    let f32_bytes = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
+    let sections: Vec<(SectionKind, u32, Vec<u8>)> = vec![
+        (SectionKind::Schema, 1, schema_json),
+        (
+            SectionKind::Clips,
+            format::CLIP_RECORD_SIZE as u32,
+            clip_records.as_bytes().to_vec(),
+        ),
+        (SectionKind::Features, 4, f32_bytes(&features)),
+        (SectionKind::Bounds, 4, f32_bytes(&bounds)),
+        (
+            SectionKind::FrameFlags,
+            4,
+            flags.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        ),
+        (
+            SectionKind::FrameTags,
+            8,
+            frame_tags.iter().flat_map(|x| x.to_le_bytes()).collect(),
+        ),
+        (SectionKind::StopDistance, 4, f32_bytes(&stop)),
+        (SectionKind::Speed, 4, f32_bytes(&speed)),
+        (SectionKind::Root, 4, f32_bytes(&root)),
+        (
+            SectionKind::Strides,
+            format::STRIDE_RECORD_SIZE as u32,
+            stride_records.as_bytes().to_vec(),
+        ),
+        (SectionKind::Trajectories, 4, traj),
+        (SectionKind::Poses, 1, poses),
+    ];
+    let bytes = assemble(
+        &sections,
+        frames,
+        padded,
+        dims,
+        clip_records.len(),
+        stride_records.len(),
+        legs,
+    );
+    let report = BakeReport {
+        clips: clip_records.len(),
+        frames,
+        dims,
+        bytes: bytes.len(),
+        sections: sections
+            .iter()
+            .map(|(k, _, b)| (k.name().to_string(), b.len()))
+            .collect(),
+        max_pose_error,
+    };
+    Ok((bytes, report))
+}
+
+/// Lays out header, section table and sections, and fills in the checksums.
+fn assemble(
+    sections: &[(SectionKind, u32, Vec<u8>)],
+    frames: usize,
+    padded: usize,
+    dims: usize,
+    clips: usize,
+    strides: usize,
+    legs: usize,
+) -> Vec<u8> {
+    let table_offset = HEADER_SIZE;
+    let mut offset = align_up(
+        table_offset + sections.len() * SECTION_ENTRY_SIZE,
+        SECTION_ALIGN,
+    );
+    let mut entries = Vec::with_capacity(sections.len());
+    for (kind, element, data) in sections {
+        entries.push(SectionEntry {
+            kind: U32::new(*kind as u32),
+            element_size: U32::new(*element),
+            offset: U64::new(offset as u64),
+            length: U64::new(data.len() as u64),
+            checksum: U64::new(xxhash_rust::xxh3::xxh3_64(data)),
+        });
+        offset = align_up(offset + data.len(), SECTION_ALIGN);
+    }
+    let file_length = offset;
+    let mut bytes = vec![0u8; file_length];
+    let table = entries.as_bytes();
+    bytes[table_offset..table_offset + table.len()].copy_from_slice(table);
+    for ((_, _, data), e) in sections.iter().zip(&entries) {
+        let at = e.offset.get() as usize;
+        bytes[at..at + data.len()].copy_from_slice(data);
+    }
+    let mut header = Header {
+        magic: MAGIC,
+        version: U32::new(VERSION),
+        header_size: U32::new(HEADER_SIZE as u32),
+        file_length: U64::new(file_length as u64),
+        frames: U64::new(frames as u64),
+        padded_frames: U64::new(padded as u64),
+        dims: U32::new(dims as u32),
+        clips: U32::new(clips as u32),
+        strides: U32::new(strides as u32),
+        legs: U32::new(legs as u32),
+        section_count: U32::new(sections.len() as u32),
+        reserved0: U32::new(0),
+        table_offset: U64::new(table_offset as u64),
+        table_checksum: U64::new(xxhash_rust::xxh3::xxh3_64(table)),
+        body_checksum: U64::new(xxhash_rust::xxh3::xxh3_64(&bytes[HEADER_SIZE..])),
+        header_checksum: U64::new(0),
+        reserved: [0; 32],
+    };
+    header.header_checksum = U64::new(xxhash_rust::xxh3::xxh3_64(header.as_bytes()));
+    bytes[..HEADER_SIZE].copy_from_slice(header.as_bytes());
+    bytes
+}
