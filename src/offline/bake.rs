@@ -105,7 +105,7 @@ fn clip_tags(path: &Path, name: &str) -> Result<Vec<String>> {
         .filter(|w| w.len() > 1 && !w.chars().all(|c| c.is_ascii_digit()))
         .collect();
     let sidecar = path.with_extension("tags");
-    if sidecar.is_file() {
+    if !path.as_os_str().is_empty() && sidecar.is_file() {
         let text = std::fs::read_to_string(&sidecar).map_err(|e| Error::io(&sidecar, e))?;
         tags.extend(
             text.split(|c: char| c.is_whitespace() || c == ',')
@@ -121,6 +121,15 @@ fn clip_tags(path: &Path, name: &str) -> Result<Vec<String>> {
 fn prepare(path: &Path, config: &BakeConfig) -> Result<Vec<Prepared>> {
     let clip = import_bvh(path, &ImportOptions::default())?;
     let tags = clip_tags(path, &clip.clip.name)?;
+    prepare_imported(clip, tags, config)
+}
+
+/// Analyses one imported clip (and its mirror image if configured).
+fn prepare_imported(
+    clip: ImportedClip,
+    tags: Vec<String>,
+    config: &BakeConfig,
+) -> Result<Vec<Prepared>> {
     let mut out = Vec::new();
     let mut one = |clip: ImportedClip, mirrored: bool, mut tags: Vec<String>| {
         let analysis = analyse(&clip, &AnalysisOptions::default());
@@ -138,11 +147,12 @@ fn prepare(path: &Path, config: &BakeConfig) -> Result<Vec<Prepared>> {
     };
     let mirror = config.mirror.then(|| mirror_clip(&clip.clip));
     let rig_file = clip.rig_file.clone();
+    let source = clip.clip.name.clone();
     one(clip, false, tags.clone());
     if let Some(m) = mirror {
         let mirrored = import_clip(
             m,
-            &path.display().to_string(),
+            &source,
             rig_file,
             &ImportOptions {
                 scale_to_metres: Some(1.0),
@@ -152,6 +162,37 @@ fn prepare(path: &Path, config: &BakeConfig) -> Result<Vec<Prepared>> {
         one(mirrored, true, tags);
     }
     Ok(out)
+}
+
+/// Bakes clips that are already imported (tags from their names), in parallel.
+pub fn bake_imported(
+    clips: Vec<ImportedClip>,
+    config: &BakeConfig,
+) -> Result<(Vec<u8>, BakeReport)> {
+    validate_config(config)?;
+    let prepared: Vec<Vec<Prepared>> = clips
+        .into_par_iter()
+        .map(|c| {
+            let tags = clip_tags(Path::new(""), &c.clip.name)?;
+            prepare_imported(c, tags, config)
+        })
+        .collect::<Result<_>>()?;
+    let clips: Vec<Prepared> = prepared.into_iter().flatten().collect();
+    write_database(&clips, config)
+}
+
+fn validate_config(config: &BakeConfig) -> Result<()> {
+    for (name, v) in [
+        ("distances", &config.features.distances),
+        ("times", &config.features.times),
+    ] {
+        if v.len() > 8 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+            return Err(Error::InvalidArgument(format!(
+                "features.{name}: at most 8 positive values, got {v:?}"
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// What a bake produced.
