@@ -1,0 +1,445 @@
+//! The `.ffdb` database: bad files are errors (every truncation, every changed byte), a
+//! committed golden file keeps opening, bakes are deterministic, and the stored features
+//! say what they claim (distance samples against the root path, poses against the clip).
+
+use std::path::{Path, PathBuf};
+
+use footfall::db::Database;
+use footfall::db::format::{HEADER_SIZE, Header, frame_flags};
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::offline::synth::{BUNDLED_SCALE, generate, standard_set};
+use footfall::offline::{ImportOptions, import_bvh};
+use glam::{Quat, Vec3};
+use zerocopy::{FromBytes, IntoBytes};
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("footfall-db-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A tiny database: 0.5 s of the synthetic walk and 0.5 s of its start-stop, as BVH files.
+fn tiny_inputs(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for (name, seconds) in [("walk", 0.5f32), ("start_stop", 0.6)] {
+        let mut spec = standard_set().into_iter().find(|s| s.name == name).unwrap();
+        spec.duration = seconds;
+        let clip = generate(&spec).unwrap().clip;
+        let path = dir.join(format!("tiny_{name}.bvh"));
+        footfall::offline::bvh::write_bvh_file(&clip, BUNDLED_SCALE, &path).unwrap();
+        out.push(path);
+    }
+    out
+}
+
+fn tiny_db() -> Vec<u8> {
+    let dir = temp_dir("tiny");
+    let (bytes, _) = bake_to_bytes(&tiny_inputs(&dir), &BakeConfig::default(), &|| {}).unwrap();
+    std::fs::remove_dir_all(dir).ok();
+    bytes
+}
+
+fn biped_inputs() -> Vec<PathBuf> {
+    standard_set()
+        .iter()
+        .filter(|s| !s.name.starts_with("dog"))
+        .map(|s| repo().join(format!("data/synth/{}.bvh", s.name)))
+        .collect()
+}
+
+#[test]
+fn every_truncation_is_an_error() {
+    let bytes = tiny_db();
+    assert!(
+        bytes.len() < 64 * 1024,
+        "tiny database is {} bytes",
+        bytes.len()
+    );
+    Database::from_bytes(&bytes).unwrap().verify().unwrap();
+    for len in 0..bytes.len() {
+        let err = Database::from_bytes(&bytes[..len]).unwrap_err().to_string();
+        assert!(err.starts_with("invalid database"), "{len}: {err}");
+    }
+}
+
+#[test]
+fn every_single_byte_change_is_caught_by_open_or_verify() {
+    let bytes = tiny_db();
+    let mut copy = bytes.clone();
+    let (mut at_open, mut at_verify) = (0, 0);
+    for i in 0..bytes.len() {
+        for flip in [0x01u8, 0x80, 0xff] {
+            copy[i] ^= flip;
+            match Database::from_bytes(&copy) {
+                Err(_) => at_open += 1,
+                Ok(db) => {
+                    assert!(db.verify().is_err(), "byte {i} ^ {flip:#x} not caught");
+                    at_verify += 1;
+                }
+            }
+            copy[i] = bytes[i];
+        }
+    }
+    println!(
+        "{} bytes × 3 changes: {at_open} caught by open, {at_verify} by verify",
+        bytes.len()
+    );
+}
+
+fn rewrite_header(bytes: &[u8], edit: impl Fn(&mut Header)) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    let (mut h, _) = Header::read_from_prefix(&out).unwrap();
+    edit(&mut h);
+    h.header_checksum = 0.into();
+    h.header_checksum = xxhash_rust::xxh3::xxh3_64(h.as_bytes()).into();
+    out[..HEADER_SIZE].copy_from_slice(h.as_bytes());
+    out
+}
+
+#[test]
+fn wrong_magic_version_and_counts_have_clear_messages() {
+    let bytes = tiny_db();
+    let mut bad_magic = bytes.clone();
+    bad_magic[0] = b'X';
+    let e = Database::from_bytes(&bad_magic).unwrap_err().to_string();
+    assert!(e.contains("not a footfall database"), "{e}");
+
+    let e = Database::from_bytes(&rewrite_header(&bytes, |h| h.version = 2.into()))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("format version 2") && e.contains("reads version 1"),
+        "{e}"
+    );
+
+    let e = Database::from_bytes(&rewrite_header(&bytes, |h| {
+        h.dims = (h.dims.get() + 1).into()
+    }))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("section `features`") || e.contains("counts"),
+        "{e}"
+    );
+
+    let e = Database::from_bytes(&rewrite_header(&bytes, |h| {
+        h.frames = (h.frames.get() + 1).into()
+    }))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("frame") || e.contains("clips do not add up"),
+        "{e}"
+    );
+
+    let e = Database::from_bytes(&rewrite_header(&bytes, |h| h.clips = 9.into()))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("clips"), "{e}");
+
+    let e = Database::from_bytes(&bytes[..100]).unwrap_err().to_string();
+    assert!(e.contains("shorter than the 128-byte header"), "{e}");
+    let e = Database::from_bytes(&[]).unwrap_err().to_string();
+    assert!(e.contains("0 bytes"), "{e}");
+}
+
+const GOLDEN: &str = "tests/golden/tiny_v1.ffdb";
+
+/// Regenerates the golden file (run by hand with `--ignored` when the format version
+/// changes, and keep the old one: later versions must open it or refuse it clearly).
+#[test]
+#[ignore]
+fn regenerate_golden() {
+    std::fs::write(repo().join(GOLDEN), tiny_db()).unwrap();
+}
+
+#[test]
+fn the_golden_file_opens() {
+    let db = Database::open(&repo().join(GOLDEN)).unwrap();
+    db.verify().unwrap();
+    assert_eq!(db.clip_count(), 2);
+    assert_eq!(db.frames(), 30 + 36);
+    assert_eq!(db.dims(), 39);
+    assert_eq!(db.legs(), 2);
+    assert_eq!(db.schema().clip_names, ["tiny_start_stop", "tiny_walk"]);
+    assert_eq!(db.schema().distances, [0.5, 1.0, 2.0]);
+    let mut r = vec![Quat::IDENTITY; 21];
+    let mut t = vec![Vec3::ZERO; 21];
+    db.pose(1, 29, &mut r, &mut t).unwrap();
+    assert!(t[0].y > 0.8 && t[0].y < 1.0, "hips at {:?}", t[0]);
+}
+
+#[test]
+fn baking_is_deterministic_with_one_and_two_threads() {
+    let inputs = biped_inputs();
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let bake = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| bake_to_bytes(&inputs, &config, &|| {}).unwrap().0)
+    };
+    let one = bake(1);
+    let two = bake(2);
+    assert!(one == two, "1 and 2 threads bake different bytes");
+    assert!(one == bake(2), "two bakes differ");
+}
+
+#[test]
+fn open_maps_the_file_and_matches_from_bytes() {
+    let dir = temp_dir("open");
+    let out = dir.join("synth.ffdb");
+    let report =
+        footfall::offline::bake::bake_file(&biped_inputs(), &out, &BakeConfig::default(), &|| {})
+            .unwrap();
+    let mapped = Database::open(&out).unwrap();
+    let bytes = std::fs::read(&out).unwrap();
+    let owned = Database::from_bytes(&bytes).unwrap();
+    mapped.verify().unwrap();
+    assert_eq!(mapped.frames(), report.frames);
+    assert_eq!(mapped.features(), owned.features());
+    assert_eq!(mapped.frame_flags(), owned.frame_flags());
+    assert_eq!(report.bytes, bytes.len());
+    // No temporary file is left behind.
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+/// De-normalised value of dimension `d` at `frame`.
+fn raw(db: &Database, d: usize, frame: usize) -> f32 {
+    let s = db.schema();
+    let g = s.groups.iter().find(|g| g.start <= d && d < g.end).unwrap();
+    db.feature_column(d)[frame] * g.scale / g.folded_weight + s.mean[d]
+}
+
+#[test]
+fn distance_samples_lie_where_the_root_has_travelled_that_far() {
+    let (bytes, _) = bake_to_bytes(&biped_inputs(), &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let s = db.schema();
+    let (x, z, yaw, dist) = (
+        db.root_column(0),
+        db.root_column(1),
+        db.root_column(2),
+        db.root_column(3),
+    );
+    let col = |name: &str| s.columns.iter().position(|c| c == name).unwrap();
+    let mut checked = 0;
+    let mut worst = 0.0f32;
+    // A deterministic spread of frames.
+    for k in 0..2000usize {
+        let frame = (k * 7919) % db.frames();
+        let (clip, local) = db.clip_of_frame(frame).unwrap();
+        let c = &db.clips()[clip];
+        let last = c.first_frame.get() as usize + c.frames.get() as usize - 1;
+        for (i, &sd) in s.distances.iter().enumerate() {
+            if db.frame_flags()[frame] & (1 << (frame_flags::SAMPLE_EXTRAPOLATED_SHIFT + i as u32))
+                != 0
+            {
+                continue;
+            }
+            // Walk the stored root path forward to where it has travelled `sd` metres.
+            let target = dist[frame] + sd;
+            let mut g = frame;
+            while g < last && dist[g + 1] < target {
+                g += 1;
+            }
+            assert!(
+                g < last,
+                "sample {i} of frame {frame} (clip {clip}, {local}) should be flagged extrapolated"
+            );
+            let u = (target - dist[g]) / (dist[g + 1] - dist[g]);
+            let p = Vec3::new(
+                x[g] + (x[g + 1] - x[g]) * u,
+                0.0,
+                z[g] + (z[g + 1] - z[g]) * u,
+            );
+            let local_p = Quat::from_rotation_y(yaw[frame]).inverse()
+                * (p - Vec3::new(x[frame], 0.0, z[frame]));
+            let stored = Vec3::new(
+                raw(&db, col(&format!("x@{sd}m")), frame),
+                0.0,
+                raw(&db, col(&format!("z@{sd}m")), frame),
+            );
+            let err = (stored - local_p).length();
+            worst = worst.max(err);
+            assert!(err < 0.01, "frame {frame} sample {sd} m: {err} m off");
+            checked += 1;
+        }
+    }
+    assert!(checked > 3000, "only {checked} samples checked");
+    println!("{checked} distance samples, worst {:.3} mm", worst * 1e3);
+}
+
+#[test]
+fn channels_say_when_clips_stop_and_where_transitions_may_start() {
+    let (bytes, _) = bake_to_bytes(&biped_inputs(), &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let s = db.schema();
+    let clip = |name: &str| {
+        let i = s.clip_names.iter().position(|n| n == name).unwrap();
+        let c = db.clips()[i];
+        (c.first_frame.get() as usize, c.frames.get() as usize)
+    };
+    // start_stop stops: the stop distance falls to zero, then stays zero.
+    let (first, n) = clip("start_stop");
+    let stop = &db.stop_distance()[first..first + n];
+    let walking = (2.6 * 60.0) as usize;
+    assert!(
+        stop[walking].is_finite() && stop[walking] > 1.0,
+        "{}",
+        stop[walking]
+    );
+    assert!(stop[n - 1] == 0.0);
+    for w in stop[walking..].windows(2) {
+        assert!(w[1] <= w[0] + 1e-5);
+    }
+    // The plain walk never stops inside its clip.
+    let (first, n) = clip("walk");
+    assert!(
+        db.stop_distance()[first..first + n / 2]
+            .iter()
+            .all(|d| d.is_infinite())
+    );
+    // Its last quarter second is the end zone, and no transition starts there.
+    let flags = &db.frame_flags()[first..first + n];
+    assert!(flags[n - 1] & frame_flags::END_ZONE != 0);
+    assert!(flags[n - 1] & frame_flags::TRANSITION_ALLOWED == 0);
+    assert!(flags[n - 30] & frame_flags::DISTANCE_EXTRAPOLATED != 0);
+    // Transitions are allowed only where a foot is planted.
+    for &f in db.frame_flags().iter().take(db.frames()) {
+        if f & frame_flags::TRANSITION_ALLOWED != 0 {
+            assert!(f >> frame_flags::PLANTED_SHIFT & 0xff != 0);
+        }
+    }
+    // Tags come from clip names.
+    let walk_tag = s.tags.iter().position(|t| t == "walk").unwrap();
+    assert!(db.frame_tags()[first] & (1 << walk_tag) != 0);
+}
+
+#[test]
+fn stored_poses_replay_the_clip() {
+    let path = repo().join("data/synth/turn_right_90.bvh");
+    let (bytes, report) =
+        bake_to_bytes(std::slice::from_ref(&path), &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    assert!(report.max_pose_error < 5e-4, "{}", report.max_pose_error);
+    let original = import_bvh(&path, &ImportOptions::default()).unwrap();
+    let joints = original.clip.skeleton.joint_count();
+    let mut r = vec![Quat::IDENTITY; joints];
+    let mut t = vec![Vec3::ZERO; joints];
+    let mut local = footfall::anim::PoseColumns::identity(joints, original.clip.frames());
+    for f in 0..original.clip.frames() {
+        db.pose(0, f, &mut r, &mut t).unwrap();
+        for j in 0..joints {
+            local.set(j, f, r[j], t[j]);
+        }
+    }
+    let mut model = footfall::anim::PoseColumns::default();
+    footfall::anim::fk::forward_kinematics(&original.clip.skeleton, &local, &mut model);
+    let mut worst = 0.0f32;
+    for f in 0..original.clip.frames() {
+        for j in 0..joints {
+            worst =
+                worst.max((model.translation(j, f) - original.model.translation(j, f)).length());
+        }
+    }
+    assert!(worst < 5e-4, "replayed joints {worst} m off");
+    assert!(db.pose(0, original.clip.frames(), &mut r, &mut t).is_err());
+    assert!(db.pose(5, 0, &mut r, &mut t).is_err());
+}
+
+#[test]
+fn mirrored_clips_walk_the_mirror_path() {
+    let path = repo().join("data/synth/turn_right_90.bvh");
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(std::slice::from_ref(&path), &config, &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    assert_eq!(db.clip_count(), 2);
+    let s = db.schema();
+    let n = db.clips()[0].frames.get() as usize;
+    let x = s.columns.iter().position(|c| c == "x@2m").unwrap();
+    let left = s.columns.iter().position(|c| c == "left.x").unwrap();
+    let right = s.columns.iter().position(|c| c == "right.x").unwrap();
+    for f in 0..n {
+        // The right turn becomes a left turn: lateral samples change sign.
+        assert!(
+            (raw(&db, x, f) + raw(&db, x, n + f)).abs() < 0.02,
+            "frame {f}"
+        );
+        // The left foot of the mirror does what the right foot did, on the other side.
+        assert!(
+            (raw(&db, left, n + f) + raw(&db, right, f)).abs() < 0.01,
+            "frame {f}"
+        );
+    }
+    assert!(db.frame_flags()[n] & frame_flags::MIRRORED != 0);
+}
+
+#[test]
+fn export_features_writes_a_numpy_matrix() {
+    let dir = temp_dir("export");
+    let db_path = dir.join("t.ffdb");
+    std::fs::write(&db_path, tiny_db()).unwrap();
+    let npy = dir.join("f.npy");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_footfall"))
+        .arg("export-features")
+        .arg(&db_path)
+        .arg("--out")
+        .arg(&npy)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&npy).unwrap();
+    assert_eq!(&bytes[..8], b"\x93NUMPY\x01\x00");
+    let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let header = std::str::from_utf8(&bytes[10..10 + hlen]).unwrap();
+    assert!(
+        header.contains("'descr': '<f4'") && header.contains("'shape': (66, 39)"),
+        "{header}"
+    );
+    assert_eq!((10 + hlen) % 64, 0);
+    let data = &bytes[10 + hlen..];
+    assert_eq!(data.len(), 66 * 39 * 4);
+    let db = Database::open(&db_path).unwrap();
+    for (f, d) in [(0usize, 0usize), (65, 38), (30, 20)] {
+        let i = (f * 39 + d) * 4;
+        let v = f32::from_le_bytes(data[i..i + 4].try_into().unwrap());
+        assert_eq!(v, db.feature_column(d)[f]);
+    }
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(npy.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["columns"].as_array().unwrap().len(), 39);
+    assert_eq!(meta["clips"][1]["first_frame"], 36);
+    // Inspect reads the database too.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_footfall"))
+        .args(["inspect", "--json", "--verify"])
+        .arg(&db_path)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["frames"], 66);
+    assert_eq!(v["sections"].as_array().unwrap().len(), 12);
+    std::fs::remove_dir_all(dir).ok();
+}
