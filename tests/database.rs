@@ -443,3 +443,57 @@ fn export_features_writes_a_numpy_matrix() {
     assert_eq!(v["sections"].as_array().unwrap().len(), 12);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn bake_config_and_tag_sidecars() {
+    let dir = temp_dir("config");
+    let inputs = tiny_inputs(&dir);
+    std::fs::write(inputs[0].with_extension("tags"), "Slow, careful\nstop").unwrap();
+    let cfg_path = dir.join("bake.toml");
+    std::fs::write(
+        &cfg_path,
+        "mirror = false\n[features]\ndistances = [1.0, 3.0]\ntimes = [0.5]\n[features.weights]\nfoot_velocity = 0.0\n",
+    )
+    .unwrap();
+    let config = BakeConfig::read(&cfg_path).unwrap();
+    let (bytes, report) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let s = db.schema();
+    assert_eq!(s.distances, [1.0, 3.0]);
+    assert_eq!(report.dims, 4 * 2 + 2 + 9 * 2 + 3);
+    let fv = s.group("foot_velocity").unwrap();
+    assert_eq!(fv.default_multiplier, 0.0);
+    assert_eq!(s.multipliers_for(&[("foot_velocity", 2.0)])[fv.start], 4.0);
+    for t in ["careful", "slow", "stop", "tiny", "walk"] {
+        assert!(
+            s.tags.iter().any(|x| x == t),
+            "{t} missing from {:?}",
+            s.tags
+        );
+    }
+    let careful = s.tags.iter().position(|t| t == "careful").unwrap();
+    // The sidecar tags its own clip (the walk) and no other.
+    let first_of = |name: &str| {
+        let i = s.clip_names.iter().position(|n| n == name).unwrap();
+        db.clips()[i].first_frame.get() as usize
+    };
+    assert!(db.frame_tags()[first_of("tiny_walk")] & (1 << careful) != 0);
+    assert!(db.frame_tags()[first_of("tiny_start_stop")] & (1 << careful) == 0);
+    // Unknown keys are refused, naming the file.
+    std::fs::write(&cfg_path, "mirrror = true\n").unwrap();
+    let e = BakeConfig::read(&cfg_path).unwrap_err().to_string();
+    assert!(e.contains("bake.toml") && e.contains("mirrror"), "{e}");
+    // A mix of bipeds and quadrupeds is refused.
+    let e = bake_to_bytes(
+        &[
+            repo().join("data/synth/walk.bvh"),
+            repo().join("data/synth/dog_trot.bvh"),
+        ],
+        &BakeConfig::default(),
+        &|| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("one kind of character"), "{e}");
+    std::fs::remove_dir_all(dir).ok();
+}

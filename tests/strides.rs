@@ -110,7 +110,7 @@ struct SourceStats {
     loops: usize,
 }
 
-/// Every clip of the corpus is analysed; human clips rebuild within 1 mm and 0.5 degrees.
+/// Every clip of the corpus is analysed and rebuilds within 1 mm and 0.5 degrees.
 #[test]
 fn every_corpus_clip_is_analysed_and_rebuilt() {
     let mut stats: BTreeMap<String, SourceStats> = BTreeMap::new();
