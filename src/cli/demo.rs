@@ -9,6 +9,16 @@ use footfall::offline::synth::truth::{check_stance, match_plants, read_truth};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::{Error, Result};
 
+/// `data/synth` of the working directory, or of the checkout this binary was built from.
+pub fn default_data_dir() -> std::path::PathBuf {
+    let here = Path::new("data/synth");
+    if here.is_dir() {
+        here.to_path_buf()
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/synth")
+    }
+}
+
 pub fn run(data: &Path) -> Result<()> {
     let started = Instant::now();
     let mut files: Vec<_> = std::fs::read_dir(data)
@@ -95,6 +105,51 @@ pub fn run(data: &Path) -> Result<()> {
         worst_rebuild * 1000.0,
         worst_slide * 1000.0
     );
-    say!("Next stages (database, search, locomotion, crowds) are not built yet; see the README.");
+
+    // Bake the bundled biped clips into a database, open it and check it.
+    let bipeds: Vec<_> = files
+        .iter()
+        .filter(|p| {
+            !p.file_stem()
+                .is_some_and(|s| s.to_string_lossy().starts_with("dog"))
+        })
+        .cloned()
+        .collect();
+    let out_dir = data
+        .parent()
+        .and_then(Path::parent)
+        .unwrap_or(Path::new("."))
+        .join("target/footfall-demo");
+    let db_path = out_dir.join("synth-biped.ffdb");
+    let baked = Instant::now();
+    let report = footfall::offline::bake::bake_file(
+        &bipeds,
+        &db_path,
+        &footfall::offline::bake::BakeConfig {
+            mirror: true,
+            ..Default::default()
+        },
+        &|| {},
+    )?;
+    let bake_s = baked.elapsed().as_secs_f64();
+    let opened = Instant::now();
+    let db = footfall::db::Database::open(&db_path)?;
+    let open_us = opened.elapsed().as_secs_f64() * 1e6;
+    db.verify()?;
+    say!(
+        "\nBaked {} biped clips (mirrored: {} clips, {} frames, {} feature dimensions) into {} in {bake_s:.2} s:",
+        bipeds.len(),
+        report.clips,
+        report.frames,
+        report.dims,
+        db_path.display()
+    );
+    say!(
+        "  {:.1} MB ({:.0} bytes per frame), opened in {open_us:.0} µs, all checksums verified, poses within {:.3} mm.",
+        report.bytes as f64 / 1e6,
+        report.bytes as f64 / report.frames as f64,
+        report.max_pose_error * 1000.0
+    );
+    say!("Next stages (search, locomotion, crowds) are not built yet; see the README.");
     Ok(())
 }

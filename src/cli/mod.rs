@@ -102,9 +102,9 @@ enum Command {
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
-        /// Folder of the bundled synthetic set.
-        #[arg(long, default_value = "data/synth")]
-        data: PathBuf,
+        /// Folder of the bundled synthetic set (default: data/synth of this checkout).
+        #[arg(long)]
+        data: Option<PathBuf>,
     },
 }
 
@@ -168,7 +168,7 @@ pub fn run(args: Args) -> Result<()> {
             );
             Ok(())
         }
-        Some(Command::Demo { data }) => demo::run(&data),
-        None => demo::run(&PathBuf::from("data/synth")),
+        Some(Command::Demo { data }) => demo::run(&data.unwrap_or_else(demo::default_data_dir)),
+        None => demo::run(&demo::default_data_dir()),
     }
 }
