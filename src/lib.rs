@@ -20,5 +20,6 @@ pub mod anim;
 pub mod db;
 pub mod error;
 pub mod offline;
+pub mod search;
 
 pub use error::{BvhError, Error, Result};

@@ -17,6 +17,7 @@ macro_rules! say {
 mod database;
 mod demo;
 mod inspect;
+mod search;
 mod strides;
 
 use std::path::PathBuf;
@@ -74,6 +75,32 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Search a database for the best frame of every query in a `.npy` file (rows in the
+    /// exported feature space); writes `query,frame,cost,exact` per query.
+    Search {
+        /// The database.
+        db: PathBuf,
+        /// Queries: float32 `.npy`, one row per query.
+        #[arg(long)]
+        queries: PathBuf,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+        /// Use the brute-force reference instead of the pruned search.
+        #[arg(long)]
+        brute_force: bool,
+        /// Only frames where a transition is allowed (a foot planted, not in a clip's end).
+        #[arg(long)]
+        transitions: bool,
+        /// Kernel: scalar, sse2, avx2, avx512 (default: the fastest available).
+        #[arg(long)]
+        kernel: Option<String>,
+    },
+    /// Measure search speed on a database: brute force, pruned, batches, budget.
+    BenchSearch {
+        /// The database.
+        db: PathBuf,
+    },
     /// Find a clip's footsteps and strides.
     Strides {
         /// A BVH file.
@@ -130,6 +157,22 @@ pub fn run(args: Args) -> Result<()> {
             inputs,
         }) => database::bake(&out, config.as_deref(), &inputs),
         Some(Command::ExportFeatures { db, out }) => database::export_features(&db, &out),
+        Some(Command::Search {
+            db,
+            queries,
+            out,
+            brute_force,
+            transitions,
+            kernel,
+        }) => search::search_file(
+            &db,
+            &queries,
+            &out,
+            brute_force,
+            transitions,
+            kernel.as_deref(),
+        ),
+        Some(Command::BenchSearch { db }) => search::bench(&db),
         Some(Command::Strides {
             file,
             json,

@@ -53,6 +53,7 @@ pub struct Database {
     sections: [(usize, usize); SectionKind::ALL.len()],
     checksums: [u64; SectionKind::ALL.len()],
     schema: Schema,
+    dim_spread: Vec<f32>,
 }
 
 impl std::fmt::Debug for Database {
@@ -83,8 +84,11 @@ impl Database {
         // contract stated in the README). Under that contract the bytes cannot change
         // under the map, which is all memmap2 requires for `map` to be sound.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
-        Database::validate(Storage::Mapped(map))
-            .map_err(|e| Error::Database(format!("{}: {e}", path.display())))
+        // Name the file in the message (once: `e` already says "invalid database").
+        Database::validate(Storage::Mapped(map)).map_err(|e| match e {
+            Error::Database(msg) => Error::Database(format!("{}: {msg}", path.display())),
+            other => other,
+        })
     }
 
     /// Validates database bytes held in memory (downloaded, embedded); they are copied into
@@ -165,7 +169,8 @@ impl Database {
                 "implausible counts: {dims} dimensions, {legs} legs, {clips} clips, {count} sections"
             )));
         }
-        let table_offset = header.table_offset.get() as usize;
+        let table_offset = usize::try_from(header.table_offset.get())
+            .map_err(|_| bad("section table out of bounds"))?;
         let table_end = count
             .checked_mul(SECTION_ENTRY_SIZE)
             .and_then(|n| n.checked_add(table_offset))
@@ -224,18 +229,31 @@ impl Database {
                 )));
             }
             let blocks = padded / BLOCK;
+            // Checked: on 32-bit targets these products can overflow, and a wrapped (or
+            // skipped) size check would let views index past a short section.
+            let product = |factors: &[usize]| {
+                factors
+                    .iter()
+                    .try_fold(1usize, |n, &f| n.checked_mul(f))
+                    .ok_or_else(|| {
+                        bad(format!(
+                            "section `{}`: its counts say more bytes than can be addressed",
+                            kind.name()
+                        ))
+                    })
+            };
             let expected_length = match kind {
                 SectionKind::Schema | SectionKind::Poses => None,
-                SectionKind::Clips => Some(clips * CLIP_RECORD_SIZE),
-                SectionKind::Features => dims.checked_mul(padded).and_then(|n| n.checked_mul(4)),
-                SectionKind::Bounds => Some(2 * dims * blocks * 4),
+                SectionKind::Clips => Some(product(&[clips, CLIP_RECORD_SIZE])?),
+                SectionKind::Features => Some(product(&[dims, padded, 4])?),
+                SectionKind::Bounds => Some(product(&[2, dims, blocks, 4])?),
                 SectionKind::FrameFlags | SectionKind::StopDistance | SectionKind::Speed => {
-                    Some(padded * 4)
+                    Some(product(&[padded, 4])?)
                 }
-                SectionKind::FrameTags => Some(padded * 8),
-                SectionKind::Root => Some(4 * padded * 4),
-                SectionKind::Strides => Some(strides * STRIDE_RECORD_SIZE),
-                SectionKind::Trajectories => Some(7 * legs * padded * 4),
+                SectionKind::FrameTags => Some(product(&[padded, 8])?),
+                SectionKind::Root => Some(product(&[4, padded, 4])?),
+                SectionKind::Strides => Some(product(&[strides, STRIDE_RECORD_SIZE])?),
+                SectionKind::Trajectories => Some(product(&[7, legs, padded, 4])?),
             };
             if let Some(want) = expected_length
                 && want != length
@@ -269,12 +287,19 @@ impl Database {
         {
             return Err(bad("schema does not match the header's counts"));
         }
+        let mut dim_spread = vec![1.0f32; dims];
+        for g in &schema.groups {
+            for v in &mut dim_spread[g.start..g.end] {
+                *v = g.folded_weight;
+            }
+        }
         let db = Database {
             storage,
             header,
             sections,
             checksums,
             schema,
+            dim_spread,
         };
         db.validate_clips()?;
         Ok(db)
@@ -353,6 +378,12 @@ impl Database {
         // Sections are 64-byte aligned in storage that is 64-byte aligned, and their lengths
         // were checked against the element size at open.
         bytemuck::try_cast_slice(self.section(kind)).expect("validated at open")
+    }
+
+    /// Per dimension, the group weight folded into the stored features: their typical
+    /// spread (features are normalised per group, then weighted).
+    pub fn dim_spread(&self) -> &[f32] {
+        &self.dim_spread
     }
 
     /// The schema.

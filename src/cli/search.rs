@@ -1,0 +1,309 @@
+//! `footfall search` and `footfall bench-search`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use footfall::db::Database;
+use footfall::search::{
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult, Searcher,
+    Unlimited, brute_force, search,
+};
+use footfall::{Error, Result};
+
+/// Reads a `.npy` file of float32 in C order with shape (rows, cols).
+pub fn read_npy(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bad = |what: &str| Error::InvalidArgument(format!("{}: {what}", path.display()));
+    if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" {
+        return Err(bad("not a .npy file"));
+    }
+    let (hlen, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        2 | 3 if bytes.len() >= 12 => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+        _ => return Err(bad("unsupported .npy version")),
+    };
+    let header = bytes
+        .get(start..start + hlen)
+        .and_then(|h| std::str::from_utf8(h).ok())
+        .ok_or_else(|| bad("truncated header"))?;
+    if !header.contains("'descr': '<f4'") || !header.contains("'fortran_order': False") {
+        return Err(bad("expected float32 ('<f4') in C order"));
+    }
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad("no shape"))?;
+    let dims: Vec<usize> = shape
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(|s| s.parse().map_err(|_| bad("bad shape")))
+        .collect::<Result<_>>()?;
+    let (rows, cols) = match dims.as_slice() {
+        [r, c] => (*r, *c),
+        [c] => (1, *c),
+        _ => return Err(bad("expected a 2-D array")),
+    };
+    let data = &bytes[start + hlen..];
+    if data.len() != rows * cols * 4 {
+        return Err(bad(&format!(
+            "expected {} values, found {} bytes",
+            rows * cols,
+            data.len()
+        )));
+    }
+    let values = data
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Ok((rows, cols, values))
+}
+
+fn kernel_by_name(name: Option<&str>) -> Result<Kernel> {
+    match name {
+        None => Ok(Kernel::best()),
+        Some(n) => Kernel::ALL
+            .into_iter()
+            .find(|k| k.name() == n || k.name().starts_with(n))
+            .filter(|k| k.is_available())
+            .ok_or_else(|| {
+                Error::InvalidArgument(format!(
+                    "kernel `{n}` is not available here (available: {})",
+                    Kernel::available()
+                        .map(|k| k.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            }),
+    }
+}
+
+pub fn search_file(
+    db_path: &Path,
+    queries: &Path,
+    out: &Path,
+    brute: bool,
+    transitions: bool,
+    kernel: Option<&str>,
+) -> Result<()> {
+    let db = Database::open(db_path)?;
+    let (rows, cols, values) = read_npy(queries)?;
+    if cols != db.dims() {
+        return Err(Error::InvalidArgument(format!(
+            "{}: queries have {cols} columns, the database {} dimensions",
+            queries.display(),
+            db.dims()
+        )));
+    }
+    let kernel = kernel_by_name(kernel)?;
+    let index = (!brute).then(|| SearchIndex::new(&db));
+    let m = db.schema().default_multipliers();
+    let filter = if transitions {
+        Filter::transitions()
+    } else {
+        Filter::default()
+    };
+    let mut scratch = Scratch::new(db.dims());
+    let mut csv = String::from("query,frame,cost,exact\n");
+    let started = Instant::now();
+    for (i, q) in values.chunks_exact(cols).enumerate().take(rows) {
+        let query = Query {
+            features: q,
+            multipliers: &m,
+            filter: &filter,
+            current: None,
+            transition_cost: 0.0,
+        };
+        let r = match &index {
+            Some(ix) => search(&db, ix, kernel, &query, &mut scratch, &mut Unlimited),
+            None => brute_force(&db, kernel, &query, &mut scratch),
+        };
+        match r {
+            SearchResult::Found { best, exact } => {
+                let _ = writeln!(csv, "{i},{},{},{exact}", best.frame, best.cost);
+            }
+            SearchResult::NoMatch { exact } => {
+                let _ = writeln!(csv, "{i},,,{exact}");
+            }
+            other => {
+                let _ = writeln!(csv, "{i},,,false # {other:?}");
+            }
+        }
+    }
+    let elapsed = started.elapsed();
+    footfall::offline::write_atomically(out, csv.as_bytes())?;
+    say!(
+        "{rows} queries ({}, kernel {}) in {:.3} s ({:.1} µs each); results in {}",
+        if brute { "brute force" } else { "pruned" },
+        kernel.name(),
+        elapsed.as_secs_f64(),
+        elapsed.as_secs_f64() / rows.max(1) as f64 * 1e6,
+        out.display()
+    );
+    Ok(())
+}
+
+/// Deterministic pseudo-random numbers in [0, 1).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// Real queries: frames of the database with noise.
+pub fn real_queries(db: &Database, n: usize, noise: f32, seed: u64) -> Vec<Vec<f32>> {
+    let mut rng = Rng(seed | 1);
+    (0..n)
+        .map(|_| {
+            let f = ((rng.next() * db.frames() as f32) as usize).min(db.frames() - 1);
+            (0..db.dims())
+                .map(|d| db.feature_column(d)[f] + (rng.next() - 0.5) * 2.0 * noise)
+                .collect()
+        })
+        .collect()
+}
+
+fn time_per_query(mut f: impl FnMut(usize), n: usize) -> f64 {
+    let t = Instant::now();
+    for i in 0..n {
+        f(i);
+    }
+    t.elapsed().as_secs_f64() / n as f64 * 1e6
+}
+
+pub fn bench(db_path: &Path) -> Result<()> {
+    let db = Database::open(db_path)?;
+    let built = Instant::now();
+    let index = SearchIndex::new(&db);
+    let build_ms = built.elapsed().as_secs_f64() * 1e3;
+    let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
+    let m = db.schema().default_multipliers();
+    let filter = Filter::transitions();
+    let queries = real_queries(&db, 1000, 0.05, 7);
+    let mut s = Scratch::new(db.dims());
+    let q = |i: usize| Query {
+        features: &queries[i % queries.len()],
+        multipliers: &m,
+        filter: &filter,
+        current: None,
+        transition_cost: 0.0,
+    };
+    let kernel = Kernel::best();
+    say!(
+        "{}: {} frames, {} dims; index ({:?}) built in {build_ms:.0} ms, {:.1} MB",
+        db_path.display(),
+        db.frames(),
+        db.dims(),
+        index.layout,
+        index.bytes() as f64 / 1e6
+    );
+    say!("single query (real queries: database frames with noise ±0.05), µs per query:");
+    let n_brute = (2_000_000 / db.frames()).clamp(20, 300);
+    let scalar = time_per_query(
+        |i| {
+            std::hint::black_box(brute_force(&db, Kernel::Scalar, &q(i), &mut s));
+        },
+        n_brute,
+    );
+    let simd = time_per_query(
+        |i| {
+            std::hint::black_box(brute_force(&db, kernel, &q(i), &mut s));
+        },
+        n_brute,
+    );
+    let pruned_t = time_per_query(
+        |i| {
+            std::hint::black_box(search(
+                &db,
+                &temporal,
+                kernel,
+                &q(i),
+                &mut s,
+                &mut Unlimited,
+            ));
+        },
+        1000,
+    );
+    let pruned = time_per_query(
+        |i| {
+            std::hint::black_box(search(&db, &index, kernel, &q(i), &mut s, &mut Unlimited));
+        },
+        1000,
+    );
+    say!("  brute force, scalar             {scalar:10.1}");
+    say!(
+        "  brute force, {:18} {simd:10.1}   ({:.1}× scalar)",
+        kernel.name(),
+        scalar / simd
+    );
+    say!(
+        "  pruned, temporal blocks          {pruned_t:10.1}   ({:.1}× SIMD brute force)",
+        simd / pruned_t
+    );
+    say!(
+        "  pruned, KD-tree blocks           {pruned:10.1}   ({:.1}× SIMD brute force)",
+        simd / pruned
+    );
+    say!("batch throughput (queries per second):");
+    for threads in [1, 2] {
+        let searcher = Searcher::new(threads, db.dims(), 1000)?;
+        for n in [1usize, 100, 1000] {
+            let requests: Vec<Request> = (0..n)
+                .map(|i| Request {
+                    query: q(i),
+                    forced: false,
+                    waited: 0,
+                })
+                .collect();
+            let mut results = vec![SearchResult::Deferred; n];
+            let reps = (3000 / n).max(3);
+            let t = Instant::now();
+            for _ in 0..reps {
+                searcher.search_batch(&db, &index, &requests, &mut results, Budget::Unlimited);
+            }
+            let per = t.elapsed().as_secs_f64() / reps as f64;
+            say!(
+                "  {threads} thread(s), {n:4} queries: {:10.0} q/s  ({:.3} ms per batch)",
+                n as f64 / per,
+                per * 1e3
+            );
+        }
+    }
+    let searcher = Searcher::new(2, db.dims(), 1000)?;
+    let requests: Vec<Request> = (0..1000)
+        .map(|i| Request {
+            query: q(i),
+            forced: i % 10 == 0,
+            waited: (i % 7) as u32,
+        })
+        .collect();
+    let mut results = vec![SearchResult::Deferred; 1000];
+    let budget = Duration::from_millis(1);
+    let mut overruns: Vec<f64> = Vec::new();
+    let mut served = 0usize;
+    for _ in 0..200 {
+        let t = Instant::now();
+        let stats =
+            searcher.search_batch(&db, &index, &requests, &mut results, Budget::Time(budget));
+        overruns.push((t.elapsed().as_secs_f64() - budget.as_secs_f64()) * 1e6);
+        served += stats.exact;
+    }
+    overruns.sort_by(f64::total_cmp);
+    say!(
+        "budget 1 ms, 1000 requests on 2 threads: {:.0} served exactly per batch on average; overrun p50 {:.0} µs, p99 {:.0} µs",
+        served as f64 / 200.0,
+        overruns[100],
+        overruns[198]
+    );
+    Ok(())
+}

@@ -1,0 +1,355 @@
+//! The search index: a hierarchy of boxes over blocks of consecutive frames.
+//!
+//! Level 0 is the database's own index: for every 16-frame block, the minimum and maximum of
+//! every feature dimension (consecutive frames are alike, so the boxes are tight). Each level
+//! above groups 16 nodes of the level below, until a level has at most 64 nodes. Every node
+//! also summarises the filter channels of its frames (flags and tags that some or all frames
+//! have, the range of stop distances and speeds), so whole nodes are skipped by the filter
+//! as well as by their distance bound.
+//!
+//! Boxes are stored in groups of 16 siblings, dimension by dimension within a group, so the
+//! lower bounds of a node's 16 children are computed from one contiguous run of memory, 16
+//! lanes at a time. The index keeps its own copy of the features in block order for the same
+//! reason (see [`Layout`]). Building the index reads every frame's channels
+//! once (O(frames)); it happens once per database, not per search.
+
+use crate::db::Database;
+use crate::db::format::BLOCK;
+
+use super::query::Filter;
+
+/// Children per node.
+pub const FANOUT: usize = 16;
+
+/// One level of the hierarchy.
+#[derive(Debug, Clone, Default)]
+pub struct Level {
+    /// Nodes on this level.
+    pub nodes: usize,
+    /// Box minimum, in groups of 16 siblings: node `n`'s dimension `d` is at
+    /// [`Level::at`]`(d, n)`, so the 16 children of one parent share one contiguous run.
+    pub lo: Vec<f32>,
+    /// Box maximum, laid out like `lo`.
+    pub hi: Vec<f32>,
+    /// Flags some frame has.
+    pub flags_any: Vec<u32>,
+    /// Flags every frame has.
+    pub flags_all: Vec<u32>,
+    /// Tags some frame has.
+    pub tags_any: Vec<u64>,
+    /// Tags every frame has.
+    pub tags_all: Vec<u64>,
+    /// Smallest stop distance.
+    pub stop_min: Vec<f32>,
+    /// Largest stop distance.
+    pub stop_max: Vec<f32>,
+    /// Smallest speed.
+    pub speed_min: Vec<f32>,
+    /// Largest speed.
+    pub speed_max: Vec<f32>,
+    /// First frame of the node.
+    pub first: Vec<u32>,
+    /// One past its last real frame.
+    pub end: Vec<u32>,
+}
+
+impl Level {
+    /// Position of node `n`'s dimension `d` in `lo` and `hi`.
+    #[inline]
+    pub fn at(&self, d: usize, n: usize, dims: usize) -> usize {
+        ((n / FANOUT) * dims + d) * FANOUT + n % FANOUT
+    }
+
+    /// Whether the filter could accept some frame of node `n` (conservative: `true` unless
+    /// no frame can pass).
+    #[inline]
+    pub fn may_pass(&self, n: usize, f: &Filter) -> bool {
+        let (first, end) = (self.first[n], self.end[n]);
+        self.flags_any[n] & f.require_flags == f.require_flags
+            && self.flags_all[n] & f.forbid_flags == 0
+            && self.tags_any[n] & f.require_tags == f.require_tags
+            && (f.any_tags == 0 || self.tags_any[n] & f.any_tags != 0)
+            && self.tags_all[n] & f.forbid_tags == 0
+            && self.stop_max[n] >= f.stop_distance.start
+            && (self.stop_min[n] < f.stop_distance.end
+                || (f.stop_distance.end == f32::INFINITY && self.stop_min[n] == f32::INFINITY))
+            && self.speed_max[n] >= f.speed.start
+            && self.speed_min[n] < f.speed.end
+            && !f
+                .exclude
+                .iter()
+                .any(|r| r.start <= first && end <= r.end && r.start < r.end)
+    }
+}
+
+/// How frames are grouped into blocks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Layout {
+    /// Blocks of 16 consecutive frames (the database's own order and index).
+    Temporal,
+    /// Blocks are the leaves of a KD-tree: frames ordered by recursive median splits on the
+    /// dimension of largest weighted spread, so every block holds 16 similar frames from
+    /// anywhere in the database (a reordered copy of the features is kept).
+    KdTree,
+}
+
+/// The hierarchy; `levels[0]` are the 16-frame blocks, the last level the roots.
+#[derive(Debug, Clone)]
+pub struct SearchIndex {
+    /// Levels, finest first.
+    pub levels: Vec<Level>,
+    /// Feature dimensions.
+    pub dims: usize,
+    /// How blocks were formed.
+    pub layout: Layout,
+    /// Columns of the reordered copies.
+    pub padded: usize,
+    /// Frame held by each slot (`padded` entries; padding slots hold `u32::MAX`).
+    pub slot_frame: Vec<u32>,
+    /// Features in slot order, block-major: block `b`'s dimension `d` holds its 16 values at
+    /// `(b·dims + d)·16`, so scoring a block reads one contiguous run of memory.
+    pub features: Vec<f32>,
+    /// Frame flags in slot order.
+    pub flags: Vec<u32>,
+    /// Frame tags in slot order.
+    pub tags: Vec<u64>,
+    /// Stop distance in slot order.
+    pub stop: Vec<f32>,
+    /// Speed in slot order.
+    pub speed: Vec<f32>,
+}
+
+/// Orders `slots` (a run of the permutation starting at a multiple of 16) by recursive
+/// median splits, so every 16 consecutive slots form a KD-tree leaf.
+fn kd_order(slots: &mut [u32], features: &[f32], padded: usize, weights: &[f32]) {
+    let n = slots.len();
+    if n <= BLOCK {
+        return;
+    }
+    let dims = weights.len();
+    // Dimension of largest weighted spread over this range.
+    let mut best = (0usize, -1.0f32);
+    for d in 0..dims {
+        if weights[d] <= 0.0 {
+            continue;
+        }
+        let col = &features[d * padded..];
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &f in slots.iter() {
+            let v = col[f as usize];
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        let spread = (hi - lo) * weights[d].sqrt();
+        if spread > best.1 {
+            best = (d, spread);
+        }
+    }
+    let blocks = n.div_ceil(BLOCK);
+    let mid = blocks.div_ceil(2) * BLOCK;
+    let col = &features[best.0 * padded..];
+    slots.select_nth_unstable_by(mid, |&a, &b| {
+        col[a as usize].total_cmp(&col[b as usize]).then(a.cmp(&b))
+    });
+    let (left, right) = slots.split_at_mut(mid);
+    kd_order(left, features, padded, weights);
+    kd_order(right, features, padded, weights);
+}
+
+impl SearchIndex {
+    /// Builds the index of a database with the given block layout (the KD-tree is split
+    /// for the schema's default multipliers; any multipliers stay exact).
+    pub fn with_layout(db: &Database, layout: Layout) -> SearchIndex {
+        let dims = db.dims();
+        let frames = db.frames();
+        let padded = db.padded_frames();
+        let mut slot_frame: Vec<u32> = (0..frames as u32).collect();
+        if layout == Layout::KdTree {
+            kd_order(
+                &mut slot_frame,
+                db.features(),
+                padded,
+                &db.schema().default_multipliers(),
+            );
+        }
+        slot_frame.resize(padded, u32::MAX);
+        let src = db.features();
+        let mut features = vec![0.0f32; dims * padded];
+        for (slot, &f) in slot_frame.iter().enumerate() {
+            if f == u32::MAX {
+                continue;
+            }
+            let (b, i) = (slot / BLOCK, slot % BLOCK);
+            for d in 0..dims {
+                features[(b * dims + d) * BLOCK + i] = src[d * padded + f as usize];
+            }
+        }
+        let gather = |col: &[u32]| -> Vec<u32> {
+            slot_frame
+                .iter()
+                .map(|&f| if f == u32::MAX { 0 } else { col[f as usize] })
+                .collect()
+        };
+        let flags = gather(db.frame_flags());
+        let tags: Vec<u64> = slot_frame
+            .iter()
+            .map(|&f| {
+                if f == u32::MAX {
+                    0
+                } else {
+                    db.frame_tags()[f as usize]
+                }
+            })
+            .collect();
+        let gather_f = |col: &[f32]| -> Vec<f32> {
+            slot_frame
+                .iter()
+                .map(|&f| if f == u32::MAX { 0.0 } else { col[f as usize] })
+                .collect()
+        };
+        let stop = gather_f(db.stop_distance());
+        let speed = gather_f(db.speed());
+
+        let blocks = padded / BLOCK;
+        let groups = blocks.div_ceil(FANOUT);
+        let mut l0 = Level {
+            nodes: blocks,
+            lo: vec![f32::INFINITY; dims * groups * FANOUT],
+            hi: vec![f32::NEG_INFINITY; dims * groups * FANOUT],
+            ..Level::default()
+        };
+        for b in 0..blocks {
+            let real = ((b + 1) * BLOCK).min(frames) - b * BLOCK;
+            for d in 0..dims {
+                let v = &features[(b * dims + d) * BLOCK..][..real];
+                let at = l0.at(d, b, dims);
+                l0.lo[at] = v.iter().copied().fold(f32::INFINITY, f32::min);
+                l0.hi[at] = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            }
+        }
+        for b in 0..blocks {
+            let first = b * BLOCK;
+            let end = ((b + 1) * BLOCK).min(frames);
+            let r = first..end;
+            // For exclusion ranges the node's frame span matters: the smallest and one past
+            // the largest frame it holds.
+            let (fmin, fmax) = slot_frame[r.clone()]
+                .iter()
+                .fold((u32::MAX, 0u32), |(a, b), &f| (a.min(f), b.max(f)));
+            l0.first.push(fmin);
+            l0.end.push(fmax + 1);
+            l0.flags_any
+                .push(flags[r.clone()].iter().fold(0, |a, &x| a | x));
+            l0.flags_all
+                .push(flags[r.clone()].iter().fold(u32::MAX, |a, &x| a & x));
+            l0.tags_any
+                .push(tags[r.clone()].iter().fold(0, |a, &x| a | x));
+            l0.tags_all
+                .push(tags[r.clone()].iter().fold(u64::MAX, |a, &x| a & x));
+            l0.stop_min.push(
+                stop[r.clone()]
+                    .iter()
+                    .copied()
+                    .fold(f32::INFINITY, f32::min),
+            );
+            l0.stop_max.push(
+                stop[r.clone()]
+                    .iter()
+                    .copied()
+                    .fold(f32::NEG_INFINITY, f32::max),
+            );
+            l0.speed_min.push(
+                speed[r.clone()]
+                    .iter()
+                    .copied()
+                    .fold(f32::INFINITY, f32::min),
+            );
+            l0.speed_max
+                .push(speed[r].iter().copied().fold(f32::NEG_INFINITY, f32::max));
+        }
+        let mut levels = vec![l0];
+        while levels.last().expect("level 0").nodes > 64 {
+            let below = levels.last().expect("a level");
+            let n = below.nodes.div_ceil(FANOUT);
+            let mut up = Level {
+                nodes: n,
+                lo: vec![f32::INFINITY; dims * n.div_ceil(FANOUT) * FANOUT],
+                hi: vec![f32::NEG_INFINITY; dims * n.div_ceil(FANOUT) * FANOUT],
+                ..Level::default()
+            };
+            for p in 0..n {
+                let kids = p * FANOUT..((p + 1) * FANOUT).min(below.nodes);
+                for d in 0..dims {
+                    let at = up.at(d, p, dims);
+                    up.lo[at] = kids
+                        .clone()
+                        .map(|c| below.lo[below.at(d, c, dims)])
+                        .fold(f32::INFINITY, f32::min);
+                    up.hi[at] = kids
+                        .clone()
+                        .map(|c| below.hi[below.at(d, c, dims)])
+                        .fold(f32::NEG_INFINITY, f32::max);
+                }
+                up.first
+                    .push(kids.clone().map(|c| below.first[c]).min().unwrap_or(0));
+                up.end
+                    .push(kids.clone().map(|c| below.end[c]).max().unwrap_or(0));
+                up.flags_any
+                    .push(kids.clone().fold(0, |a, c| a | below.flags_any[c]));
+                up.flags_all
+                    .push(kids.clone().fold(u32::MAX, |a, c| a & below.flags_all[c]));
+                up.tags_any
+                    .push(kids.clone().fold(0, |a, c| a | below.tags_any[c]));
+                up.tags_all
+                    .push(kids.clone().fold(u64::MAX, |a, c| a & below.tags_all[c]));
+                up.stop_min.push(
+                    kids.clone()
+                        .map(|c| below.stop_min[c])
+                        .fold(f32::INFINITY, f32::min),
+                );
+                up.stop_max.push(
+                    kids.clone()
+                        .map(|c| below.stop_max[c])
+                        .fold(f32::NEG_INFINITY, f32::max),
+                );
+                up.speed_min.push(
+                    kids.clone()
+                        .map(|c| below.speed_min[c])
+                        .fold(f32::INFINITY, f32::min),
+                );
+                up.speed_max.push(
+                    kids.map(|c| below.speed_max[c])
+                        .fold(f32::NEG_INFINITY, f32::max),
+                );
+            }
+            levels.push(up);
+        }
+        SearchIndex {
+            levels,
+            dims,
+            layout,
+            padded,
+            slot_frame,
+            features,
+            flags,
+            tags,
+            stop,
+            speed,
+        }
+    }
+
+    /// Builds the default index (KD-tree blocks: see the README for the measurement).
+    pub fn new(db: &Database) -> SearchIndex {
+        SearchIndex::with_layout(db, Layout::KdTree)
+    }
+
+    /// Bytes the index holds.
+    pub fn bytes(&self) -> usize {
+        let levels: usize = self
+            .levels
+            .iter()
+            .map(|l| l.nodes * (8 * self.dims + 4 * 4 + 8 * 2 + 4 * 6))
+            .sum();
+        levels + self.padded * (4 * self.dims + 4 + 4 + 8 + 4 + 4)
+    }
+}

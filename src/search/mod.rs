@@ -1,0 +1,20 @@
+//! Motion-matching search: find the frame that best matches a query, exactly, fast, for
+//! many characters at once and inside a budget.
+//!
+//! * [`kernel`]: the SIMD scoring kernel, one implementation per instruction set.
+//! * [`index`]: the hierarchy of boxes over consecutive-frame blocks, with filter summaries.
+//! * [`scan`]: brute force (the reference) and the pruned, exact search.
+//! * [`batch`]: batches of requests on a dedicated pool, within a work or time budget.
+
+pub mod batch;
+pub mod index;
+pub mod kernel;
+pub mod query;
+pub mod scan;
+
+pub use batch::{BatchStats, Budget, Request, Searcher};
+pub use index::{Layout, SearchIndex};
+pub use kernel::Kernel;
+pub use kernel::Strides;
+pub use query::{Filter, Match, Query, SearchResult};
+pub use scan::{Allowance, Blocks, Scratch, Unlimited, brute_force, search};

@@ -1,0 +1,396 @@
+//! One query: brute force (the reference) and the pruned, exact search.
+
+use crate::db::Database;
+use crate::db::format::BLOCK;
+
+use super::index::{FANOUT, Level, SearchIndex};
+use super::kernel::{ActiveDims, Kernel, Strides};
+use super::query::{Match, Query, SearchResult};
+
+/// Safety margin of the pruning test against float rounding: a node is skipped only when
+/// its lower bound exceeds the best cost by this relative amount.
+const PRUNE_MARGIN: f32 = 1e-4;
+
+/// Per-thread working memory of a search (allocated once, reused by every query).
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    active: ActiveDims,
+    costs: [f32; BLOCK],
+    /// Blocks scored by the last search.
+    pub blocks_scored: u64,
+    /// Nodes bounded by the last search.
+    pub nodes_bounded: u64,
+}
+
+impl Scratch {
+    /// Scratch sized for `dims` dimensions.
+    pub fn new(dims: usize) -> Scratch {
+        let mut s = Scratch::default();
+        s.active.dims.reserve(dims);
+        s.active.query.reserve(dims);
+        s.active.multiplier.reserve(dims);
+        s
+    }
+}
+
+/// The best candidate so far.
+#[derive(Debug, Clone, Copy)]
+struct Best {
+    cost: f32,
+    frame: u32,
+}
+
+impl Best {
+    fn none() -> Best {
+        Best {
+            cost: f32::INFINITY,
+            frame: u32::MAX,
+        }
+    }
+
+    #[inline]
+    fn offer(&mut self, cost: f32, frame: u32) {
+        if cost < self.cost || (cost == self.cost && frame < self.frame) {
+            self.cost = cost;
+            self.frame = frame;
+        }
+    }
+}
+
+struct Ctx<'a> {
+    db: &'a Database,
+    /// Frame of each slot, when the data is in an index's order.
+    slot_frame: Option<&'a [u32]>,
+    features: &'a [f32],
+    strides: Strides,
+    frames: u32,
+    flags: &'a [u32],
+    tags: &'a [u64],
+    stop: &'a [f32],
+    speed: &'a [f32],
+    kernel: Kernel,
+    query: &'a Query<'a>,
+}
+
+fn valid(db: &Database, q: &Query) -> bool {
+    let dims = db.dims();
+    q.features.len() == dims
+        && q.multipliers.len() == dims
+        && q.features.iter().all(|v| v.is_finite())
+        && q.multipliers.iter().all(|m| m.is_finite() && *m >= 0.0)
+        && q.transition_cost.is_finite()
+        && q.transition_cost >= 0.0
+        && q.current.is_none_or(|c| (c as usize) < db.frames())
+}
+
+impl<'a> Ctx<'a> {
+    fn new(db: &'a Database, kernel: Kernel, query: &'a Query<'a>) -> Ctx<'a> {
+        Ctx {
+            db,
+            slot_frame: None,
+            features: db.features(),
+            strides: Strides {
+                dim: db.padded_frames(),
+                block: BLOCK,
+            },
+            frames: db.frames() as u32,
+            flags: db.frame_flags(),
+            tags: db.frame_tags(),
+            stop: db.stop_distance(),
+            speed: db.speed(),
+            kernel,
+            query,
+        }
+    }
+
+    /// The same search over an index's reordered copy of the data.
+    fn over_index(mut self, index: &'a SearchIndex) -> Ctx<'a> {
+        self.slot_frame = Some(&index.slot_frame);
+        self.features = &index.features;
+        self.strides = Strides {
+            dim: BLOCK,
+            block: BLOCK * index.dims,
+        };
+        self.flags = &index.flags;
+        self.tags = &index.tags;
+        self.stop = &index.stop;
+        self.speed = &index.speed;
+        self
+    }
+
+    /// Whether the filter accepts the frame in `slot`.
+    #[inline]
+    fn accepts(&self, slot: usize, frame: u32) -> bool {
+        self.query.filter.accepts(
+            frame,
+            self.flags[slot],
+            self.tags[slot],
+            self.stop[slot],
+            self.speed[slot],
+        )
+    }
+
+    /// Seeds the best with the current frame, if the filter accepts it (always scored in
+    /// the database's own order, with the same kernel, so its cost is bit-identical).
+    fn seed(&self, scratch: &mut Scratch) -> Best {
+        let mut best = Best::none();
+        let db = self.db;
+        if let Some(c) = self.query.current {
+            let i = c as usize;
+            let ok = self.query.filter.accepts(
+                c,
+                db.frame_flags()[i],
+                db.frame_tags()[i],
+                db.stop_distance()[i],
+                db.speed()[i],
+            );
+            if ok {
+                self.kernel.block_costs(
+                    db.features(),
+                    Strides {
+                        dim: db.padded_frames(),
+                        block: BLOCK,
+                    },
+                    i / BLOCK,
+                    &scratch.active,
+                    f32::INFINITY,
+                    &mut scratch.costs,
+                );
+                best.offer(scratch.costs[i % BLOCK], c);
+            }
+        }
+        best
+    }
+
+    /// Scores one block and offers its frames.
+    #[inline]
+    fn scan_block(&self, block: usize, best: &mut Best, scratch: &mut Scratch) {
+        scratch.blocks_scored += 1;
+        let bias = self.query.transition_cost;
+        // A frame is offered when `cost + bias` may tie or beat the best; `best - bias` can
+        // round below such a cost, so the kernel's bound gets a little slack (the exact
+        // comparison happens in `offer`).
+        let bound = (best.cost - bias) * (1.0 + 1e-6) + f32::MIN_POSITIVE;
+        if !self.kernel.block_costs(
+            self.features,
+            self.strides,
+            block,
+            &scratch.active,
+            bound,
+            &mut scratch.costs,
+        ) {
+            return;
+        }
+        let first = block * BLOCK;
+        for (i, &c) in scratch.costs.iter().enumerate() {
+            let slot = first + i;
+            let f = match self.slot_frame {
+                Some(map) => map[slot],
+                None => slot as u32,
+            };
+            if f >= self.frames || c > bound || Some(f) == self.query.current {
+                continue;
+            }
+            if self.accepts(slot, f) {
+                best.offer(c + bias, f);
+            }
+        }
+    }
+
+    fn result(&self, best: Best, exact: bool) -> SearchResult {
+        if best.frame == u32::MAX {
+            SearchResult::NoMatch { exact }
+        } else {
+            SearchResult::Found {
+                best: Match {
+                    frame: best.frame,
+                    cost: best.cost,
+                },
+                exact,
+            }
+        }
+    }
+}
+
+/// The reference: scores every frame (with the kernel's early exit) and applies the filter
+/// frame by frame.
+pub fn brute_force(
+    db: &Database,
+    kernel: Kernel,
+    query: &Query,
+    scratch: &mut Scratch,
+) -> SearchResult {
+    if !valid(db, query) {
+        return SearchResult::InvalidQuery;
+    }
+    scratch
+        .active
+        .set(query.features, query.multipliers, db.dim_spread());
+    scratch.blocks_scored = 0;
+    scratch.nodes_bounded = 0;
+    let ctx = Ctx::new(db, kernel, query);
+    let mut best = ctx.seed(scratch);
+    for block in 0..db.padded_frames() / BLOCK {
+        ctx.scan_block(block, &mut best, scratch);
+    }
+    ctx.result(best, true)
+}
+
+/// Lower bounds of nodes `range` of `level` (whole groups of 16 siblings, at most 64
+/// nodes), into `out`; nodes the filter rules out get +∞.
+#[inline]
+fn bound_nodes(
+    level: &Level,
+    dims: usize,
+    range: std::ops::Range<usize>,
+    active: &ActiveDims,
+    filter: &super::query::Filter,
+    out: &mut [f32],
+) {
+    let n = range.len();
+    let out = &mut out[..n];
+    out.fill(0.0);
+    for (g, chunk) in out.chunks_mut(FANOUT).enumerate() {
+        let group = range.start / FANOUT + g;
+        for ((&d, &q), &m) in active
+            .dims
+            .iter()
+            .zip(&active.query)
+            .zip(&active.multiplier)
+        {
+            let at = (group * dims + d as usize) * FANOUT;
+            let lo = &level.lo[at..at + FANOUT];
+            let hi = &level.hi[at..at + FANOUT];
+            for ((o, &l), &h) in chunk.iter_mut().zip(lo).zip(hi) {
+                let gap = (l - q).max(q - h).max(0.0);
+                *o += m * (gap * gap);
+            }
+        }
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        if !level.may_pass(range.start + i, filter) {
+            *o = f32::INFINITY;
+        }
+    }
+}
+
+/// How much work a search may still do: asked before every block it scores.
+pub trait Allowance {
+    /// Whether one more block may be scored.
+    fn next_block(&mut self) -> bool;
+}
+
+/// No limit: the search always completes.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Unlimited;
+
+impl Allowance for Unlimited {
+    #[inline]
+    fn next_block(&mut self) -> bool {
+        true
+    }
+}
+
+/// At most this many blocks.
+#[derive(Debug, Clone, Copy)]
+pub struct Blocks(pub u64);
+
+impl Allowance for Blocks {
+    #[inline]
+    fn next_block(&mut self) -> bool {
+        if self.0 == 0 {
+            return false;
+        }
+        self.0 -= 1;
+        true
+    }
+}
+
+/// The pruned, exact search: best-first descent of the index, skipping every node whose
+/// box is farther than the best cost so far or whose frames the filter rules out. Returns
+/// the same frame and cost as [`brute_force`] with the same kernel. If `allowance` runs out
+/// first, the result is the best found so far, marked not exact.
+pub fn search(
+    db: &Database,
+    index: &SearchIndex,
+    kernel: Kernel,
+    query: &Query,
+    scratch: &mut Scratch,
+    allowance: &mut impl Allowance,
+) -> SearchResult {
+    if !valid(db, query) || index.dims != db.dims() || index.padded != db.padded_frames() {
+        return SearchResult::InvalidQuery;
+    }
+    scratch
+        .active
+        .set(query.features, query.multipliers, db.dim_spread());
+    scratch.blocks_scored = 0;
+    scratch.nodes_bounded = 0;
+    let ctx = Ctx::new(db, kernel, query).over_index(index);
+    let mut best = ctx.seed(scratch);
+    let top = index.levels.len() - 1;
+    let exact = descend(
+        &ctx,
+        index,
+        top,
+        0..index.levels[top].nodes,
+        &mut best,
+        scratch,
+        allowance,
+    );
+    ctx.result(best, exact)
+}
+
+/// Visits nodes `range` of `level` best-first. Returns false when the allowance ran out.
+fn descend(
+    ctx: &Ctx,
+    index: &SearchIndex,
+    level: usize,
+    range: std::ops::Range<usize>,
+    best: &mut Best,
+    scratch: &mut Scratch,
+    allowance: &mut impl Allowance,
+) -> bool {
+    const MAX: usize = 64;
+    debug_assert!(range.len() <= MAX);
+    let lv = &index.levels[level];
+    let mut lb = [0.0f32; MAX];
+    bound_nodes(
+        lv,
+        index.dims,
+        range.clone(),
+        &scratch.active,
+        ctx.query.filter,
+        &mut lb,
+    );
+    scratch.nodes_bounded += range.len() as u64;
+    let n = range.len();
+    let mut order = [0u8; MAX];
+    for (i, o) in order.iter_mut().enumerate().take(n) {
+        *o = i as u8;
+    }
+    let order = &mut order[..n];
+    order.sort_unstable_by(|&a, &b| lb[a as usize].total_cmp(&lb[b as usize]));
+    let bias = ctx.query.transition_cost;
+    for &i in order.iter() {
+        let bound = lb[i as usize];
+        if bound == f32::INFINITY || bound * (1.0 - PRUNE_MARGIN) + bias > best.cost {
+            break;
+        }
+        let node = range.start + i as usize;
+        if level == 0 {
+            if !allowance.next_block() {
+                return false;
+            }
+            ctx.scan_block(node, best, scratch);
+        } else {
+            let below = index.levels[level - 1].nodes;
+            let kids = node * FANOUT..((node + 1) * FANOUT).min(below);
+            if !descend(ctx, index, level - 1, kids, best, scratch, allowance) {
+                return false;
+            }
+        }
+    }
+    let _ = ctx.db;
+    true
+}

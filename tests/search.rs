@@ -1,0 +1,465 @@
+//! The search against its references: every kernel against a plain f64 computation, the
+//! pruned search against brute force (same frame, same cost) on random and real queries with
+//! random weights and filters, defined results for bad input, and batches within budgets.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use footfall::db::Database;
+use footfall::db::format::frame_flags;
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::offline::synth::standard_set;
+use footfall::search::kernel::ActiveDims;
+use footfall::search::{
+    Blocks, Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult,
+    Searcher, Strides, Unlimited, brute_force, search,
+};
+use proptest::prelude::*;
+
+/// The bundled bipeds, mirrored (36 clips, 11 640 frames), baked once.
+fn db() -> &'static (Database, SearchIndex, SearchIndex) {
+    static DB: OnceLock<(Database, SearchIndex, SearchIndex)> = OnceLock::new();
+    DB.get_or_init(|| {
+        let inputs: Vec<PathBuf> = standard_set()
+            .iter()
+            .filter(|s| !s.name.starts_with("dog"))
+            .map(|s| {
+                PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{}.bvh", s.name))
+            })
+            .collect();
+        let config = BakeConfig {
+            mirror: true,
+            ..Default::default()
+        };
+        let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
+        let db = Database::from_bytes(&bytes).unwrap();
+        let kd = SearchIndex::with_layout(&db, Layout::KdTree);
+        let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
+        (db, kd, temporal)
+    })
+}
+
+struct Rng(u64);
+impl Rng {
+    fn f(&mut self) -> f32 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn below(&mut self, n: usize) -> usize {
+        ((self.f() * n as f32) as usize).min(n - 1)
+    }
+}
+
+#[test]
+fn every_kernel_matches_a_plain_f64_sum() {
+    let (db, _, _) = db();
+    let mut rng = Rng(99);
+    let dims = db.dims();
+    let strides = Strides {
+        dim: db.padded_frames(),
+        block: 16,
+    };
+    let mut active = ActiveDims::default();
+    let mut out = [0.0f32; 16];
+    let kernels: Vec<Kernel> = Kernel::available().collect();
+    assert!(kernels.contains(&Kernel::Scalar) && kernels.contains(&Kernel::Sse2));
+    println!(
+        "kernels on this machine: {:?}",
+        kernels.iter().map(|k| k.name()).collect::<Vec<_>>()
+    );
+    for _ in 0..300 {
+        let q: Vec<f32> = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
+        let m: Vec<f32> = (0..dims)
+            .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
+            .collect();
+        active.set(&q, &m, db.dim_spread());
+        let block = rng.below(db.padded_frames() / 16);
+        let reference: Vec<f64> = (0..16)
+            .map(|i| {
+                (0..dims)
+                    .map(|d| {
+                        let x = db.feature_column(d)[block * 16 + i] as f64 - q[d] as f64;
+                        m[d] as f64 * x * x
+                    })
+                    .sum()
+            })
+            .collect();
+        let mut scalar = [0.0f32; 16];
+        Kernel::Scalar.block_costs(
+            db.features(),
+            strides,
+            block,
+            &active,
+            f32::INFINITY,
+            &mut scalar,
+        );
+        for &k in &kernels {
+            assert!(k.block_costs(
+                db.features(),
+                strides,
+                block,
+                &active,
+                f32::INFINITY,
+                &mut out
+            ));
+            for i in 0..16 {
+                let err = (out[i] as f64 - reference[i]).abs();
+                assert!(
+                    err <= 1e-5 * reference[i].max(1.0),
+                    "{}: {} vs {}",
+                    k.name(),
+                    out[i],
+                    reference[i]
+                );
+            }
+            if k == Kernel::Sse2 {
+                assert_eq!(out, scalar, "sse2 and scalar compute the same unfused sums");
+            }
+            // The early exit only fires when every frame is above the bound.
+            let bound = reference.iter().copied().fold(f64::INFINITY, f64::min) as f32 * 0.5;
+            let any = k.block_costs(db.features(), strides, block, &active, bound, &mut out);
+            assert!(!any || reference.iter().any(|&r| r as f32 <= bound * 1.0001));
+            let bound =
+                reference.iter().copied().fold(f64::INFINITY, f64::min) as f32 * 1.001 + 1e-6;
+            assert!(
+                k.block_costs(db.features(), strides, block, &active, bound, &mut out),
+                "{}",
+                k.name()
+            );
+        }
+    }
+}
+
+/// A random filter over the database's channels.
+fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
+    let mut f = Filter::default();
+    if rng.f() < 0.5 {
+        f.require_flags |= frame_flags::TRANSITION_ALLOWED;
+    }
+    if rng.f() < 0.3 {
+        f.forbid_flags |= frame_flags::MIRRORED;
+    }
+    if rng.f() < 0.2 {
+        f.require_flags |= 1 << (frame_flags::PLANTED_SHIFT + rng.below(2) as u32);
+    }
+    if rng.f() < 0.3 {
+        f.any_tags = 1 << rng.below(tags);
+    }
+    if rng.f() < 0.2 {
+        f.forbid_tags = 1 << rng.below(tags);
+    }
+    if rng.f() < 0.3 {
+        f.stop_distance = (rng.f() * 3.0)..f32::INFINITY;
+    }
+    if rng.f() < 0.2 {
+        f.speed = (rng.f() * 1.5)..(1.5 + rng.f() * 4.0);
+    }
+    if rng.f() < 0.4 {
+        let c = rng.below(frames) as u32;
+        f.exclude[0] = c.saturating_sub(20)..c + 20;
+    }
+    f
+}
+
+fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
+    let (db, kd, temporal) = db();
+    let mut rng = Rng(seed | 1);
+    let dims = db.dims();
+    let frames = db.frames();
+    let mut s = Scratch::new(dims);
+    let mut found = 0;
+    for _ in 0..queries {
+        let q: Vec<f32> = if real {
+            let f = rng.below(frames);
+            (0..dims)
+                .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.2)
+                .collect()
+        } else {
+            (0..dims).map(|_| (rng.f() - 0.5) * 6.0).collect()
+        };
+        let m: Vec<f32> = (0..dims)
+            .map(|_| if rng.f() < 0.15 { 0.0 } else { rng.f() * 3.0 })
+            .collect();
+        let filter = random_filter(&mut rng, frames, db.schema().tags.len());
+        let current = (rng.f() < 0.5).then(|| rng.below(frames) as u32);
+        let transition_cost = if rng.f() < 0.5 { rng.f() * 0.5 } else { 0.0 };
+        let query = Query {
+            features: &q,
+            multipliers: &m,
+            filter: &filter,
+            current,
+            transition_cost,
+        };
+        for k in Kernel::available() {
+            let reference = brute_force(db, k, &query, &mut s);
+            for index in [kd, temporal] {
+                let pruned = search(db, index, k, &query, &mut s, &mut Unlimited);
+                assert_eq!(
+                    pruned,
+                    reference,
+                    "{} {:?}: {query:?}",
+                    k.name(),
+                    index.layout
+                );
+            }
+            if reference.best().is_some() {
+                found += 1;
+            }
+        }
+    }
+    found
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 50, ..ProptestConfig::default() })]
+
+    /// 50 cases × 200 random queries (10 000), random weights and filters, every kernel,
+    /// both block layouts: the pruned search returns brute force's frame and cost.
+    #[test]
+    fn pruned_equals_brute_force_on_random_queries(seed in any::<u64>()) {
+        check_exact(seed, 200, false);
+    }
+
+    /// The same for 10 000 real queries: the database's own frames with noise.
+    #[test]
+    fn pruned_equals_brute_force_on_real_queries(seed in any::<u64>()) {
+        let found = check_exact(seed, 200, true);
+        prop_assert!(found > 0);
+    }
+}
+
+#[test]
+fn bad_queries_and_empty_filters_have_defined_results() {
+    let (db, kd, _) = db();
+    let dims = db.dims();
+    let m = db.schema().default_multipliers();
+    let q = vec![0.0f32; dims];
+    let mut s = Scratch::new(dims);
+    let run = |query: &Query, s: &mut Scratch| {
+        let a = brute_force(db, Kernel::best(), query, s);
+        let b = search(db, kd, Kernel::best(), query, s, &mut Unlimited);
+        assert_eq!(a, b);
+        a
+    };
+    let all = Filter::default();
+    let base = Query {
+        features: &q,
+        multipliers: &m,
+        filter: &all,
+        current: None,
+        transition_cost: 0.0,
+    };
+    assert!(matches!(
+        run(&base, &mut s),
+        SearchResult::Found { exact: true, .. }
+    ));
+    let mut nan = q.clone();
+    nan[3] = f32::NAN;
+    assert_eq!(
+        run(
+            &Query {
+                features: &nan,
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::InvalidQuery
+    );
+    let short = vec![0.0f32; dims - 1];
+    assert_eq!(
+        run(
+            &Query {
+                features: &short,
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::InvalidQuery
+    );
+    let mut neg = m.clone();
+    neg[0] = -1.0;
+    assert_eq!(
+        run(
+            &Query {
+                multipliers: &neg,
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::InvalidQuery
+    );
+    assert_eq!(
+        run(
+            &Query {
+                current: Some(db.frames() as u32),
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::InvalidQuery
+    );
+    // A filter nothing passes: no match, exactly.
+    let none = Filter {
+        require_tags: u64::MAX,
+        ..Filter::default()
+    };
+    assert_eq!(
+        run(
+            &Query {
+                filter: &none,
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::NoMatch { exact: true }
+    );
+    // All multipliers zero: every frame costs 0; the lowest frame that passes wins.
+    let zero = vec![0.0f32; dims];
+    let r = run(
+        &Query {
+            multipliers: &zero,
+            ..base
+        },
+        &mut s,
+    );
+    assert_eq!(r.best().unwrap().frame, 0);
+    // A high transition cost keeps the current frame.
+    let r = run(
+        &Query {
+            current: Some(1234),
+            transition_cost: 1e6,
+            ..base
+        },
+        &mut s,
+    );
+    assert_eq!(r.best().unwrap().frame, 1234);
+    // The current frame seeds the search: querying its own features returns it at cost 0.
+    let own: Vec<f32> = (0..dims).map(|d| db.feature_column(d)[777]).collect();
+    let r = run(
+        &Query {
+            features: &own,
+            current: Some(777),
+            ..base
+        },
+        &mut s,
+    );
+    assert_eq!(r.best().unwrap().frame, 777);
+    assert_eq!(r.best().unwrap().cost, 0.0);
+    // A search cut short says so.
+    let r = search(db, kd, Kernel::best(), &base, &mut s, &mut Blocks(1));
+    assert!(!r.is_exact());
+}
+
+fn requests<'a>(queries: &'a [Vec<f32>], m: &'a [f32], filter: &'a Filter) -> Vec<Request<'a>> {
+    queries
+        .iter()
+        .enumerate()
+        .map(|(i, q)| Request {
+            query: Query {
+                features: q,
+                multipliers: m,
+                filter,
+                current: None,
+                transition_cost: 0.0,
+            },
+            forced: i % 5 == 0,
+            waited: (i % 3) as u32,
+        })
+        .collect()
+}
+
+#[test]
+fn batches_match_single_searches_and_respect_budgets_and_priorities() {
+    let (db, kd, _) = db();
+    let dims = db.dims();
+    let m = db.schema().default_multipliers();
+    let filter = Filter::transitions();
+    let mut rng = Rng(5);
+    let queries: Vec<Vec<f32>> = (0..200)
+        .map(|_| {
+            let f = rng.below(db.frames());
+            (0..dims)
+                .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.1)
+                .collect()
+        })
+        .collect();
+    let reqs = requests(&queries, &m, &filter);
+    let mut s = Scratch::new(dims);
+    let single: Vec<SearchResult> = reqs
+        .iter()
+        .map(|r| search(db, kd, Kernel::best(), &r.query, &mut s, &mut Unlimited))
+        .collect();
+    for threads in [1, 2] {
+        let searcher = Searcher::new(threads, dims, 200).unwrap();
+        let mut results = vec![SearchResult::Deferred; reqs.len()];
+        let stats = searcher.search_batch(db, kd, &reqs, &mut results, Budget::Unlimited);
+        assert_eq!(results, single, "{threads} threads");
+        assert_eq!(stats.exact, reqs.len());
+        // A work budget: forced requests come first; nothing is lost, only deferred.
+        let mut results = vec![SearchResult::Deferred; reqs.len()];
+        let stats = searcher.search_batch(db, kd, &reqs, &mut results, Budget::Blocks(300));
+        assert!(stats.blocks <= 300 + 64 * threads as u64, "{stats:?}");
+        assert_eq!(stats.exact + stats.approximate + stats.deferred, reqs.len());
+        assert!(
+            stats.deferred > 0,
+            "the budget is small enough to defer some: {stats:?}"
+        );
+        let forced_done = reqs
+            .iter()
+            .zip(&results)
+            .filter(|(r, res)| r.forced && **res != SearchResult::Deferred)
+            .count();
+        let unforced_done = reqs
+            .iter()
+            .zip(&results)
+            .filter(|(r, res)| !r.forced && **res != SearchResult::Deferred)
+            .count();
+        if unforced_done > 0 {
+            assert_eq!(
+                forced_done,
+                reqs.iter().filter(|r| r.forced).count(),
+                "forced first"
+            );
+        }
+        for (res, exact) in results.iter().zip(&single) {
+            if res.is_exact() {
+                assert_eq!(res, exact);
+            }
+        }
+    }
+    // Serving deferred requests next frame (waiting longest first) eventually serves all.
+    let searcher = Searcher::new(1, dims, 200).unwrap();
+    let mut waited = vec![0u32; reqs.len()];
+    let mut done = vec![false; reqs.len()];
+    for frame in 0..100 {
+        let pending: Vec<usize> = (0..reqs.len()).filter(|&i| !done[i]).collect();
+        if pending.is_empty() {
+            assert!(frame > 1);
+            break;
+        }
+        let batch: Vec<Request> = pending
+            .iter()
+            .map(|&i| Request {
+                waited: waited[i],
+                forced: false,
+                ..reqs[i]
+            })
+            .collect();
+        let mut results = vec![SearchResult::Deferred; batch.len()];
+        searcher.search_batch(db, kd, &batch, &mut results, Budget::Blocks(400));
+        for (k, &i) in pending.iter().enumerate() {
+            if results[k].is_exact() || results[k].best().is_some() {
+                done[i] = true;
+            } else {
+                waited[i] += 1;
+            }
+        }
+    }
+    assert!(
+        done.iter().all(|d| *d),
+        "every request is served eventually"
+    );
+    assert!(waited.iter().all(|&w| w < 100));
+}
