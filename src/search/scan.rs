@@ -70,6 +70,8 @@ struct Ctx<'a> {
     speed: &'a [f32],
     kernel: Kernel,
     query: &'a Query<'a>,
+    /// The filter accepts every frame (node summaries need not be checked).
+    trivial_filter: bool,
 }
 
 fn valid(db: &Database, q: &Query) -> bool {
@@ -100,6 +102,7 @@ impl<'a> Ctx<'a> {
             speed: db.speed(),
             kernel,
             query,
+            trivial_filter: *query.filter == super::query::Filter::default(),
         }
     }
 
@@ -237,21 +240,20 @@ pub fn brute_force(
 }
 
 /// Lower bounds of nodes `range` of `level` (whole groups of 16 siblings, at most 64
-/// nodes), into `out`; nodes the filter rules out get +∞.
+/// nodes), into `out`.
 #[inline]
 fn bound_nodes(
     level: &Level,
     dims: usize,
     range: std::ops::Range<usize>,
     active: &ActiveDims,
-    filter: &super::query::Filter,
     out: &mut [f32],
 ) {
-    let n = range.len();
-    let out = &mut out[..n];
-    out.fill(0.0);
-    for (g, chunk) in out.chunks_mut(FANOUT).enumerate() {
-        let group = range.start / FANOUT + g;
+    let first_group = range.start / FANOUT;
+    let groups = range.len().div_ceil(FANOUT);
+    for g in 0..groups {
+        let mut acc = [0.0f32; FANOUT];
+        let group = first_group + g;
         for ((&d, &q), &m) in active
             .dims
             .iter()
@@ -259,18 +261,15 @@ fn bound_nodes(
             .zip(&active.multiplier)
         {
             let at = (group * dims + d as usize) * FANOUT;
-            let lo = &level.lo[at..at + FANOUT];
-            let hi = &level.hi[at..at + FANOUT];
-            for ((o, &l), &h) in chunk.iter_mut().zip(lo).zip(hi) {
-                let gap = (l - q).max(q - h).max(0.0);
-                *o += m * (gap * gap);
+            let lo: &[f32; FANOUT] = level.lo[at..at + FANOUT].try_into().expect("a group");
+            let hi: &[f32; FANOUT] = level.hi[at..at + FANOUT].try_into().expect("a group");
+            for i in 0..FANOUT {
+                let gap = (lo[i] - q).max(q - hi[i]).max(0.0);
+                acc[i] += m * (gap * gap);
             }
         }
-    }
-    for (i, o) in out.iter_mut().enumerate() {
-        if !level.may_pass(range.start + i, filter) {
-            *o = f32::INFINITY;
-        }
+        let n = (range.len() - g * FANOUT).min(FANOUT);
+        out[g * FANOUT..g * FANOUT + n].copy_from_slice(&acc[..n]);
     }
 }
 
@@ -355,26 +354,25 @@ fn descend(
     debug_assert!(range.len() <= MAX);
     let lv = &index.levels[level];
     let mut lb = [0.0f32; MAX];
-    bound_nodes(
-        lv,
-        index.dims,
-        range.clone(),
-        &scratch.active,
-        ctx.query.filter,
-        &mut lb,
-    );
+    bound_nodes(lv, index.dims, range.clone(), &scratch.active, &mut lb);
     scratch.nodes_bounded += range.len() as u64;
-    let n = range.len();
+    let bias = ctx.query.transition_cost;
+    // Candidates: nodes whose bound may beat the best so far and whose frames the filter
+    // may accept; visited nearest first.
     let mut order = [0u8; MAX];
-    for (i, o) in order.iter_mut().enumerate().take(n) {
-        *o = i as u8;
+    let mut n = 0;
+    for i in 0..range.len() {
+        if lb[i] * (1.0 - PRUNE_MARGIN) + bias <= best.cost
+            && (ctx.trivial_filter || lv.may_pass(range.start + i, ctx.query.filter))
+        {
+            order[n] = i as u8;
+            n += 1;
+        }
     }
     let order = &mut order[..n];
     order.sort_unstable_by(|&a, &b| lb[a as usize].total_cmp(&lb[b as usize]));
-    let bias = ctx.query.transition_cost;
     for &i in order.iter() {
-        let bound = lb[i as usize];
-        if bound == f32::INFINITY || bound * (1.0 - PRUNE_MARGIN) + bias > best.cost {
+        if lb[i as usize] * (1.0 - PRUNE_MARGIN) + bias > best.cost {
             break;
         }
         let node = range.start + i as usize;
