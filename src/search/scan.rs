@@ -361,8 +361,8 @@ fn descend(
     // may accept; visited nearest first.
     let mut order = [0u8; MAX];
     let mut n = 0;
-    for i in 0..range.len() {
-        if lb[i] * (1.0 - PRUNE_MARGIN) + bias <= best.cost
+    for (i, &bound) in lb.iter().enumerate().take(range.len()) {
+        if bound * (1.0 - PRUNE_MARGIN) + bias <= best.cost
             && (ctx.trivial_filter || lv.may_pass(range.start + i, ctx.query.filter))
         {
             order[n] = i as u8;
