@@ -1,0 +1,152 @@
+//! Database benchmarks:
+//!
+//! * `bake`: baking throughput (frames per second, frames baked: mirror images included) on
+//!   the human clips of the corpus, read in place from `../shared/corpus` (LAFAN1, GAMES-105,
+//!   CMU), plain and with `mirror = true`.
+//! * `db_open`: `Database::open` (memory map, O(1) in frames) on a ~10 k-frame and a
+//!   ~1 M-frame database side by side, then `from_bytes` (copies, so it scales with the
+//!   file) and `verify` (checksums every byte: GB/s). Both databases are baked in the setup
+//!   from the bundled synthetic biped clips, imported once and repeated, and written to
+//!   temporary files that are removed at the end.
+//!
+//! Run with `cargo bench --bench database`; the whole run takes about two to three minutes
+//! (most of it the setup bake of the 1 M-frame database).
+
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
+use footfall::db::Database;
+use footfall::offline::bake::{BakeConfig, bake_imported, bake_to_bytes};
+use footfall::offline::synth::standard_set;
+use footfall::offline::{ImportOptions, ImportedClip, import_bvh};
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The human clips of the corpus (LAFAN1, GAMES-105, CMU), as folders.
+fn human_inputs() -> Vec<PathBuf> {
+    ["lafan1", "games105", "cmu"]
+        .iter()
+        .map(|d| repo().join("../shared/corpus").join(d))
+        .collect()
+}
+
+fn bench_bake(c: &mut Criterion) {
+    let inputs = human_inputs();
+    let mut g = c.benchmark_group("bake");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(5));
+    for (name, mirror) in [("human", false), ("human_mirrored", true)] {
+        let config = BakeConfig {
+            mirror,
+            ..Default::default()
+        };
+        let (_, report) = bake_to_bytes(&inputs, &config, &|| {}).expect("corpus bakes");
+        eprintln!(
+            "bake/{name}: {} clips, {} frames, {} dims, {:.1} MB",
+            report.clips,
+            report.frames,
+            report.dims,
+            report.bytes as f64 / 1e6
+        );
+        g.throughput(Throughput::Elements(report.frames as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| bake_to_bytes(black_box(&inputs), &config, &|| {}).expect("corpus bakes"))
+        });
+    }
+    g.finish();
+}
+
+/// The bundled biped clips, imported once.
+fn synth_bipeds() -> Vec<ImportedClip> {
+    standard_set()
+        .iter()
+        .filter(|s| !s.name.starts_with("dog"))
+        .map(|s| {
+            let path = repo().join(format!("data/synth/{}.bvh", s.name));
+            import_bvh(&path, &ImportOptions::default())
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        })
+        .collect()
+}
+
+/// A database of `clips` repeated until it holds more than `min_frames` frames, written to
+/// a temporary file: its path and bytes.
+fn bake_repeated(clips: &[ImportedClip], min_frames: usize, name: &str) -> (PathBuf, Vec<u8>) {
+    let per_set: usize = clips.iter().map(|c| c.clip.frames()).sum();
+    let copies = min_frames / per_set + 1;
+    let all: Vec<ImportedClip> = (0..copies).flat_map(|_| clips.iter().cloned()).collect();
+    let start = Instant::now();
+    let (bytes, report) = bake_imported(all, &BakeConfig::default()).expect("synthetic set bakes");
+    let path =
+        std::env::temp_dir().join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    eprintln!(
+        "db_open/{name}: {} clips, {} frames, {:.1} MB (baked in {:.1} s)",
+        report.clips,
+        report.frames,
+        bytes.len() as f64 / 1e6,
+        start.elapsed().as_secs_f64()
+    );
+    (path, bytes)
+}
+
+fn bench_open(c: &mut Criterion) {
+    let clips = synth_bipeds();
+    let dbs = [
+        ("10k", bake_repeated(&clips, 10_000, "10k")),
+        ("1M", bake_repeated(&clips, 1_000_000, "1M")),
+    ];
+    drop(clips);
+
+    let mut g = c.benchmark_group("db_open");
+    g.sample_size(20)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    for (name, (path, _)) in &dbs {
+        g.bench_function(format!("open_{name}"), |b| {
+            b.iter(|| Database::open(black_box(path)).expect("baked database opens"))
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("db_from_bytes");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4));
+    for (name, (_, bytes)) in &dbs {
+        g.throughput(Throughput::Bytes(bytes.len() as u64));
+        g.bench_function(format!("from_bytes_{name}"), |b| {
+            b.iter(|| Database::from_bytes(black_box(bytes)).expect("baked database opens"))
+        });
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("db_verify");
+    g.sampling_mode(SamplingMode::Flat)
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4));
+    for (name, (path, bytes)) in &dbs {
+        // Mapped, as the runtime opens it; the warm-up faults every page in.
+        let db = Database::open(path).expect("baked database opens");
+        g.throughput(Throughput::Bytes(bytes.len() as u64));
+        g.bench_function(format!("verify_{name}"), |b| {
+            b.iter(|| black_box(&db).verify().expect("baked database verifies"))
+        });
+    }
+    g.finish();
+
+    for (_, (path, _)) in &dbs {
+        std::fs::remove_file(path).ok();
+    }
+}
+
+criterion_group!(benches, bench_bake, bench_open);
+criterion_main!(benches);
