@@ -1,0 +1,179 @@
+//! Fuzzes the `.ffdb` reader with arbitrary bytes: `Database::from_bytes` must return `Ok`
+//! or `Err`, never panic, and whatever it opens must survive `verify` and every typed view
+//! (all of which were validated at open, so none may panic either).
+//!
+//! The header and the section table are checksummed, so a random change to them is almost
+//! always refused at the first checksum and the fuzzer would never reach the count, bounds
+//! and schema checks behind it. Every input is therefore tried twice: as given, and with the
+//! header's file length, table checksum and header checksum recomputed.
+
+#![no_main]
+
+use std::hint::black_box;
+use std::mem::offset_of;
+
+use footfall::db::Database;
+use footfall::db::format::{HEADER_SIZE, Header, SECTION_ENTRY_SIZE};
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    exercise(data);
+    if let Some(fixed) = with_checksums_fixed(data) {
+        exercise(&fixed);
+    }
+});
+
+fn read_u32(b: &[u8], at: usize) -> u32 {
+    u32::from_le_bytes(b[at..at + 4].try_into().unwrap())
+}
+
+fn read_u64(b: &[u8], at: usize) -> u64 {
+    u64::from_le_bytes(b[at..at + 8].try_into().unwrap())
+}
+
+fn write_u64(b: &mut [u8], at: usize, v: u64) {
+    b[at..at + 8].copy_from_slice(&v.to_le_bytes());
+}
+
+/// `data` with `file_length`, `table_checksum` (when the table lies inside the bytes) and
+/// `header_checksum` made to match; `None` when there is no whole header.
+fn with_checksums_fixed(data: &[u8]) -> Option<Vec<u8>> {
+    if data.len() < HEADER_SIZE {
+        return None;
+    }
+    let mut b = data.to_vec();
+    let len = b.len() as u64;
+    write_u64(&mut b, offset_of!(Header, file_length), len);
+    let count = read_u32(&b, offset_of!(Header, section_count)) as u64;
+    let table = read_u64(&b, offset_of!(Header, table_offset));
+    if let Some(end) = count
+        .checked_mul(SECTION_ENTRY_SIZE as u64)
+        .and_then(|n| n.checked_add(table))
+        .filter(|&e| e <= b.len() as u64)
+    {
+        let sum = xxhash_rust::xxh3::xxh3_64(&b[table as usize..end as usize]);
+        write_u64(&mut b, offset_of!(Header, table_checksum), sum);
+    }
+    let at = offset_of!(Header, header_checksum);
+    write_u64(&mut b, at, 0);
+    let sum = xxhash_rust::xxh3::xxh3_64(&b[..HEADER_SIZE]);
+    write_u64(&mut b, at, sum);
+    (b != data).then_some(b)
+}
+
+/// Opens `data` and, when that works, checks it and touches every view.
+fn exercise(data: &[u8]) {
+    let Ok(db) = Database::from_bytes(data) else {
+        return;
+    };
+    let _ = black_box(db.verify());
+
+    let frames = db.frames();
+    let padded = db.padded_frames();
+    let dims = db.dims();
+    let legs = db.legs();
+    assert!(frames > 0 && frames <= padded && padded.is_multiple_of(16));
+    assert_eq!(db.byte_len(), data.len());
+    assert_eq!(db.schema().columns.len(), dims);
+    assert_eq!(db.schema().legs.len(), legs);
+
+    let mut acc = 0.0f32;
+    let mut bits = 0u64;
+    let mut sum = |v: &[f32]| acc += v.iter().fold(0.0, |a, &x| a + x);
+
+    assert_eq!(db.features().len(), dims * padded);
+    sum(db.features());
+    for d in 0..dims {
+        assert_eq!(db.feature_column(d).len(), padded);
+        sum(db.feature_column(d));
+        assert_eq!(db.bounds_min(d).len(), padded / 16);
+        assert_eq!(db.bounds_max(d).len(), padded / 16);
+        sum(db.bounds_min(d));
+        sum(db.bounds_max(d));
+    }
+    assert_eq!(db.frame_flags().len(), padded);
+    bits ^= db.frame_flags().iter().fold(0, |a, &x| a ^ x as u64);
+    assert_eq!(db.frame_tags().len(), padded);
+    bits ^= db.frame_tags().iter().fold(0, |a, &x| a ^ x);
+    assert_eq!(db.stop_distance().len(), padded);
+    sum(db.stop_distance());
+    assert_eq!(db.speed().len(), padded);
+    sum(db.speed());
+    for c in 0..4 {
+        assert_eq!(db.root_column(c).len(), padded);
+        sum(db.root_column(c));
+    }
+    for leg in 0..legs {
+        for c in 0..5 {
+            assert_eq!(db.trajectory_column(c, leg).len(), padded);
+            sum(db.trajectory_column(c, leg));
+        }
+        assert_eq!(db.trajectory_strides(leg).len(), padded);
+        bits ^= db
+            .trajectory_strides(leg)
+            .iter()
+            .fold(0, |a, &x| a ^ x as u64);
+        assert_eq!(db.trajectory_flags(leg).len(), padded);
+        bits ^= db
+            .trajectory_flags(leg)
+            .iter()
+            .fold(0, |a, &x| a ^ x as u64);
+    }
+
+    let clips = db.clips();
+    assert_eq!(clips.len(), db.clip_count());
+    assert_eq!(db.strides().len(), strides_of(&db));
+    for s in db.strides() {
+        bits ^= s.foot.get() as u64 ^ s.start.get() as u64;
+        acc += s.length.get();
+    }
+
+    for f in [0, 1, frames / 2, frames - 1]
+        .into_iter()
+        .filter(|&f| f < frames)
+    {
+        let (c, local) = db
+            .clip_of_frame(f)
+            .unwrap_or_else(|| panic!("frame {f} of {frames} has no clip"));
+        let clip = &clips[c];
+        assert_eq!(clip.first_frame.get() as usize + local, f);
+        assert!(local < clip.frames.get() as usize);
+    }
+    for f in [frames, padded, usize::MAX] {
+        assert!(
+            db.clip_of_frame(f).is_none(),
+            "frame {f} of {frames} has a clip"
+        );
+    }
+
+    let mut rotations = Vec::new();
+    let mut translations = Vec::new();
+    for (i, clip) in clips.iter().enumerate() {
+        let joints = db.schema().skeletons[clip.skeleton.get() as usize]
+            .joints
+            .len();
+        rotations.clear();
+        rotations.resize(joints, glam::Quat::IDENTITY);
+        translations.clear();
+        translations.resize(joints, glam::Vec3::ZERO);
+        let n = clip.frames.get() as usize;
+        for f in [0, n - 1] {
+            db.pose(i, f, &mut rotations, &mut translations)
+                .unwrap_or_else(|e| panic!("pose of frame {f} of clip {i}: {e}"));
+            for (r, t) in rotations.iter().zip(&translations) {
+                acc += r.w + t.x;
+            }
+        }
+        assert!(db.pose(i, n, &mut rotations, &mut translations).is_err());
+    }
+    assert!(
+        db.pose(clips.len(), 0, &mut rotations, &mut translations)
+            .is_err()
+    );
+    black_box((acc, bits));
+}
+
+/// The stride count the clip records add up to (open checked it against the header).
+fn strides_of(db: &Database) -> usize {
+    db.clips().iter().map(|c| c.strides.get() as usize).sum()
+}

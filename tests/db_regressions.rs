@@ -1,0 +1,149 @@
+//! Regression tests for bad `.ffdb` input found while fuzzing `Database` (see
+//! `fuzz/fuzz_targets/open_db.rs`): each test names what used to go wrong.
+
+use std::path::PathBuf;
+
+use footfall::db::format::{
+    ClipRecord, HEADER_SIZE, Header, SECTION_ALIGN, SECTION_ENTRY_SIZE, SectionEntry, SectionKind,
+    align_up,
+};
+use footfall::db::schema::SkeletonInfo;
+use footfall::db::{Database, Schema};
+use zerocopy::{FromBytes, IntoBytes};
+
+fn golden() -> Vec<u8> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_v1.ffdb");
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// The header and every section (kind, element size, bytes) of a database file.
+fn split(bytes: &[u8]) -> (Header, Vec<(SectionKind, u32, Vec<u8>)>) {
+    let (header, _) = Header::read_from_prefix(bytes).unwrap();
+    let at = header.table_offset.get() as usize;
+    let table = &bytes[at..at + header.section_count.get() as usize * SECTION_ENTRY_SIZE];
+    let sections = <[SectionEntry]>::ref_from_bytes(table)
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let (o, l) = (e.offset.get() as usize, e.length.get() as usize);
+            let kind = SectionKind::from_u32(e.kind.get()).unwrap();
+            (kind, e.element_size.get(), bytes[o..o + l].to_vec())
+        })
+        .collect();
+    (header, sections)
+}
+
+/// Lays out `sections` after `header` (whose counts are kept) with valid offsets, file
+/// length and checksums, as the baker does.
+fn assemble(mut header: Header, sections: &[(SectionKind, u32, Vec<u8>)]) -> Vec<u8> {
+    let table_end = HEADER_SIZE + sections.len() * SECTION_ENTRY_SIZE;
+    let mut offset = align_up(table_end, SECTION_ALIGN);
+    let mut entries = Vec::new();
+    for (kind, element, data) in sections {
+        entries.push(SectionEntry {
+            kind: (*kind as u32).into(),
+            element_size: (*element).into(),
+            offset: (offset as u64).into(),
+            length: (data.len() as u64).into(),
+            checksum: xxhash_rust::xxh3::xxh3_64(data).into(),
+        });
+        offset = align_up(offset + data.len(), SECTION_ALIGN);
+    }
+    let mut bytes = vec![0u8; offset];
+    bytes[HEADER_SIZE..table_end].copy_from_slice(entries.as_bytes());
+    for ((_, _, data), e) in sections.iter().zip(&entries) {
+        let at = e.offset.get() as usize;
+        bytes[at..at + data.len()].copy_from_slice(data);
+    }
+    header.file_length = (offset as u64).into();
+    header.section_count = (sections.len() as u32).into();
+    header.table_offset = (HEADER_SIZE as u64).into();
+    header.table_checksum = xxhash_rust::xxh3::xxh3_64(entries.as_bytes()).into();
+    header.body_checksum = xxhash_rust::xxh3::xxh3_64(&bytes[HEADER_SIZE..]).into();
+    header.header_checksum = 0.into();
+    header.header_checksum = xxhash_rust::xxh3::xxh3_64(header.as_bytes()).into();
+    bytes[..HEADER_SIZE].copy_from_slice(header.as_bytes());
+    bytes
+}
+
+#[test]
+fn the_test_assembler_rebuilds_a_valid_file() {
+    let bytes = golden();
+    let (header, sections) = split(&bytes);
+    let again = assemble(header, &sections);
+    assert!(again == bytes, "split + assemble changed the golden file");
+    Database::from_bytes(&again).unwrap().verify().unwrap();
+}
+
+/// `open` used to wrap the validation error, itself an `Error::Database`, in another one:
+/// "invalid database: x.ffdb: invalid database: file is 200 bytes but ...".
+#[test]
+fn open_says_invalid_database_once_and_names_the_file() {
+    let path = std::env::temp_dir().join(format!("footfall-dbreg-{}.ffdb", std::process::id()));
+    std::fs::write(&path, &golden()[..200]).unwrap();
+    let err = Database::open(&path).unwrap_err().to_string();
+    std::fs::remove_file(&path).ok();
+    assert_eq!(
+        err,
+        format!(
+            "invalid database: {}: file is 200 bytes but its header says 38528 (truncated or padded)",
+            path.display()
+        )
+    );
+}
+
+/// The expected size of each column section is a product of header counts. On 32-bit
+/// targets those products overflow for frame counts open accepts (up to 2³¹): `Features`
+/// (checked) then skipped its size check altogether, and the others (unchecked) wrapped to
+/// 0 for 2³⁰ frames. This file, with 2³⁰ frames, 8 dimensions, empty column sections and
+/// a joint-less skeleton (so no pose bytes are needed), consistent otherwise and with every
+/// checksum right, then opened, and the first column view panicked. It must be refused, on
+/// every target.
+#[test]
+fn section_sizes_whose_counts_overflow_are_refused() {
+    let frames: u64 = 1 << 30;
+    let dims: u32 = 8;
+    let (mut header, mut sections) = split(&golden());
+    header.frames = frames.into();
+    header.padded_frames = frames.into();
+    header.dims = dims.into();
+    for (kind, _, data) in &mut sections {
+        match kind {
+            SectionKind::Schema => {
+                let mut s: Schema = serde_json::from_slice(data).unwrap();
+                s.columns = (0..dims).map(|d| format!("d{d}")).collect();
+                s.mean = vec![0.0; dims as usize];
+                s.groups.truncate(1);
+                s.groups[0].start = 0;
+                s.groups[0].end = dims as usize;
+                s.skeletons.push(SkeletonInfo {
+                    joints: Vec::new(),
+                    legs: Vec::new(),
+                });
+                *data = serde_json::to_vec(&s).unwrap();
+            }
+            SectionKind::Clips => {
+                let clips = <[ClipRecord]>::mut_from_bytes(data).unwrap();
+                let last = clips.len() - 1;
+                for (i, c) in clips.iter_mut().enumerate() {
+                    c.skeleton = 1.into();
+                    c.frames = (if i == last {
+                        frames as u32 - last as u32
+                    } else {
+                        1
+                    })
+                    .into();
+                    c.first_frame = (i as u32).into();
+                }
+            }
+            SectionKind::Poses | SectionKind::Strides => {}
+            _ => data.clear(),
+        }
+    }
+    let bytes = assemble(header, &sections);
+    let err = Database::from_bytes(&bytes)
+        .map(|db| db.feature_column(0).len())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("section `features`"), "{err}");
+}
