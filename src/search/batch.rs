@@ -60,7 +60,7 @@ pub struct BatchStats {
 /// Requests per task.
 const TILE: usize = 8;
 /// Blocks a search reserves from a shared work budget at a time.
-const GRANT: u64 = 64;
+const GRANT: u64 = 16;
 
 /// Runs batches of searches on a dedicated thread pool.
 pub struct Searcher {
@@ -142,7 +142,7 @@ impl Searcher {
         order.clear();
         order.extend(0..requests.len() as u32);
         // Forced first, then the longest waiting, then request order (stable).
-        order.sort_by_key(|&i| {
+        order.sort_unstable_by_key(|&i| {
             let r = &requests[i as usize];
             (!r.forced, std::cmp::Reverse(r.waited), i)
         });

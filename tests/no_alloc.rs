@@ -1,0 +1,128 @@
+//! Runtime code does not allocate per query: a counting allocator watches searches and
+//! batches after warm-up.
+
+use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use footfall::db::Database;
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::search::{
+    Budget, Filter, Kernel, Query, Request, Scratch, SearchIndex, SearchResult, Searcher,
+    Unlimited, brute_force, search,
+};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: forwards every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: AllocLayout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: same contract as the caller's.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: AllocLayout) {
+        // SAFETY: same contract as the caller's.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocations() -> usize {
+    ALLOCATIONS.load(Ordering::Relaxed)
+}
+
+#[test]
+fn searches_and_batches_do_not_allocate_per_query() {
+    let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop"]
+        .iter()
+        .map(|n| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{n}.bvh")))
+        .collect();
+    let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let index = SearchIndex::new(&db);
+    let dims = db.dims();
+    let m = db.schema().default_multipliers();
+    let filter = Filter::transitions();
+    let queries: Vec<Vec<f32>> = (0..1000)
+        .map(|i| {
+            (0..dims)
+                .map(|d| db.feature_column(d)[(i * 37) % db.frames()] + 0.01)
+                .collect()
+        })
+        .collect();
+    let query = |i: usize| Query {
+        features: &queries[i],
+        multipliers: &m,
+        filter: &filter,
+        current: Some((i % db.frames()) as u32),
+        transition_cost: 0.1,
+    };
+    let mut s = Scratch::new(dims);
+    // Warm up, then count.
+    let _ = search(
+        &db,
+        &index,
+        Kernel::best(),
+        &query(0),
+        &mut s,
+        &mut Unlimited,
+    );
+    let before = allocations();
+    for i in 0..1000 {
+        std::hint::black_box(search(
+            &db,
+            &index,
+            Kernel::best(),
+            &query(i),
+            &mut s,
+            &mut Unlimited,
+        ));
+        std::hint::black_box(brute_force(&db, Kernel::best(), &query(i), &mut s));
+    }
+    assert_eq!(allocations() - before, 0, "single searches allocate");
+
+    // Batches: whatever the pool does, it does not grow with the number of requests.
+    let searcher = Searcher::new(2, dims, 1000).unwrap();
+    let requests: Vec<Request> = (0..1000)
+        .map(|i| Request {
+            query: query(i),
+            forced: i % 3 == 0,
+            waited: 0,
+        })
+        .collect();
+    let mut results = vec![SearchResult::Deferred; 1000];
+    for n in [10, 1000] {
+        searcher.search_batch(
+            &db,
+            &index,
+            &requests[..n],
+            &mut results[..n],
+            Budget::Unlimited,
+        );
+    }
+    let mut per_batch = |n: usize| {
+        let before = allocations();
+        for _ in 0..5 {
+            searcher.search_batch(
+                &db,
+                &index,
+                &requests[..n],
+                &mut results[..n],
+                Budget::Blocks(5000),
+            );
+        }
+        (allocations() - before) / 5
+    };
+    let small = per_batch(10);
+    let large = per_batch(1000);
+    println!("allocations per batch: {small} for 10 requests, {large} for 1000");
+    assert!(
+        large <= small + 8,
+        "batch allocations grow with requests: {small} vs {large}"
+    );
+}
