@@ -240,9 +240,67 @@ pub fn brute_force(
 }
 
 /// Lower bounds of nodes `range` of `level` (whole groups of 16 siblings, at most 64
-/// nodes), into `out`.
+/// nodes), into `out`, with the widest vector instructions the kernel may use.
 #[inline]
 fn bound_nodes(
+    kernel: Kernel,
+    level: &Level,
+    dims: usize,
+    range: std::ops::Range<usize>,
+    active: &ActiveDims,
+    out: &mut [f32],
+) {
+    #[cfg(target_arch = "x86_64")]
+    match kernel {
+        Kernel::Avx512 if kernel.is_available() => {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { bound_nodes_avx512(level, dims, range, active, out) };
+        }
+        Kernel::Avx2 if kernel.is_available() => {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+            return unsafe { bound_nodes_avx2(level, dims, range, active, out) };
+        }
+        _ => {}
+    }
+    let _ = kernel;
+    bound_nodes_body(level, dims, range, active, out)
+}
+
+/// [`bound_nodes_body`] compiled for AVX-512F.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn bound_nodes_avx512(
+    level: &Level,
+    dims: usize,
+    range: std::ops::Range<usize>,
+    active: &ActiveDims,
+    out: &mut [f32],
+) {
+    bound_nodes_body(level, dims, range, active, out)
+}
+
+/// [`bound_nodes_body`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn bound_nodes_avx2(
+    level: &Level,
+    dims: usize,
+    range: std::ops::Range<usize>,
+    active: &ActiveDims,
+    out: &mut [f32],
+) {
+    bound_nodes_body(level, dims, range, active, out)
+}
+
+/// The bounds themselves: plain Rust that the compiler vectorises 16 siblings wide.
+#[inline(always)]
+fn bound_nodes_body(
     level: &Level,
     dims: usize,
     range: std::ops::Range<usize>,
@@ -354,7 +412,14 @@ fn descend(
     debug_assert!(range.len() <= MAX);
     let lv = &index.levels[level];
     let mut lb = [0.0f32; MAX];
-    bound_nodes(lv, index.dims, range.clone(), &scratch.active, &mut lb);
+    bound_nodes(
+        ctx.kernel,
+        lv,
+        index.dims,
+        range.clone(),
+        &scratch.active,
+        &mut lb,
+    );
     scratch.nodes_bounded += range.len() as u64;
     let bias = ctx.query.transition_cost;
     // Candidates: nodes whose bound may beat the best so far and whose frames the filter
