@@ -160,36 +160,44 @@ impl Searcher {
         let blocks = AtomicU64::new(0);
         let kernel = self.kernel;
         let scratch = &self.scratch;
-        let ids: &[u32] = &order;
-        let out: &mut [SearchResult] = &mut staged;
-        self.pool.install(|| {
-            ids.par_chunks(TILE)
-                .zip(out.par_chunks_mut(TILE))
-                .for_each(|(ids, out)| {
-                    let slot = rayon::current_thread_index().unwrap_or(scratch.len() - 1);
-                    let mut s = scratch[slot.min(scratch.len() - 1)]
-                        .lock()
-                        .expect("not poisoned");
-                    for (&id, res) in ids.iter().zip(out.iter_mut()) {
-                        if deadline.is_some_and(|d| Instant::now() >= d)
-                            || work.load(Ordering::Relaxed) == 0
-                        {
-                            *res = SearchResult::Deferred;
-                            continue;
+        // Forced requests run first, as a phase of their own, so they have the first claim
+        // on the budget whatever the threads do; then the rest, longest waiting first.
+        let forced = order
+            .iter()
+            .take_while(|&&i| requests[i as usize].forced)
+            .count();
+        let (ids_forced, ids_rest) = order.split_at(forced);
+        let (out_forced, out_rest) = staged.split_at_mut(forced);
+        for (ids, out) in [(ids_forced, out_forced), (ids_rest, out_rest)] {
+            self.pool.install(|| {
+                ids.par_chunks(TILE)
+                    .zip(out.par_chunks_mut(TILE))
+                    .for_each(|(ids, out)| {
+                        let slot = rayon::current_thread_index().unwrap_or(scratch.len() - 1);
+                        let mut s = scratch[slot.min(scratch.len() - 1)]
+                            .lock()
+                            .expect("not poisoned");
+                        for (&id, res) in ids.iter().zip(out.iter_mut()) {
+                            if deadline.is_some_and(|d| Instant::now() >= d)
+                                || work.load(Ordering::Relaxed) == 0
+                            {
+                                *res = SearchResult::Deferred;
+                                continue;
+                            }
+                            *res = run_one(
+                                db,
+                                index,
+                                kernel,
+                                &requests[id as usize].query,
+                                &mut s,
+                                &work,
+                                deadline,
+                            );
+                            blocks.fetch_add(s.blocks_scored, Ordering::Relaxed);
                         }
-                        *res = run_one(
-                            db,
-                            index,
-                            kernel,
-                            &requests[id as usize].query,
-                            &mut s,
-                            &work,
-                            deadline,
-                        );
-                        blocks.fetch_add(s.blocks_scored, Ordering::Relaxed);
-                    }
-                });
-        });
+                    });
+            });
+        }
         let mut stats = BatchStats {
             blocks: blocks.load(Ordering::Relaxed),
             ..BatchStats::default()
