@@ -20,6 +20,7 @@ pub mod anim;
 pub mod db;
 pub mod error;
 pub mod offline;
+pub mod runtime;
 pub mod search;
 
 pub use error::{BvhError, Error, Result};

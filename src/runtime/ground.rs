@@ -1,0 +1,174 @@
+//! The ground: a downward ray cast answering height and normal.
+
+use glam::Vec3;
+
+/// Where a downward ray meets the ground.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Ground height at the ray, metres.
+    pub height: f32,
+    /// Unit surface normal.
+    pub normal: Vec3,
+}
+
+/// Anything the feet can stand on.
+pub trait Ground: Sync {
+    /// Casts a ray straight down at (`x`, `z`) from height `from`; `None` if no ground lies
+    /// below `from` (or the input is not finite).
+    fn raycast_down(&self, x: f32, z: f32, from: f32) -> Option<Hit>;
+}
+
+/// A horizontal plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlatGround {
+    /// Its height.
+    pub height: f32,
+}
+
+impl Ground for FlatGround {
+    fn raycast_down(&self, x: f32, z: f32, from: f32) -> Option<Hit> {
+        (x.is_finite() && z.is_finite() && from >= self.height).then_some(Hit {
+            height: self.height,
+            normal: Vec3::Y,
+        })
+    }
+}
+
+/// How a heightfield is sampled between its grid points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Bilinear: slopes.
+    Bilinear,
+    /// The nearest cell's height: flat treads and vertical risers (steps).
+    Nearest,
+}
+
+/// Heights on a regular grid in x and z; outside the grid the edge continues.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heightfield {
+    origin: (f32, f32),
+    cell: f32,
+    nx: usize,
+    nz: usize,
+    heights: Vec<f32>,
+    interpolation: Interpolation,
+}
+
+impl Heightfield {
+    /// A grid of `nx × nz` points `cell` metres apart from `origin` (x, z), with heights
+    /// from `f(x, z)`. Non-finite heights become 0.
+    pub fn from_fn(
+        origin: (f32, f32),
+        cell: f32,
+        nx: usize,
+        nz: usize,
+        interpolation: Interpolation,
+        f: impl Fn(f32, f32) -> f32,
+    ) -> Heightfield {
+        let (nx, nz) = (nx.max(2), nz.max(2));
+        let cell = if cell.is_finite() && cell > 0.0 {
+            cell
+        } else {
+            1.0
+        };
+        let mut heights = Vec::with_capacity(nx * nz);
+        for j in 0..nz {
+            for i in 0..nx {
+                let h = f(origin.0 + i as f32 * cell, origin.1 + j as f32 * cell);
+                heights.push(if h.is_finite() { h } else { 0.0 });
+            }
+        }
+        Heightfield {
+            origin,
+            cell,
+            nx,
+            nz,
+            heights,
+            interpolation,
+        }
+    }
+
+    fn h(&self, i: usize, j: usize) -> f32 {
+        self.heights[j.min(self.nz - 1) * self.nx + i.min(self.nx - 1)]
+    }
+
+    /// Height and normal at (`x`, `z`).
+    pub fn sample(&self, x: f32, z: f32) -> Hit {
+        let gx = ((x - self.origin.0) / self.cell).clamp(0.0, (self.nx - 1) as f32);
+        let gz = ((z - self.origin.1) / self.cell).clamp(0.0, (self.nz - 1) as f32);
+        match self.interpolation {
+            Interpolation::Nearest => Hit {
+                height: self.h(gx.round() as usize, gz.round() as usize),
+                normal: Vec3::Y,
+            },
+            Interpolation::Bilinear => {
+                let (i, j) = (
+                    (gx.floor() as usize).min(self.nx - 2),
+                    (gz.floor() as usize).min(self.nz - 2),
+                );
+                let (u, v) = (gx - i as f32, gz - j as f32);
+                let (h00, h10, h01, h11) = (
+                    self.h(i, j),
+                    self.h(i + 1, j),
+                    self.h(i, j + 1),
+                    self.h(i + 1, j + 1),
+                );
+                let height =
+                    (h00 * (1.0 - u) + h10 * u) * (1.0 - v) + (h01 * (1.0 - u) + h11 * u) * v;
+                let dhdx = ((h10 - h00) * (1.0 - v) + (h11 - h01) * v) / self.cell;
+                let dhdz = ((h01 - h00) * (1.0 - u) + (h11 - h10) * u) / self.cell;
+                Hit {
+                    height,
+                    normal: Vec3::new(-dhdx, 1.0, -dhdz).normalize(),
+                }
+            }
+        }
+    }
+}
+
+impl Ground for Heightfield {
+    fn raycast_down(&self, x: f32, z: f32, from: f32) -> Option<Hit> {
+        if !(x.is_finite() && z.is_finite()) || from.is_nan() {
+            return None;
+        }
+        let hit = self.sample(x, z);
+        (from >= hit.height).then_some(hit)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_slopes_and_steps() {
+        let flat = FlatGround { height: 0.5 };
+        assert_eq!(flat.raycast_down(1.0, 2.0, 3.0).unwrap().height, 0.5);
+        assert!(flat.raycast_down(1.0, 2.0, 0.0).is_none());
+        assert!(flat.raycast_down(f32::NAN, 2.0, 3.0).is_none());
+
+        // A 10 % slope rising along +x.
+        let slope = Heightfield::from_fn(
+            (-5.0, -5.0),
+            0.5,
+            21,
+            21,
+            Interpolation::Bilinear,
+            |x, _| 0.1 * x,
+        );
+        let h = slope.raycast_down(1.3, 0.7, 10.0).unwrap();
+        assert!((h.height - 0.13).abs() < 1e-5);
+        assert!((h.normal - Vec3::new(-0.1, 1.0, 0.0).normalize()).length() < 1e-5);
+        // Outside the grid the edge continues.
+        assert!((slope.sample(100.0, 0.0).height - 0.5).abs() < 1e-5);
+
+        // Stairs: 15 cm risers every 30 cm along +z, flat treads.
+        let stairs =
+            Heightfield::from_fn((0.0, 0.0), 0.05, 20, 100, Interpolation::Nearest, |_, z| {
+                0.15 * (z / 0.3).floor()
+            });
+        assert_eq!(stairs.sample(0.2, 0.1).height, 0.0);
+        assert!((stairs.sample(0.2, 0.4).height - 0.15).abs() < 1e-6);
+        assert_eq!(stairs.sample(0.2, 0.4).normal, Vec3::Y);
+    }
+}

@@ -1,0 +1,146 @@
+//! Two-bone IK (hip → knee → ankle) by the law of cosines, keeping the animated knee plane.
+//!
+//! The knee's new position lies in the plane of the hip, the animated knee and the target;
+//! a straight leg (no plane) bends toward the `pole` hint (the character's forward for a
+//! knee). The reach is clamped to `REACH × (thigh + shin)`, so a target out of reach is
+//! approached along the hip-to-target line and reported as not reached.
+
+use glam::{Quat, Vec3};
+
+/// Fraction of the leg's full length the solver will extend to (keeps the knee bent).
+pub const REACH: f32 = 0.999;
+
+/// The solution for one leg.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoBoneSolution {
+    /// New knee position.
+    pub knee: Vec3,
+    /// New ankle position (the target, or the closest reachable point to it).
+    pub ankle: Vec3,
+    /// Rotation to apply to the thigh, in world space (pre-multiplied onto its world
+    /// rotation).
+    pub hip_delta: Quat,
+    /// Rotation to apply to the shin, in world space, after the thigh's.
+    pub knee_delta: Quat,
+    /// Whether the ankle reaches the target.
+    pub reached: bool,
+}
+
+/// Solves the leg with hip `h`, knee `k` and ankle `a` (world positions) for `target`.
+/// Non-finite input leaves the leg as it is (identity deltas, `reached: false`).
+pub fn solve_two_bone(h: Vec3, k: Vec3, a: Vec3, target: Vec3, pole: Vec3) -> TwoBoneSolution {
+    let unchanged = TwoBoneSolution {
+        knee: k,
+        ankle: a,
+        hip_delta: Quat::IDENTITY,
+        knee_delta: Quat::IDENTITY,
+        reached: false,
+    };
+    if !(h.is_finite() && k.is_finite() && a.is_finite() && target.is_finite()) {
+        return unchanged;
+    }
+    let (thigh, shin) = ((k - h).length(), (a - k).length());
+    if thigh < 1e-6 || shin < 1e-6 {
+        return unchanged;
+    }
+    let to_target = target - h;
+    let dist = to_target.length();
+    let lo = (thigh - shin).abs() * 1.001 + 1e-6;
+    let hi = (thigh + shin) * REACH;
+    let c = dist.clamp(lo, hi);
+    let u = if dist > 1e-9 {
+        to_target / dist
+    } else {
+        (a - h).normalize_or(-Vec3::Y)
+    };
+    // Bend direction: the animated knee's offset from the animated hip-ankle line (so the
+    // knee plane and its side are kept), else the pole; then made perpendicular to the new
+    // hip-target line.
+    let side = |v: Vec3, axis: Vec3| v - axis * v.dot(axis);
+    let ha = (a - h).normalize_or(u);
+    let mut bend = side(k - h, ha);
+    if bend.length_squared() < 1e-10 * thigh * thigh {
+        bend = pole;
+    }
+    let mut w = side(bend, u);
+    if w.length_squared() < 1e-12 {
+        w = side(pole, u);
+    }
+    if w.length_squared() < 1e-12 {
+        w = u.any_orthonormal_vector();
+    }
+    let w = w.normalize();
+    let along = (thigh * thigh - shin * shin + c * c) / (2.0 * c);
+    let up = (thigh * thigh - along * along).max(0.0).sqrt();
+    let knee = h + u * along + w * up;
+    let ankle = h + u * c;
+    let hip_delta = Quat::from_rotation_arc((k - h) / thigh, (knee - h) / thigh);
+    let shin_after = hip_delta * (a - k);
+    let knee_delta = Quat::from_rotation_arc(shin_after / shin, (ankle - knee) / shin);
+    TwoBoneSolution {
+        knee,
+        ankle,
+        hip_delta,
+        knee_delta,
+        reached: (dist - c).abs() < 1e-5,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check(h: Vec3, k: Vec3, a: Vec3, t: Vec3) -> TwoBoneSolution {
+        let s = solve_two_bone(h, k, a, t, Vec3::Z);
+        // Applying the deltas to the bones lands where the solution says.
+        let knee = h + s.hip_delta * (k - h);
+        let ankle = knee + s.knee_delta * (s.hip_delta * (a - k));
+        assert!((knee - s.knee).length() < 1e-4, "{knee} vs {}", s.knee);
+        assert!((ankle - s.ankle).length() < 1e-4, "{ankle} vs {}", s.ankle);
+        // Bone lengths kept.
+        assert!(((s.knee - h).length() - (k - h).length()).abs() < 1e-4);
+        assert!(((s.ankle - s.knee).length() - (a - k).length()).abs() < 1e-4);
+        s
+    }
+
+    #[test]
+    fn reaches_targets_and_keeps_the_knee_plane() {
+        let (h, k, a) = (
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.55, 0.1),
+            Vec3::new(0.0, 0.1, 0.0),
+        );
+        for t in [
+            Vec3::new(0.0, 0.2, 0.3),
+            Vec3::new(0.1, 0.3, -0.2),
+            Vec3::new(0.0, 0.6, 0.0),
+        ] {
+            let s = check(h, k, a, t);
+            assert!(s.reached);
+            assert!((s.ankle - t).length() < 1e-4);
+            // The knee stays in front (the animated plane is x = 0 with the knee at +z).
+            if t.x == 0.0 {
+                assert!(s.knee.x.abs() < 1e-4 && s.knee.z > 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn degenerate_legs_are_handled() {
+        let (h, a) = (Vec3::new(0.0, 1.0, 0.0), Vec3::new(0.0, 0.1, 0.0));
+        // A straight leg bends toward the pole.
+        let s = check(h, Vec3::new(0.0, 0.55, 0.0), a, Vec3::new(0.0, 0.3, 0.0));
+        assert!(s.reached && s.knee.z > 0.0);
+        // Out of reach: as close as allowed, along the line, and reported.
+        let s = check(h, Vec3::new(0.0, 0.55, 0.05), a, Vec3::new(0.0, -2.0, 0.0));
+        assert!(!s.reached);
+        assert!(s.ankle.y > -0.0 && s.ankle.y < 0.12);
+        // Target at the hip: the leg folds as far as it can.
+        let s = check(h, Vec3::new(0.0, 0.55, 0.05), a, h);
+        assert!((s.ankle - h).length() < 1e-3);
+        // NaN: nothing moves.
+        let s = solve_two_bone(h, Vec3::new(0.0, 0.55, 0.05), a, Vec3::NAN, Vec3::Z);
+        assert_eq!(s.hip_delta, Quat::IDENTITY);
+        assert!(!s.reached);
+    }
+}

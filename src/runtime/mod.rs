@@ -1,0 +1,11 @@
+//! The runtime half: what runs inside a game frame. Everything here works on caller-owned or
+//! preallocated buffers, never allocates per frame and never panics on bad input; building
+//! a path or a heightfield (between frames) may allocate.
+//!
+//! So far: paths parameterised by distance ([`path`]), the ground the feet stand on
+//! ([`ground`]) and two-bone IK ([`ik`]). The search lives in [`crate::search`], the
+//! database in [`crate::db`], stride rebuilding in [`crate::anim::stride`].
+
+pub mod ground;
+pub mod ik;
+pub mod path;
