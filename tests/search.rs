@@ -34,7 +34,12 @@ fn db() -> &'static (Database, SearchIndex, SearchIndex) {
         let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
         let db = Database::from_bytes(&bytes).unwrap();
         let kd = SearchIndex::with_layout(&db, Layout::KdTree);
+        assert!(
+            kd.pca.is_some(),
+            "default-weighted queries are bounded in principal axes"
+        );
         let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
+        assert!(temporal.pca.is_none());
         (db, kd, temporal)
     })
 }
@@ -179,9 +184,15 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         } else {
             (0..dims).map(|_| (rng.f() - 0.5) * 6.0).collect()
         };
-        let m: Vec<f32> = (0..dims)
-            .map(|_| if rng.f() < 0.15 { 0.0 } else { rng.f() * 3.0 })
-            .collect();
+        // Half the queries use the schema's default multipliers (the index bounds those with
+        // principal-axis boxes), half random ones (original-space boxes).
+        let m: Vec<f32> = if rng.f() < 0.5 {
+            db.schema().default_multipliers()
+        } else {
+            (0..dims)
+                .map(|_| if rng.f() < 0.15 { 0.0 } else { rng.f() * 3.0 })
+                .collect()
+        };
         let filter = random_filter(&mut rng, frames, db.schema().tags.len());
         let current = (rng.f() < 0.5).then(|| rng.below(frames) as u32);
         let transition_cost = if rng.f() < 0.5 { rng.f() * 0.5 } else { 0.0 };

@@ -7,6 +7,11 @@
 //! have, the range of stop distances and speeds), so whole nodes are skipped by the filter
 //! as well as by their distance bound.
 //!
+//! With the KD-tree layout the tree is split in principal-component coordinates of the
+//! enabled dimensions, and a second set of boxes in those coordinates bounds every query
+//! that uses the schema's default multipliers ([`Pca`]); other multipliers use the boxes in
+//! the original coordinates.
+//!
 //! Boxes are stored in groups of 16 siblings, dimension by dimension within a group, so the
 //! lower bounds of a node's 16 children are computed from one contiguous run of memory, 16
 //! lanes at a time. The index keeps its own copy of the features in block order for the same
@@ -93,9 +98,188 @@ pub enum Layout {
     KdTree,
 }
 
+/// Boxes in principal-component coordinates, for queries with the schema's default
+/// multipliers (every enabled dimension weighted 1).
+///
+/// Rotating the enabled dimensions onto their principal axes changes no distance (the
+/// rotation is orthonormal), but the database's frames lie close to a few of those axes, so
+/// boxes in the rotated space are far tighter and prune far more. Leaves are still scored
+/// in the original space, so costs are exactly brute force's.
+#[derive(Debug, Clone)]
+pub struct Pca {
+    /// The enabled dimensions, in order.
+    pub dims: Vec<u32>,
+    /// Rotation, `k × k` row-major: row `i` is principal axis `i` (largest variance first).
+    pub rotation: Vec<f32>,
+    /// The multipliers the rotation is valid for (1 on `dims`, 0 elsewhere).
+    pub multipliers: Vec<f32>,
+    /// Boxes per level (only `lo` and `hi` are filled), in the rotated coordinates, with
+    /// the same nodes as [`SearchIndex::levels`].
+    pub levels: Vec<Level>,
+}
+
+impl Pca {
+    /// Number of rotated dimensions.
+    pub fn k(&self) -> usize {
+        self.dims.len()
+    }
+}
+
+/// Eigenvectors (rows, by descending eigenvalue) of a symmetric `k × k` matrix, by cyclic
+/// Jacobi rotations.
+fn symmetric_eigenvectors(mut a: Vec<f64>, k: usize) -> Vec<f64> {
+    let mut v = vec![0.0f64; k * k];
+    for i in 0..k {
+        v[i * k + i] = 1.0;
+    }
+    let trace: f64 = (0..k).map(|i| a[i * k + i].abs()).sum::<f64>().max(1e-300);
+    for _ in 0..64 {
+        let off: f64 = (0..k)
+            .flat_map(|p| (p + 1..k).map(move |q| (p, q)))
+            .map(|(p, q)| a[p * k + q] * a[p * k + q])
+            .sum();
+        if off < 1e-24 * trace * trace {
+            break;
+        }
+        for p in 0..k {
+            for q in p + 1..k {
+                let apq = a[p * k + q];
+                if apq.abs() < 1e-300 {
+                    continue;
+                }
+                let theta = (a[q * k + q] - a[p * k + p]) / (2.0 * apq);
+                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for r in 0..k {
+                    let (arp, arq) = (a[r * k + p], a[r * k + q]);
+                    a[r * k + p] = c * arp - s * arq;
+                    a[r * k + q] = s * arp + c * arq;
+                }
+                for r in 0..k {
+                    let (apr, aqr) = (a[p * k + r], a[q * k + r]);
+                    a[p * k + r] = c * apr - s * aqr;
+                    a[q * k + r] = s * apr + c * aqr;
+                }
+                for r in 0..k {
+                    let (vrp, vrq) = (v[r * k + p], v[r * k + q]);
+                    v[r * k + p] = c * vrp - s * vrq;
+                    v[r * k + q] = s * vrp + c * vrq;
+                }
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&i, &j| a[j * k + j].total_cmp(&a[i * k + i]));
+    let mut rows = vec![0.0f64; k * k];
+    for (r, &i) in order.iter().enumerate() {
+        for c in 0..k {
+            rows[r * k + c] = v[c * k + i];
+        }
+    }
+    rows
+}
+
+/// The principal axes of the enabled dimensions and every frame's rotated coordinates
+/// (column-major, `k × padded`).
+fn principal_axes(db: &Database) -> Option<(Vec<u32>, Vec<f32>, Vec<f32>, Vec<f32>)> {
+    let m = db.schema().default_multipliers();
+    let dims: Vec<u32> = (0..db.dims() as u32)
+        .filter(|&d| m[d as usize] == 1.0)
+        .collect();
+    if dims.len() < 2 || m.iter().any(|&x| x != 0.0 && x != 1.0) {
+        return None;
+    }
+    let k = dims.len();
+    let frames = db.frames();
+    let padded = db.padded_frames();
+    let cols: Vec<&[f32]> = dims
+        .iter()
+        .map(|&d| db.feature_column(d as usize))
+        .collect();
+    let step = frames.div_ceil(100_000).max(1);
+    let samples: Vec<usize> = (0..frames).step_by(step).collect();
+    let n = samples.len() as f64;
+    let mean: Vec<f64> = cols
+        .iter()
+        .map(|c| samples.iter().map(|&f| c[f] as f64).sum::<f64>() / n)
+        .collect();
+    let mut cov = vec![0.0f64; k * k];
+    let mut x = vec![0.0f64; k];
+    for &f in &samples {
+        for i in 0..k {
+            x[i] = cols[i][f] as f64 - mean[i];
+        }
+        for i in 0..k {
+            for j in i..k {
+                cov[i * k + j] += x[i] * x[j];
+            }
+        }
+    }
+    for i in 0..k {
+        for j in 0..i {
+            cov[i * k + j] = cov[j * k + i];
+        }
+    }
+    let rot64 = symmetric_eigenvectors(cov, k);
+    let rotation: Vec<f32> = rot64.iter().map(|&v| v as f32).collect();
+    let mut rotated = vec![0.0f32; k * padded];
+    for f in 0..frames {
+        for i in 0..k {
+            let row = &rotation[i * k..(i + 1) * k];
+            rotated[i * padded + f] = row.iter().zip(&cols).map(|(r, c)| r * c[f]).sum();
+        }
+    }
+    Some((dims, rotation, m, rotated))
+}
+
+/// Boxes of every level from per-slot coordinates (`coord(slot, d)`), with the node layout
+/// of `shape`.
+fn boxes(
+    shape: &[Level],
+    dims: usize,
+    frames: usize,
+    coord: impl Fn(usize, usize) -> f32,
+) -> Vec<Level> {
+    let mut out: Vec<Level> = Vec::with_capacity(shape.len());
+    for (li, s) in shape.iter().enumerate() {
+        let groups = s.nodes.div_ceil(FANOUT);
+        let mut l = Level {
+            nodes: s.nodes,
+            lo: vec![f32::INFINITY; dims * groups * FANOUT],
+            hi: vec![f32::NEG_INFINITY; dims * groups * FANOUT],
+            ..Level::default()
+        };
+        for n in 0..s.nodes {
+            for d in 0..dims {
+                let at = l.at(d, n, dims);
+                if li == 0 {
+                    for slot in n * BLOCK..((n + 1) * BLOCK).min(frames) {
+                        let v = coord(slot, d);
+                        l.lo[at] = l.lo[at].min(v);
+                        l.hi[at] = l.hi[at].max(v);
+                    }
+                } else {
+                    let below = &out[li - 1];
+                    for c in n * FANOUT..((n + 1) * FANOUT).min(below.nodes) {
+                        let bat = below.at(d, c, dims);
+                        l.lo[at] = l.lo[at].min(below.lo[bat]);
+                        l.hi[at] = l.hi[at].max(below.hi[bat]);
+                    }
+                }
+            }
+        }
+        out.push(l);
+    }
+    out
+}
+
 /// The hierarchy; `levels[0]` are the 16-frame blocks, the last level the roots.
 #[derive(Debug, Clone)]
 pub struct SearchIndex {
+    /// Principal-axis boxes for default-weighted queries (KD-tree layout only).
+    pub pca: Option<Pca>,
     /// Levels, finest first.
     pub levels: Vec<Level>,
     /// Feature dimensions.
@@ -164,13 +348,23 @@ impl SearchIndex {
         let frames = db.frames();
         let padded = db.padded_frames();
         let mut slot_frame: Vec<u32> = (0..frames as u32).collect();
+        let axes = if layout == Layout::KdTree {
+            principal_axes(db)
+        } else {
+            None
+        };
         if layout == Layout::KdTree {
-            kd_order(
-                &mut slot_frame,
-                db.features(),
-                padded,
-                &db.schema().default_multipliers(),
-            );
+            match &axes {
+                Some((dims_a, _, _, rotated)) => {
+                    kd_order(&mut slot_frame, rotated, padded, &vec![1.0; dims_a.len()]);
+                }
+                None => kd_order(
+                    &mut slot_frame,
+                    db.features(),
+                    padded,
+                    &db.schema().default_multipliers(),
+                ),
+            }
         }
         slot_frame.resize(padded, u32::MAX);
         let src = db.features();
@@ -324,7 +518,20 @@ impl SearchIndex {
             }
             levels.push(up);
         }
+        let pca = axes.map(|(dims_a, rotation, multipliers, rotated)| {
+            let k = dims_a.len();
+            let levels = boxes(&levels, k, frames, |slot, d| {
+                rotated[d * padded + slot_frame[slot] as usize]
+            });
+            Pca {
+                dims: dims_a,
+                rotation,
+                multipliers,
+                levels,
+            }
+        });
         SearchIndex {
+            pca,
             levels,
             dims,
             layout,

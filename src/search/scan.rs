@@ -15,6 +15,9 @@ const PRUNE_MARGIN: f32 = 1e-4;
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     active: ActiveDims,
+    /// The query in principal-axis coordinates (unit multipliers), when the index's
+    /// rotation applies.
+    rotated: ActiveDims,
     costs: [f32; BLOCK],
     /// Blocks scored by the last search.
     pub blocks_scored: u64,
@@ -384,9 +387,45 @@ pub fn search(
     scratch.blocks_scored = 0;
     scratch.nodes_bounded = 0;
     let ctx = Ctx::new(db, kernel, query).over_index(index);
+    // Bound with principal-axis boxes when the query uses the multipliers they are for.
+    let pca = index
+        .pca
+        .as_ref()
+        .filter(|p| p.multipliers.as_slice() == query.multipliers);
+    if let Some(p) = pca {
+        let k = p.k();
+        let r = &mut scratch.rotated;
+        r.dims.clear();
+        r.query.clear();
+        r.multiplier.clear();
+        for i in 0..k {
+            let row = &p.rotation[i * k..(i + 1) * k];
+            let v: f32 = row
+                .iter()
+                .zip(&p.dims)
+                .map(|(a, &d)| a * query.features[d as usize])
+                .sum();
+            r.dims.push(i as u32);
+            r.query.push(v);
+            r.multiplier.push(1.0);
+        }
+    }
     let mut best = ctx.seed(scratch);
     let top = index.levels.len() - 1;
+    let bounds = match pca {
+        Some(p) => Bounds {
+            levels: &p.levels,
+            dims: p.k(),
+            rotated: true,
+        },
+        None => Bounds {
+            levels: &index.levels,
+            dims: index.dims,
+            rotated: false,
+        },
+    };
     let exact = descend(
+        &bounds,
         &ctx,
         index,
         top,
@@ -399,7 +438,15 @@ pub fn search(
 }
 
 /// Visits nodes `range` of `level` best-first. Returns false when the allowance ran out.
+/// Which boxes bound the nodes: the original ones, or the principal-axis ones.
+struct Bounds<'a> {
+    levels: &'a [Level],
+    dims: usize,
+    rotated: bool,
+}
+
 fn descend(
+    bounds: &Bounds,
     ctx: &Ctx,
     index: &SearchIndex,
     level: usize,
@@ -411,15 +458,14 @@ fn descend(
     const MAX: usize = 64;
     debug_assert!(range.len() <= MAX);
     let lv = &index.levels[level];
+    let bx = &bounds.levels[level];
     let mut lb = [0.0f32; MAX];
-    bound_nodes(
-        ctx.kernel,
-        lv,
-        index.dims,
-        range.clone(),
-        &scratch.active,
-        &mut lb,
-    );
+    let active = if bounds.rotated {
+        &scratch.rotated
+    } else {
+        &scratch.active
+    };
+    bound_nodes(ctx.kernel, bx, bounds.dims, range.clone(), active, &mut lb);
     scratch.nodes_bounded += range.len() as u64;
     let bias = ctx.query.transition_cost;
     // Candidates: nodes whose bound may beat the best so far and whose frames the filter
@@ -449,7 +495,16 @@ fn descend(
         } else {
             let below = index.levels[level - 1].nodes;
             let kids = node * FANOUT..((node + 1) * FANOUT).min(below);
-            if !descend(ctx, index, level - 1, kids, best, scratch, allowance) {
+            if !descend(
+                bounds,
+                ctx,
+                index,
+                level - 1,
+                kids,
+                best,
+                scratch,
+                allowance,
+            ) {
                 return false;
             }
         }
