@@ -181,9 +181,12 @@ fn symmetric_eigenvectors(mut a: Vec<f64>, k: usize) -> Vec<f64> {
     rows
 }
 
-/// The principal axes of the enabled dimensions and every frame's rotated coordinates
-/// (column-major, `k × padded`).
-fn principal_axes(db: &Database) -> Option<(Vec<u32>, Vec<f32>, Vec<f32>, Vec<f32>)> {
+/// Enabled dimensions, rotation (`k × k`), the multipliers it is for, and every frame's
+/// rotated coordinates (column-major, `k × padded`).
+type Axes = (Vec<u32>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+/// The principal axes of the enabled dimensions and every frame's rotated coordinates.
+fn principal_axes(db: &Database) -> Option<Axes> {
     let m = db.schema().default_multipliers();
     let dims: Vec<u32> = (0..db.dims() as u32)
         .filter(|&d| m[d as usize] == 1.0)

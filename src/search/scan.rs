@@ -437,7 +437,7 @@ pub fn search(
     ctx.result(best, exact)
 }
 
-/// Visits nodes `range` of `level` best-first. Returns false when the allowance ran out.
+/// Visits nodes `range` of `level` best-first (nearest box first, depth first). Returns false when the allowance ran out.
 /// Which boxes bound the nodes: the original ones, or the principal-axis ones.
 struct Bounds<'a> {
     levels: &'a [Level],
@@ -445,6 +445,7 @@ struct Bounds<'a> {
     rotated: bool,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn descend(
     bounds: &Bounds,
     ctx: &Ctx,
