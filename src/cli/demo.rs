@@ -150,6 +150,46 @@ pub fn run(data: &Path) -> Result<()> {
         report.bytes as f64 / report.frames as f64,
         report.max_pose_error * 1000.0
     );
-    say!("Next stages (search, locomotion, crowds) are not built yet; see the README.");
+
+    // Search it: the pruned search against brute force on the database's own frames with
+    // noise, transitions only.
+    use footfall::search::{
+        Filter, Kernel, Query, Scratch, SearchIndex, Unlimited, brute_force, search,
+    };
+    let built = Instant::now();
+    let index = SearchIndex::new(&db);
+    let index_ms = built.elapsed().as_secs_f64() * 1e3;
+    let queries = super::search::real_queries(&db, 1000, 0.05, 11);
+    let m = db.schema().default_multipliers();
+    let filter = Filter::transitions();
+    let kernel = Kernel::best();
+    let mut scratch = Scratch::new(db.dims());
+    let (mut brute_s, mut pruned_s, mut same) = (0.0f64, 0.0f64, 0usize);
+    for q in &queries {
+        let query = Query {
+            features: q,
+            multipliers: &m,
+            filter: &filter,
+            current: None,
+            transition_cost: 0.0,
+        };
+        let t = Instant::now();
+        let a = brute_force(&db, kernel, &query, &mut scratch);
+        brute_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let b = search(&db, &index, kernel, &query, &mut scratch, &mut Unlimited);
+        pruned_s += t.elapsed().as_secs_f64();
+        same += (a == b) as usize;
+    }
+    say!(
+        "Searched it {} times ({} kernel, index built in {index_ms:.0} ms): brute force {:.1} µs, pruned {:.1} µs per query ({:.1}× faster), same answer {same}/{}.",
+        queries.len(),
+        kernel.name(),
+        brute_s / queries.len() as f64 * 1e6,
+        pruned_s / queries.len() as f64 * 1e6,
+        brute_s / pruned_s.max(1e-12),
+        queries.len()
+    );
+    say!("Next stages (locomotion along paths, crowds, viewer) are not built yet; see the README.");
     Ok(())
 }
