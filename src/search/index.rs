@@ -408,22 +408,11 @@ impl SearchIndex {
         let speed = gather_f(db.speed());
 
         let blocks = padded / BLOCK;
-        let groups = blocks.div_ceil(FANOUT);
+        // Filter summaries per node; the boxes come after, from `boxes`.
         let mut l0 = Level {
             nodes: blocks,
-            lo: vec![f32::INFINITY; dims * groups * FANOUT],
-            hi: vec![f32::NEG_INFINITY; dims * groups * FANOUT],
             ..Level::default()
         };
-        for b in 0..blocks {
-            let real = ((b + 1) * BLOCK).min(frames) - b * BLOCK;
-            for d in 0..dims {
-                let v = &features[(b * dims + d) * BLOCK..][..real];
-                let at = l0.at(d, b, dims);
-                l0.lo[at] = v.iter().copied().fold(f32::INFINITY, f32::min);
-                l0.hi[at] = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            }
-        }
         for b in 0..blocks {
             let first = b * BLOCK;
             let end = ((b + 1) * BLOCK).min(frames);
@@ -470,23 +459,10 @@ impl SearchIndex {
             let n = below.nodes.div_ceil(FANOUT);
             let mut up = Level {
                 nodes: n,
-                lo: vec![f32::INFINITY; dims * n.div_ceil(FANOUT) * FANOUT],
-                hi: vec![f32::NEG_INFINITY; dims * n.div_ceil(FANOUT) * FANOUT],
                 ..Level::default()
             };
             for p in 0..n {
                 let kids = p * FANOUT..((p + 1) * FANOUT).min(below.nodes);
-                for d in 0..dims {
-                    let at = up.at(d, p, dims);
-                    up.lo[at] = kids
-                        .clone()
-                        .map(|c| below.lo[below.at(d, c, dims)])
-                        .fold(f32::INFINITY, f32::min);
-                    up.hi[at] = kids
-                        .clone()
-                        .map(|c| below.hi[below.at(d, c, dims)])
-                        .fold(f32::NEG_INFINITY, f32::max);
-                }
                 up.first
                     .push(kids.clone().map(|c| below.first[c]).min().unwrap_or(0));
                 up.end
@@ -520,6 +496,13 @@ impl SearchIndex {
                 );
             }
             levels.push(up);
+        }
+        let original = boxes(&levels, dims, frames, |slot, d| {
+            features[((slot / BLOCK) * dims + d) * BLOCK + slot % BLOCK]
+        });
+        for (level, b) in levels.iter_mut().zip(original) {
+            level.lo = b.lo;
+            level.hi = b.hi;
         }
         let pca = axes.map(|(dims_a, rotation, multipliers, rotated)| {
             let k = dims_a.len();
