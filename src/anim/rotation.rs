@@ -53,7 +53,8 @@ impl RotationOrder {
         self.0.iter().map(|a| a.letter()).collect()
     }
 
-    fn glam(self) -> EulerRot {
+    /// The same order as glam names it (intrinsic rotations, applied left to right).
+    pub fn glam(self) -> EulerRot {
         use Axis::*;
         match self.0 {
             [X, Y, Z] => EulerRot::XYZ,

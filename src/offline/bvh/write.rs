@@ -3,10 +3,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use glam::{DQuat, EulerRot, Quat, Vec3};
+use glam::{DQuat, Quat, Vec3};
 
 use crate::anim::Clip;
-use crate::anim::rotation::{Axis, RotationOrder};
+use crate::anim::rotation::RotationOrder;
 use crate::anim::skeleton::Channel;
 use crate::error::{Error, Result};
 
@@ -161,16 +161,7 @@ fn euler_degrees(order: RotationOrder, q: Quat) -> [f32; 3] {
     if miss <= 1e-6 {
         return angles.map(f32::to_degrees);
     }
-    use Axis::*;
-    let euler = match order.0 {
-        [X, Y, Z] => EulerRot::XYZ,
-        [X, Z, Y] => EulerRot::XZY,
-        [Y, X, Z] => EulerRot::YXZ,
-        [Y, Z, X] => EulerRot::YZX,
-        [Z, X, Y] => EulerRot::ZXY,
-        [Z, Y, X] => EulerRot::ZYX,
-        _ => unreachable!("RotationOrder::new rejects repeated axes"),
-    };
+    let euler = order.glam();
     let q = DQuat::from_xyzw(q.x.into(), q.y.into(), q.z.into(), q.w.into());
     let n = q.length();
     let q = if n.is_finite() && n > 0.0 { q / n } else { q };
