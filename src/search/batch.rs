@@ -141,7 +141,7 @@ impl Searcher {
         let mut staged = self.staged.lock().expect("not poisoned");
         order.clear();
         order.extend(0..requests.len() as u32);
-        // Forced first, then the longest waiting, then request order (stable).
+        // Forced first, then the longest waiting, then request order.
         order.sort_unstable_by_key(|&i| {
             let r = &requests[i as usize];
             (!r.forced, std::cmp::Reverse(r.waited), i)
@@ -168,7 +168,35 @@ impl Searcher {
             .count();
         let (ids_forced, ids_rest) = order.split_at(forced);
         let (out_forced, out_rest) = staged.split_at_mut(forced);
+        // One tile of requests: searched one after another on one worker.
+        let tile = |ids: &[u32], out: &mut [SearchResult], s: &mut Scratch| {
+            for (&id, res) in ids.iter().zip(out.iter_mut()) {
+                if deadline.is_some_and(|d| Instant::now() >= d)
+                    || work.load(Ordering::Relaxed) == 0
+                {
+                    *res = SearchResult::Deferred;
+                    continue;
+                }
+                *res = run_one(
+                    db,
+                    index,
+                    kernel,
+                    &requests[id as usize].query,
+                    s,
+                    &work,
+                    deadline,
+                );
+                blocks.fetch_add(s.blocks_scored, Ordering::Relaxed);
+            }
+        };
         for (ids, out) in [(ids_forced, out_forced), (ids_rest, out_rest)] {
+            if ids.len() <= TILE {
+                // Too little to share: waking the pool would cost more than the work
+                // (tens of microseconds), so the calling thread does it.
+                let mut s = scratch[scratch.len() - 1].lock().expect("not poisoned");
+                tile(ids, out, &mut s);
+                continue;
+            }
             self.pool.install(|| {
                 ids.par_chunks(TILE)
                     .zip(out.par_chunks_mut(TILE))
@@ -177,24 +205,7 @@ impl Searcher {
                         let mut s = scratch[slot.min(scratch.len() - 1)]
                             .lock()
                             .expect("not poisoned");
-                        for (&id, res) in ids.iter().zip(out.iter_mut()) {
-                            if deadline.is_some_and(|d| Instant::now() >= d)
-                                || work.load(Ordering::Relaxed) == 0
-                            {
-                                *res = SearchResult::Deferred;
-                                continue;
-                            }
-                            *res = run_one(
-                                db,
-                                index,
-                                kernel,
-                                &requests[id as usize].query,
-                                &mut s,
-                                &work,
-                                deadline,
-                            );
-                            blocks.fetch_add(s.blocks_scored, Ordering::Relaxed);
-                        }
+                        tile(ids, out, &mut s);
                     });
             });
         }
