@@ -96,11 +96,53 @@ fn bake_repeated(clips: &[ImportedClip], min_frames: usize, name: &str) -> (Path
     (path, bytes)
 }
 
+/// A database of the bundled biped clips regenerated `seconds` long each, twice (36
+/// clips, as many as the 10k database has), so it grows in frames and not in clips.
+fn bake_long(seconds: f32, name: &str) -> (PathBuf, Vec<u8>) {
+    let start = Instant::now();
+    let mut clips = Vec::new();
+    for copy in 0..2 {
+        for mut spec in standard_set()
+            .into_iter()
+            .filter(|s| !s.name.starts_with("dog"))
+        {
+            spec.duration = seconds;
+            spec.name = format!("{}_long{copy}", spec.name);
+            let generated = footfall::offline::synth::generate(&spec).expect("synthetic clip");
+            let imported = footfall::offline::import::import_clip(
+                generated.clip,
+                &spec.name,
+                None,
+                &ImportOptions {
+                    scale_to_metres: Some(1.0),
+                    ..Default::default()
+                },
+            )
+            .expect("synthetic clip imports");
+            clips.push(imported);
+        }
+    }
+    let (bytes, report) = bake_imported(clips, &BakeConfig::default()).expect("long clips bake");
+    let path =
+        std::env::temp_dir().join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
+    std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    eprintln!(
+        "db_open/{name}: {} clips, {} frames, {:.1} MB (made and baked in {:.1} s)",
+        report.clips,
+        report.frames,
+        bytes.len() as f64 / 1e6,
+        start.elapsed().as_secs_f64()
+    );
+    (path, bytes)
+}
+
 fn bench_open(c: &mut Criterion) {
     let clips = synth_bipeds();
     let dbs = [
         ("10k", bake_repeated(&clips, 10_000, "10k")),
         ("1M", bake_repeated(&clips, 1_000_000, "1M")),
+        // 36 clips of 463 s at 60 fps: a million frames, as many clips as the 10k one.
+        ("1M_36_clips", bake_long(463.0, "1M_36_clips")),
     ];
     drop(clips);
 
