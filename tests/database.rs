@@ -497,3 +497,19 @@ fn bake_config_and_tag_sidecars() {
     assert!(e.contains("one kind of character"), "{e}");
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn embedded_bytes_open_without_a_file() {
+    #[repr(C, align(64))]
+    struct Aligned<T: ?Sized>(T);
+    static GOLDEN_BYTES: &Aligned<[u8]> = &Aligned(*include_bytes!("golden/tiny_v1.ffdb"));
+    let db = Database::from_static(&GOLDEN_BYTES.0).unwrap();
+    db.verify().unwrap();
+    assert_eq!(db.frames(), 66);
+    // Misaligned bytes are copied into aligned storage and open the same.
+    let mut shifted = vec![0u8; GOLDEN_BYTES.0.len() + 1];
+    shifted[1..].copy_from_slice(&GOLDEN_BYTES.0);
+    let leaked: &'static [u8] = Box::leak(shifted.into_boxed_slice());
+    let copy = Database::from_static(&leaked[1..]).unwrap();
+    assert_eq!(copy.features(), db.features());
+}
