@@ -3,9 +3,11 @@
 //! a path or a heightfield (between frames) may allocate.
 //!
 //! So far: paths parameterised by distance ([`path`]), the ground the feet stand on
-//! ([`ground`]) and two-bone IK ([`ik`]). The search lives in [`crate::search`], the
+//! ([`ground`]), two-bone IK ([`ik`]) and critically damped springs and
+//! inertialization ([`spring`]). The search lives in [`crate::search`], the
 //! database in [`crate::db`], stride rebuilding in [`crate::anim::stride`].
 
 pub mod ground;
 pub mod ik;
 pub mod path;
+pub mod spring;

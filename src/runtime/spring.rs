@@ -1,0 +1,181 @@
+//! Critically damped springs and inertialization, the smoothing the runtime uses for
+//! predicted footstep heights and normals and for blending clip transitions.
+//!
+//! Formulas after Holden's "Spring-It-On" (the exact, not the Euler-integrated, forms):
+//! with damping `y = 2 ln 2 / halflife`, a value `x` with velocity `v` moving toward `goal`
+//! for `dt` seconds becomes `goal + e (j0 + j1 dt)`, `v' = e (v − j1 y dt)`, where
+//! `j0 = x − goal`, `j1 = v + j0 y`, `e = exp(−y dt)`. Every function accepts any `dt ≥ 0`
+//! (0, negative or NaN leave the state as it is; a huge `dt` lands on the goal) and never produces NaN from
+//! finite input.
+
+use glam::{Quat, Vec3};
+
+/// Damping of a critically damped spring whose offset halves in about `halflife` seconds.
+#[inline]
+pub fn damping(halflife: f32) -> f32 {
+    (4.0 * std::f32::consts::LN_2) / (halflife.max(0.0) + 1e-5) / 2.0
+}
+
+/// Whether a time step moves anything: positive (not zero, negative or NaN).
+#[inline]
+fn advances(dt: f32) -> bool {
+    dt.partial_cmp(&0.0) == Some(std::cmp::Ordering::Greater)
+}
+
+#[inline]
+fn decay(y: f32, dt: f32) -> f32 {
+    (-y * dt.max(0.0)).exp()
+}
+
+/// A value and its velocity, pulled toward a goal by a critically damped spring.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Spring<T> {
+    /// Current value.
+    pub value: T,
+    /// Current velocity.
+    pub velocity: T,
+}
+
+impl Spring<f32> {
+    /// Advances toward `goal`.
+    pub fn update(&mut self, goal: f32, halflife: f32, dt: f32) {
+        if !advances(dt) {
+            return;
+        }
+        let y = damping(halflife);
+        let j0 = self.value - goal;
+        let j1 = self.velocity + j0 * y;
+        let e = decay(y, dt);
+        let dt = dt.max(0.0);
+        self.value = e * (j0 + j1 * dt) + goal;
+        self.velocity = e * (self.velocity - j1 * y * dt);
+    }
+}
+
+impl Spring<Vec3> {
+    /// Advances toward `goal`.
+    pub fn update(&mut self, goal: Vec3, halflife: f32, dt: f32) {
+        if !advances(dt) {
+            return;
+        }
+        let y = damping(halflife);
+        let j0 = self.value - goal;
+        let j1 = self.velocity + j0 * y;
+        let e = decay(y, dt);
+        let dt = dt.max(0.0);
+        self.value = e * (j0 + j1 * dt) + goal;
+        self.velocity = e * (self.velocity - j1 * y * dt);
+    }
+}
+
+/// An offset that decays to zero: added to a signal after a discontinuity (a clip change,
+/// a re-based footstep), it hides the jump and fades out without overshoot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Inertializer {
+    /// Position offset.
+    pub offset: Vec3,
+    /// Its velocity.
+    pub velocity: Vec3,
+    /// Rotation offset, as a scaled axis-angle vector.
+    pub rotation: Vec3,
+    /// Its angular velocity.
+    pub angular_velocity: Vec3,
+}
+
+impl Inertializer {
+    /// Starts a transition from a signal at `src` (with velocity `src_v`) to one at `dst`
+    /// (`dst_v`): the offset takes over the difference (adding to what is still decaying).
+    pub fn transition(&mut self, src: Vec3, src_v: Vec3, dst: Vec3, dst_v: Vec3) {
+        self.offset += src - dst;
+        self.velocity += src_v - dst_v;
+    }
+
+    /// The same for rotations (shortest way).
+    pub fn transition_rotation(&mut self, src: Quat, dst: Quat) {
+        let mut d = src * dst.inverse();
+        if d.w < 0.0 {
+            d = -d;
+        }
+        let (axis, angle) = d.to_axis_angle();
+        let v = axis * angle;
+        if v.is_finite() {
+            self.rotation += v;
+        }
+    }
+
+    /// Decays the offsets by `dt`.
+    pub fn update(&mut self, halflife: f32, dt: f32) {
+        if !advances(dt) {
+            return;
+        }
+        let y = damping(halflife);
+        let e = decay(y, dt);
+        let dt = dt.max(0.0);
+        let j1 = self.velocity + self.offset * y;
+        self.offset = e * (self.offset + j1 * dt);
+        self.velocity = e * (self.velocity - j1 * y * dt);
+        let j1 = self.angular_velocity + self.rotation * y;
+        self.rotation = e * (self.rotation + j1 * dt);
+        self.angular_velocity = e * (self.angular_velocity - j1 * y * dt);
+    }
+
+    /// A position with the offset applied.
+    pub fn apply(&self, p: Vec3) -> Vec3 {
+        p + self.offset
+    }
+
+    /// A rotation with the offset applied.
+    pub fn apply_rotation(&self, q: Quat) -> Quat {
+        let angle = self.rotation.length();
+        if angle < 1e-9 {
+            q
+        } else {
+            Quat::from_axis_angle(self.rotation / angle, angle) * q
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn springs_reach_their_goal_without_overshoot() {
+        let mut s = Spring::<f32>::default();
+        let mut prev = 0.0;
+        for _ in 0..600 {
+            s.update(1.0, 0.1, 1.0 / 120.0);
+            assert!(s.value >= prev - 1e-6 && s.value <= 1.0 + 1e-6);
+            prev = s.value;
+        }
+        assert!((s.value - 1.0).abs() < 1e-4);
+        // dt = 0 changes nothing; a huge dt lands on the goal; no NaN either way.
+        let before = s;
+        s.update(5.0, 0.1, 0.0);
+        assert_eq!(s, before);
+        s.update(5.0, 0.1, 1e9);
+        assert!((s.value - 5.0).abs() < 1e-4 && s.velocity.is_finite());
+        let mut z = Spring::<f32>::default();
+        z.update(1.0, 0.0, 0.01);
+        assert!(z.value.is_finite());
+    }
+
+    #[test]
+    fn inertialization_hides_a_jump_and_fades() {
+        let mut i = Inertializer::default();
+        i.transition(Vec3::new(0.0, 0.0, 1.0), Vec3::ZERO, Vec3::ZERO, Vec3::ZERO);
+        // Right after the switch the output is still where the old signal was.
+        assert_eq!(i.apply(Vec3::ZERO), Vec3::new(0.0, 0.0, 1.0));
+        let mut t = 0.0;
+        while t < 1.0 {
+            i.update(0.1, 1.0 / 60.0);
+            t += 1.0 / 60.0;
+            assert!(i.offset.z >= -1e-6, "no overshoot");
+        }
+        assert!(i.offset.length() < 1e-3);
+        let q = Quat::from_rotation_y(0.8);
+        let mut r = Inertializer::default();
+        r.transition_rotation(q, Quat::IDENTITY);
+        assert!(r.apply_rotation(Quat::IDENTITY).dot(q).abs() > 1.0 - 1e-5);
+    }
+}
