@@ -5,11 +5,14 @@
 //!
 //! The crate has two halves, as `../shared/DESIGN.md` lays out:
 //!
-//! * [`offline`]: import (BVH), leg-rig detection, root-motion extraction and the synthetic
-//!   data generator. It may allocate, log and take its time.
+//! * [`offline`]: import (BVH), leg-rig detection, root-motion extraction, stride analysis,
+//!   features, mirroring, the bake and the synthetic data generator. It may allocate, log
+//!   and take its time.
 //! * the runtime half, which works on caller-owned buffers, never allocates per frame and
-//!   never panics on bad input, grows out of [`anim`], the core both halves share:
-//!   skeletons, pose columns, forward kinematics, leg rigs and root motion.
+//!   never panics on bad input: [`db`] (the memory-mapped database), [`search`] (motion
+//!   matching search) and [`runtime`] (paths, ground, IK, springs).
+//! * [`anim`], the core both halves share: skeletons, pose columns, forward kinematics, leg
+//!   rigs, root motion, strides and footbase rebuilding.
 //!
 //! Units are metres, seconds and radians; Y is up; right-handed; heading 0 faces +Z.
 

@@ -3,7 +3,7 @@
 //!
 //! [`Database::open`] maps the file and validates the header, section table, bounds,
 //! alignment and sizes against the counts, in time independent of the number of frames.
-//! [`Database::verify`] checks every checksum. The layout is documented in [`format`].
+//! [`Database::verify`] checks every checksum. The layout is documented in [`mod@format`].
 
 pub mod format;
 pub mod schema;
