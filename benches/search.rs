@@ -7,7 +7,7 @@
 //! 10 k, 100 k and 1 M frames made from the bundled biped clips.
 
 use std::hint::black_box;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -321,7 +321,6 @@ fn benches(c: &mut Criterion) {
     single(c, "corpus", &db, true);
     batches(c, &db);
     growth(c);
-    let _ = Path::new("");
 }
 
 criterion_group!(search_benches, benches);

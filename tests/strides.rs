@@ -3,7 +3,7 @@
 //! to rotated, longer and higher footsteps, and property tests.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use footfall::anim::rotation::{wrap_angle, yaw_quat};
 use footfall::anim::stride::{Footstep, flags, rebuild_footbase};
@@ -487,5 +487,4 @@ fn degenerate_clips_have_defined_strides() {
     assert!(a.strides.len() >= 2);
     let (pos, _) = reconstruction_error(&a, 2);
     assert!(pos < 1e-4);
-    let _ = Path::new("");
 }

@@ -8,6 +8,8 @@
 //! (0, negative or NaN leave the state as it is; a huge `dt` lands on the goal) and never produces NaN from
 //! finite input.
 
+use std::ops::{Add, Mul, Sub};
+
 use glam::{Quat, Vec3};
 
 /// Damping of a critically damped spring whose offset halves in about `halflife` seconds.
@@ -36,35 +38,29 @@ pub struct Spring<T> {
     pub velocity: T,
 }
 
-impl Spring<f32> {
-    /// Advances toward `goal`.
-    pub fn update(&mut self, goal: f32, halflife: f32, dt: f32) {
-        if !advances(dt) {
-            return;
-        }
-        let y = damping(halflife);
-        let j0 = self.value - goal;
-        let j1 = self.velocity + j0 * y;
-        let e = decay(y, dt);
-        let dt = dt.max(0.0);
-        self.value = e * (j0 + j1 * dt) + goal;
-        self.velocity = e * (self.velocity - j1 * y * dt);
-    }
+/// One exact step of a critically damped spring from `x` (velocity `v`) toward `goal`, with
+/// damping `y` and `e = exp(-y dt)`.
+#[inline]
+fn step<T>(x: T, v: T, goal: T, y: f32, e: f32, dt: f32) -> (T, T)
+where
+    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<f32, Output = T>,
+{
+    let j0 = x - goal;
+    let j1 = v + j0 * y;
+    ((j0 + j1 * dt) * e + goal, (v - j1 * (y * dt)) * e)
 }
 
-impl Spring<Vec3> {
+impl<T> Spring<T>
+where
+    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<f32, Output = T>,
+{
     /// Advances toward `goal`.
-    pub fn update(&mut self, goal: Vec3, halflife: f32, dt: f32) {
+    pub fn update(&mut self, goal: T, halflife: f32, dt: f32) {
         if !advances(dt) {
             return;
         }
         let y = damping(halflife);
-        let j0 = self.value - goal;
-        let j1 = self.velocity + j0 * y;
-        let e = decay(y, dt);
-        let dt = dt.max(0.0);
-        self.value = e * (j0 + j1 * dt) + goal;
-        self.velocity = e * (self.velocity - j1 * y * dt);
+        (self.value, self.velocity) = step(self.value, self.velocity, goal, y, decay(y, dt), dt);
     }
 }
 
@@ -110,13 +106,9 @@ impl Inertializer {
         }
         let y = damping(halflife);
         let e = decay(y, dt);
-        let dt = dt.max(0.0);
-        let j1 = self.velocity + self.offset * y;
-        self.offset = e * (self.offset + j1 * dt);
-        self.velocity = e * (self.velocity - j1 * y * dt);
-        let j1 = self.angular_velocity + self.rotation * y;
-        self.rotation = e * (self.rotation + j1 * dt);
-        self.angular_velocity = e * (self.angular_velocity - j1 * y * dt);
+        (self.offset, self.velocity) = step(self.offset, self.velocity, Vec3::ZERO, y, e, dt);
+        (self.rotation, self.angular_velocity) =
+            step(self.rotation, self.angular_velocity, Vec3::ZERO, y, e, dt);
     }
 
     /// A position with the offset applied.

@@ -510,6 +510,5 @@ fn descend(
             }
         }
     }
-    let _ = ctx.db;
     true
 }
