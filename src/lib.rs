@@ -25,5 +25,6 @@ pub mod error;
 pub mod offline;
 pub mod runtime;
 pub mod search;
+pub mod sim;
 
 pub use error::{BvhError, Error, Result};

@@ -18,6 +18,7 @@ mod database;
 mod demo;
 mod inspect;
 mod search;
+mod simulate;
 mod strides;
 
 use std::path::PathBuf;
@@ -127,6 +128,34 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a scenario (characters, paths, ground) on a database: writes root.csv, feet.csv,
+    /// footsteps.csv, joints.csv (with --joints) and summary.json into OUT.
+    Simulate {
+        /// The database.
+        #[arg(long)]
+        db: PathBuf,
+        /// Scenario file (JSON).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Feet as the clips have them: no footstep prediction, retargeting or IK.
+        #[arg(long)]
+        baseline: bool,
+        /// Query trajectory samples at times instead of distances.
+        #[arg(long)]
+        time_samples: bool,
+        /// Also write world joint positions (joints.csv).
+        #[arg(long)]
+        joints: bool,
+        /// Worker threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Settings (JSON, any subset of the fields of `runtime::locomotion::Settings`).
+        #[arg(long)]
+        settings: Option<PathBuf>,
+    },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
         /// Folder of the bundled synthetic set (default: data/synth of this checkout).
@@ -211,6 +240,25 @@ pub fn run(args: Args) -> Result<()> {
             );
             Ok(())
         }
+        Some(Command::Simulate {
+            db,
+            scenario,
+            out,
+            baseline,
+            time_samples,
+            joints,
+            threads,
+            settings,
+        }) => simulate::run(&simulate::Options {
+            db: &db,
+            scenario: &scenario,
+            out: &out,
+            baseline,
+            time_samples,
+            joints,
+            threads,
+            settings: settings.as_deref(),
+        }),
         Some(Command::Demo { data }) => demo::run(&data.unwrap_or_else(demo::default_data_dir)),
         None => demo::run(&demo::default_data_dir()),
     }

@@ -9,5 +9,6 @@
 
 pub mod ground;
 pub mod ik;
+pub mod locomotion;
 pub mod path;
 pub mod spring;

@@ -33,6 +33,37 @@ pub struct Request<'a> {
     pub waited: u32,
 }
 
+/// Anything that can hand a batch its requests by index: a slice of [`Request`]s, or a
+/// view over caller-owned query buffers (so a frame loop never builds a request list).
+pub trait Requests: Sync {
+    /// Number of requests.
+    fn len(&self) -> usize;
+    /// Whether there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Request `i` (`i < len()`).
+    fn get(&self, i: usize) -> Request<'_>;
+}
+
+impl Requests for [Request<'_>] {
+    fn len(&self) -> usize {
+        <[Request]>::len(self)
+    }
+    fn get(&self, i: usize) -> Request<'_> {
+        self[i]
+    }
+}
+
+impl Requests for Vec<Request<'_>> {
+    fn len(&self) -> usize {
+        self.as_slice().len()
+    }
+    fn get(&self, i: usize) -> Request<'_> {
+        self[i]
+    }
+}
+
 /// How much a batch may do.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Budget {
@@ -111,6 +142,12 @@ impl Searcher {
         })
     }
 
+    /// Runs `f` inside the searcher's dedicated pool (for the per-character work of a frame,
+    /// so the engine's own threads are never used).
+    pub fn install<T: Send>(&self, f: impl FnOnce() -> T + Send) -> T {
+        self.pool.install(f)
+    }
+
     /// Worker threads.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
@@ -125,11 +162,11 @@ impl Searcher {
     ///
     /// # Panics
     /// If `results` is shorter than `requests`.
-    pub fn search_batch(
+    pub fn search_batch<R: Requests + ?Sized>(
         &self,
         db: &Database,
         index: &SearchIndex,
-        requests: &[Request],
+        requests: &R,
         results: &mut [SearchResult],
         budget: Budget,
     ) -> BatchStats {
@@ -143,7 +180,7 @@ impl Searcher {
         order.extend(0..requests.len() as u32);
         // Forced first, then the longest waiting, then request order.
         order.sort_unstable_by_key(|&i| {
-            let r = &requests[i as usize];
+            let r = requests.get(i as usize);
             (!r.forced, std::cmp::Reverse(r.waited), i)
         });
         staged.clear();
@@ -164,7 +201,7 @@ impl Searcher {
         // on the budget whatever the threads do; then the rest, longest waiting first.
         let forced = order
             .iter()
-            .take_while(|&&i| requests[i as usize].forced)
+            .take_while(|&&i| requests.get(i as usize).forced)
             .count();
         let (ids_forced, ids_rest) = order.split_at(forced);
         let (out_forced, out_rest) = staged.split_at_mut(forced);
@@ -181,7 +218,7 @@ impl Searcher {
                     db,
                     index,
                     kernel,
-                    &requests[id as usize].query,
+                    &requests.get(id as usize).query,
                     s,
                     &work,
                     deadline,

@@ -12,7 +12,7 @@ pub mod kernel;
 pub mod query;
 pub mod scan;
 
-pub use batch::{BatchStats, Budget, Request, Searcher};
+pub use batch::{BatchStats, Budget, Request, Requests, Searcher};
 pub use index::{Layout, SearchIndex};
 pub use kernel::Kernel;
 pub use kernel::Strides;

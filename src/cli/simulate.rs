@@ -1,0 +1,89 @@
+//! `footfall simulate`: run a scenario on a database and write what happened.
+
+use std::path::Path;
+
+use footfall::Result;
+use footfall::db::Database;
+use footfall::runtime::locomotion::{Mode, Settings, TrajectorySamples};
+use footfall::search::SearchIndex;
+use footfall::sim::{self, Scenario};
+
+/// Options of one run.
+pub struct Options<'a> {
+    pub db: &'a Path,
+    pub scenario: &'a Path,
+    pub out: &'a Path,
+    pub baseline: bool,
+    pub time_samples: bool,
+    pub joints: bool,
+    pub threads: usize,
+    pub settings: Option<&'a Path>,
+}
+
+pub fn run(o: &Options) -> Result<()> {
+    let db = Database::open(o.db)?;
+    let index = SearchIndex::new(&db);
+    let scenario = Scenario::read(o.scenario)?;
+    let base = match o.settings {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| footfall::Error::io(p, e))?;
+            serde_json::from_str(&text)
+                .map_err(|e| footfall::Error::InvalidArgument(format!("{}: {e}", p.display())))?
+        }
+        None => Settings::default(),
+    };
+    let settings = Settings {
+        mode: if o.baseline {
+            Mode::Baseline
+        } else {
+            Mode::Retargeted
+        },
+        samples: if o.time_samples {
+            TrajectorySamples::Time
+        } else {
+            TrajectorySamples::Distance
+        },
+        ..base
+    };
+    let (rec, _ground) = sim::run(&db, &index, &scenario, &settings, o.threads, o.joints)?;
+    let summary = sim::measure(&rec, &scenario, &settings)?;
+    sim::write_outputs(o.out, &rec, &summary)?;
+    say!(
+        "{}: {} characters, {} frames ({} mode, {} samples)",
+        scenario.name,
+        scenario.characters.len(),
+        summary.frames,
+        summary.mode,
+        summary.samples
+    );
+    say!(
+        "  skate {:.3} mm/frame   prediction {:.1} mm mean, {:.1} mm max   path {:.1} mm RMS, {:.1} mm max",
+        summary.skate_mm_per_frame,
+        summary.prediction_mean_m * 1000.0,
+        summary.prediction_max_m * 1000.0,
+        summary.path_rms_m * 1000.0,
+        summary.path_max_m * 1000.0
+    );
+    say!(
+        "  {} footsteps, {} with uninterrupted swings: prediction {:.1} mm mean, {:.1} mm max",
+        summary.footsteps.0,
+        summary.footsteps.1,
+        summary.prediction_uninterrupted_mean_m * 1000.0,
+        summary.prediction_uninterrupted_max_m * 1000.0
+    );
+    if let (Some(r), Some(f)) = (summary.stop_root_max_m, summary.stop_feet_max_m) {
+        say!(
+            "  stop: root {:.1} mm, feet {:.1} mm from the path's end",
+            r * 1000.0,
+            f * 1000.0
+        );
+    }
+    say!(
+        "  trajectory error of the chosen frames {:.1} mm; {} transitions; frame {:.3} ms median",
+        summary.trajectory_error_m * 1000.0,
+        summary.transitions,
+        summary.frame_ms_median
+    );
+    say!("  wrote {}", o.out.display());
+    Ok(())
+}

@@ -1,0 +1,318 @@
+//! What the runtime needs to know about a database, worked out once when a crowd is made:
+//! where each feature group lives, how to normalise a raw query value, the multipliers of
+//! the two trajectory schemas, and per skeleton the joints the legs and IK need.
+
+use std::ops::Range;
+
+use glam::{Quat, Vec3};
+
+use crate::db::Database;
+use crate::db::format::StrideRecord;
+use crate::error::{Error, Result};
+use crate::search::SearchIndex;
+
+use super::TrajectorySamples;
+
+/// A skeleton of the database, as the pose and IK code walks it.
+#[derive(Debug, Clone)]
+pub(crate) struct SkeletonRig {
+    /// Parent per joint (parents come first).
+    pub parents: Vec<Option<usize>>,
+    /// Hip, knee and ankle per leg.
+    pub chains: Vec<[usize; 3]>,
+    /// Per leg: the joints below the ankle (moved rigidly with it by IK).
+    pub below_ankle: Vec<Vec<usize>>,
+}
+
+/// Precomputed, read-only view of a database for the frame loop.
+#[derive(Debug)]
+pub struct Library<'db> {
+    /// The database.
+    pub db: &'db Database,
+    /// Its search index.
+    pub index: &'db SearchIndex,
+    pub(crate) dims: usize,
+    pub(crate) legs: usize,
+    pub(crate) padded: usize,
+    pub(crate) trajectory: Range<usize>,
+    pub(crate) facing: Range<usize>,
+    pub(crate) time: Range<usize>,
+    pub(crate) distances: Vec<f32>,
+    pub(crate) times: Vec<f32>,
+    /// `mean[d]` and `factor[d]`: stored = (raw − mean) × factor.
+    pub(crate) mean: Vec<f32>,
+    pub(crate) factor: Vec<f32>,
+    pub(crate) multipliers_distance: Vec<f32>,
+    pub(crate) multipliers_time: Vec<f32>,
+    pub(crate) skeletons: Vec<SkeletonRig>,
+    pub(crate) max_joints: usize,
+    pub(crate) stop_speed: f32,
+}
+
+impl<'db> Library<'db> {
+    /// Reads what the runtime needs from `db` (and checks the database has it: the
+    /// trajectory groups, at least one leg, at most 8 legs).
+    pub fn new(db: &'db Database, index: &'db SearchIndex) -> Result<Library<'db>> {
+        let schema = db.schema();
+        let group = |name: &str| -> Result<Range<usize>> {
+            schema
+                .group(name)
+                .map(|g| g.start..g.end)
+                .ok_or_else(|| Error::InvalidArgument(format!("the database has no {name}")))
+        };
+        let trajectory = group("trajectory_position")?;
+        let facing = group("trajectory_facing")?;
+        let time = group("time_position")?;
+        let legs = db.legs();
+        if legs == 0 || legs > 8 || db.frames() == 0 {
+            return Err(Error::InvalidArgument(format!(
+                "locomotion needs 1 to 8 legs and some frames (the database has {legs} legs, {} frames)",
+                db.frames()
+            )));
+        }
+        let dims = db.dims();
+        let mut factor = vec![1.0; dims];
+        for g in &schema.groups {
+            for f in &mut factor[g.start..g.end] {
+                *f = g.folded_weight / g.scale;
+            }
+        }
+        let multipliers_distance = schema.default_multipliers();
+        let mut multipliers_time = multipliers_distance.clone();
+        // The time schema: the time samples take the place of both distance groups, with
+        // the trajectory position group's weight.
+        let w = schema
+            .group("trajectory_position")
+            .map(|g| g.folded_weight * g.default_multiplier.sqrt())
+            .unwrap_or(1.0);
+        let tw = schema
+            .group("time_position")
+            .map(|g| g.folded_weight)
+            .unwrap_or(1.0);
+        for d in trajectory.clone().chain(facing.clone()) {
+            multipliers_time[d] = 0.0;
+        }
+        for d in time.clone() {
+            multipliers_time[d] = (w / tw) * (w / tw);
+        }
+        let skeletons: Vec<SkeletonRig> = schema
+            .skeletons
+            .iter()
+            .map(|s| {
+                let parents: Vec<Option<usize>> = s.joints.iter().map(|j| j.parent).collect();
+                let chains: Vec<[usize; 3]> = s.legs.iter().map(|l| l.chain).collect();
+                let below_ankle = chains
+                    .iter()
+                    .map(|c| {
+                        let mut inside = vec![false; parents.len()];
+                        inside[c[2]] = true;
+                        let mut out = Vec::new();
+                        for j in 0..parents.len() {
+                            if let Some(p) = parents[j]
+                                && inside[p]
+                            {
+                                inside[j] = true;
+                                out.push(j);
+                            }
+                        }
+                        out
+                    })
+                    .collect();
+                SkeletonRig {
+                    parents,
+                    chains,
+                    below_ankle,
+                }
+            })
+            .collect();
+        if skeletons.iter().any(|s| s.chains.len() != legs) {
+            return Err(Error::InvalidArgument(
+                "every skeleton of the database needs one rig leg per database leg".into(),
+            ));
+        }
+        let max_joints = skeletons.iter().map(|s| s.parents.len()).max().unwrap_or(0);
+        Ok(Library {
+            db,
+            index,
+            dims,
+            legs,
+            padded: db.padded_frames(),
+            trajectory,
+            facing,
+            time,
+            distances: schema.distances.clone(),
+            times: schema.times.clone(),
+            mean: schema.mean.clone(),
+            factor,
+            multipliers_distance,
+            multipliers_time,
+            skeletons,
+            max_joints,
+            stop_speed: schema.stop_speed,
+        })
+    }
+
+    /// Legs per character.
+    pub fn legs(&self) -> usize {
+        self.legs
+    }
+
+    /// Feature dimensions.
+    pub fn dims(&self) -> usize {
+        self.dims
+    }
+
+    /// The most joints any skeleton has.
+    pub fn max_joints(&self) -> usize {
+        self.max_joints
+    }
+
+    /// Multipliers of a trajectory schema.
+    pub(crate) fn multipliers(&self, samples: TrajectorySamples) -> &[f32] {
+        match samples {
+            TrajectorySamples::Distance => &self.multipliers_distance,
+            TrajectorySamples::Time => &self.multipliers_time,
+        }
+    }
+
+    /// Normalises a raw value of dimension `d`.
+    #[inline]
+    pub(crate) fn normalise(&self, d: usize, raw: f32) -> f32 {
+        (raw - self.mean[d]) * self.factor[d]
+    }
+
+    /// The raw value of dimension `d` of `frame`.
+    #[inline]
+    pub(crate) fn raw(&self, d: usize, frame: usize) -> f32 {
+        let f = self.factor[d];
+        let v = self.db.features()[d * self.padded + frame];
+        if f != 0.0 { v / f + self.mean[d] } else { 0.0 }
+    }
+
+    /// The clip record holding `frame`: (clip, first frame, frame count, fps, looping).
+    #[inline]
+    pub(crate) fn clip_span(&self, clip: usize) -> ClipSpan {
+        let c = &self.db.clips()[clip];
+        ClipSpan {
+            first: c.first_frame.get() as usize,
+            frames: c.frames.get() as usize,
+            fps: c.fps.get(),
+            looping: c.flags.get() & crate::db::format::clip_flags::LOOPING != 0,
+            skeleton: c.skeleton.get() as usize,
+        }
+    }
+
+    /// Root motion (x, z, yaw, distance) at a fractional local time of a clip.
+    #[inline]
+    pub(crate) fn root_at(&self, span: &ClipSpan, t: f32) -> RootSample {
+        let (g0, g1, u) = span.frames_at(t);
+        let col = |c: usize| {
+            let v = self.db.root_column(c);
+            v[g0] + (v[g1] - v[g0]) * u
+        };
+        RootSample {
+            position: Vec3::new(col(0), 0.0, col(1)),
+            yaw: col(2),
+            distance: col(3),
+        }
+    }
+
+    /// The distance the clip's root travels from local time `t` to global frame `end`
+    /// (which may lie past the clip's end for a looping clip's wrapping stride).
+    pub(crate) fn distance_to(&self, span: &ClipSpan, t: f32, end: i64) -> f32 {
+        let dist = self.db.root_column(3);
+        let last = span.first + span.frames - 1;
+        let now = self.root_at(span, t).distance;
+        let end_local = end - span.first as i64;
+        if end_local < span.frames as i64 {
+            let e = end.clamp(span.first as i64, last as i64) as usize;
+            return (dist[e] - now).max(0.0);
+        }
+        // Past the end: to the end, then on through the loop (or nothing more for a one-shot
+        // clip, whose partial last stride ends at its last frame).
+        let to_end = (dist[last] - now).max(0.0);
+        if !span.looping || span.frames < 2 {
+            return to_end;
+        }
+        let wrapped = ((end_local - span.frames as i64) as usize).min(span.frames - 1);
+        let step = (dist[last] - dist[last - 1]).max(0.0);
+        to_end + step + (dist[span.first + wrapped] - dist[span.first]).max(0.0)
+    }
+
+    /// Stride record `i`.
+    #[inline]
+    pub(crate) fn stride(&self, i: usize) -> &StrideRecord {
+        &self.db.strides()[i]
+    }
+
+    /// Decodes the local pose at a fractional local time into `rot` and `pos`, blending the
+    /// two neighbouring frames.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn pose_at(
+        &self,
+        clip: usize,
+        span: &ClipSpan,
+        t: f32,
+        rot: &mut [Quat],
+        pos: &mut [Vec3],
+        rot_b: &mut [Quat],
+        pos_b: &mut [Vec3],
+    ) {
+        let (g0, g1, u) = span.frames_at(t);
+        let (l0, l1) = (g0 - span.first, g1 - span.first);
+        let joints = self.skeletons[span.skeleton].parents.len();
+        if self.db.pose(clip, l0, rot, pos).is_err() {
+            rot[..joints].fill(Quat::IDENTITY);
+            pos[..joints].fill(Vec3::ZERO);
+            return;
+        }
+        if l1 != l0 && u > 1e-4 && self.db.pose(clip, l1, rot_b, pos_b).is_ok() {
+            for j in 0..joints {
+                rot[j] = rot[j].slerp(rot_b[j], u);
+                pos[j] = pos[j].lerp(pos_b[j], u);
+            }
+        }
+    }
+}
+
+/// A clip's frame range and timing.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ClipSpan {
+    pub first: usize,
+    pub frames: usize,
+    pub fps: f32,
+    pub looping: bool,
+    pub skeleton: usize,
+}
+
+impl ClipSpan {
+    /// The two global frames around local time `t` and the blend between them.
+    #[inline]
+    pub fn frames_at(&self, t: f32) -> (usize, usize, f32) {
+        let last = (self.frames - 1) as f32;
+        let t = if t.is_finite() {
+            t.clamp(0.0, last)
+        } else {
+            0.0
+        };
+        let i = t.floor();
+        let u = t - i;
+        let i = i as usize;
+        let j = (i + 1).min(self.frames - 1);
+        (self.first + i, self.first + j, u)
+    }
+
+    /// Last local time.
+    #[inline]
+    pub fn last(&self) -> f32 {
+        (self.frames - 1) as f32
+    }
+}
+
+/// The clip's root at a moment (clip space, y = 0).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RootSample {
+    pub position: Vec3,
+    pub yaw: f32,
+    pub distance: f32,
+}

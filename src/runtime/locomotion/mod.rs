@@ -1,0 +1,165 @@
+//! Locomotion: characters that follow paths with motion matching, footstep prediction,
+//! stride retargeting and IK — the system of the talk working as a whole.
+//!
+//! A [`Crowd`] holds any number of characters of one database, as arrays of small
+//! components (goal, playback, body, search state, feet, pose buffers). One call,
+//! [`Crowd::update`], runs a frame for all of them:
+//!
+//! 1. **Playback and root motion on the path.** Each character plays database frames; the
+//!    clip's root-motion *distance* (scaled for speed, slopes, corners and stopping) is how
+//!    far it moves along its path, and the path says where. Facing follows the path or
+//!    looks at a target (strafing, walking backwards), through a damped spring.
+//! 2. **Motion matching.** On an interval, on a path change and at a clip's end, a query
+//!    is built from the path (positions and facings at the schema's *distances*, in
+//!    character space) and the current frame's pose features, with filters: transitions
+//!    only into frames where the foot planted now is planted too, never into end zones,
+//!    speeds near the desired one, and near the end of the path clips that stop within
+//!    reach of it. Requests run as one budgeted batch (forced and longest-waiting first);
+//!    a transition starts only while a foot is planted and is blended by inertialization.
+//! 3. **Footstep prediction** per foot: the remaining root-motion distance until the
+//!    stride's next stance, advanced along the path, gives the character's transform when
+//!    the foot lands; the stride's stored end offset places the footstep; a downward ray
+//!    cast gives its height and normal (damped).
+//! 4. **Stride retargeting.** The footbase is rebuilt between the previous footstep (where
+//!    the foot really is) and the predicted next one from the stored trajectory sample;
+//!    step height scales with the stride-length ratio; a planted foot is locked exactly.
+//! 5. **IK.** The ankle target follows the footbase; the pelvis drops when a target would
+//!    be out of reach; two-bone IK keeps the knee plane. The same code serves any number
+//!    of legs.
+//!
+//! [`Mode::Baseline`] runs the same motion matching and path following with the feet as
+//! the clip has them, for comparison.
+
+mod crowd;
+mod library;
+
+pub use crowd::{CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats};
+pub use library::Library;
+
+use glam::Vec3;
+
+use crate::runtime::path::Path;
+
+/// Stride retargeting and footstep prediction on, or the plain baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Footstep prediction, stride retargeting and IK.
+    #[default]
+    Retargeted,
+    /// The feet as the clip has them (same motion matching and path following).
+    Baseline,
+}
+
+/// Which trajectory samples the query uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrajectorySamples {
+    /// Positions and facings at fixed distances along the path (the talk's choice).
+    #[default]
+    Distance,
+    /// Positions at fixed times at the desired speed (the classic choice, for comparison).
+    Time,
+}
+
+/// Where a character looks.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Facing {
+    /// Along the path.
+    #[default]
+    Path,
+    /// Toward a point while moving along the path (strafing, walking backwards).
+    Target(Vec3),
+}
+
+/// What a character is asked to do.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Goal {
+    /// The path to follow (from its start, or from the point nearest the character when
+    /// the goal replaces another).
+    pub path: Path,
+    /// Facing mode.
+    pub facing: Facing,
+    /// Desired speed, m/s.
+    pub speed: f32,
+    /// Stop exactly at the path's end with a stopping clip (otherwise the character keeps
+    /// its gait and marks time at the end).
+    pub stop_at_end: bool,
+}
+
+/// Tuning of the frame loop. The defaults are what the tests and benchmarks use; a JSON
+/// file with any subset of the fields overrides them (`footfall simulate --settings`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    /// Retargeted or baseline.
+    pub mode: Mode,
+    /// Trajectory schema of the queries.
+    pub samples: TrajectorySamples,
+    /// Seconds between searches (more often on a path change or at a clip's end).
+    pub search_interval: f32,
+    /// Cost added to every frame but the current one (a bias for continuing).
+    pub transition_cost: f32,
+    /// Half-life of the inertialization of a transition, seconds.
+    pub blend_halflife: f32,
+    /// Half-life of the facing spring, seconds.
+    pub yaw_halflife: f32,
+    /// Half-life of the root height and predicted footstep height and normal, seconds.
+    pub ground_halflife: f32,
+    /// Half-life of the speed scale, seconds.
+    pub scale_halflife: f32,
+    /// Root-motion scale limits for speed control.
+    pub min_speed_scale: f32,
+    /// Upper limit of the speed scale.
+    pub max_speed_scale: f32,
+    /// Slow down by this fraction of the slope's sine.
+    pub slope_slowdown: f32,
+    /// Slow down by this fraction for a half turn within `corner_lookahead`.
+    pub corner_slowdown: f32,
+    /// Metres ahead in which turns slow the character.
+    pub corner_lookahead: f32,
+    /// Distance from the path's end inside which stopping clips are searched for and the
+    /// root motion is scaled to stop exactly at the end, metres.
+    pub stop_radius: f32,
+    /// Scale limits of a stop (the search asks for clips that stop within them).
+    pub min_stop_scale: f32,
+    /// Upper limit of the stop scale.
+    pub max_stop_scale: f32,
+    /// How much of a longer stride's length ratio goes into the step height (1: the same
+    /// ratio).
+    pub step_height_increase: f32,
+    /// How much of a shorter stride's ratio goes into it (less than 1 keeps toe clearance
+    /// when slowing down).
+    pub step_height_decrease: f32,
+    /// Frames a deferred request may wait before it is forced.
+    pub max_wait: u32,
+    /// Compute world joint positions (for viewers and `joints.csv`).
+    pub joints: bool,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            mode: Mode::Retargeted,
+            samples: TrajectorySamples::Distance,
+            search_interval: 0.1,
+            transition_cost: 0.1,
+            blend_halflife: 0.08,
+            yaw_halflife: 0.12,
+            ground_halflife: 0.04,
+            scale_halflife: 0.15,
+            min_speed_scale: 0.5,
+            max_speed_scale: 1.15,
+            slope_slowdown: 0.5,
+            corner_slowdown: 0.3,
+            corner_lookahead: 1.0,
+            stop_radius: 4.0,
+            min_stop_scale: 0.7,
+            max_stop_scale: 1.3,
+            step_height_increase: 1.0,
+            step_height_decrease: 0.5,
+            max_wait: 4,
+            joints: true,
+        }
+    }
+}

@@ -1,0 +1,561 @@
+//! Simulating scenarios offline: run a crowd over a scenario, record what it did, measure it
+//! and write it out (`footfall simulate`).
+//!
+//! Metrics (per character and over all characters):
+//! * **foot skate**: per foot and frame, the horizontal footbase displacement weighted by
+//!   `2 − 2^(h/H)` where its height above the ground `h < H = 3.3 cm` (0 above), averaged
+//!   over every foot-frame, in mm per frame;
+//! * **footstep prediction**: the distance between where a foot was predicted to land when
+//!   it lifted off and where it landed;
+//! * **path tracking**: the horizontal distance of the root from the path (RMS and max);
+//! * **stop accuracy**: for characters told to stop, the root's and the feet's (their
+//!   midpoint's) horizontal distance from the path's end at the end, and the feet's
+//!   largest speed over the last quarter second (at rest: 0);
+//! * **trajectory error**: how far (mean, metres, at the schema's distance samples) the
+//!   chosen frames' future root positions lie from the path's — the measure that compares
+//!   distance-sampled and time-sampled queries.
+
+pub mod scenario;
+
+use std::io::Write;
+use std::path::Path as FsPath;
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::Serialize;
+
+use crate::db::Database;
+use crate::error::{Error, Result};
+use crate::runtime::ground::Ground;
+use crate::runtime::locomotion::{Crowd, Library, Settings};
+use crate::search::{Budget, SearchIndex};
+
+pub use scenario::Scenario;
+
+/// Height below which a foot counts for skating, metres.
+pub const SKATE_HEIGHT: f32 = 0.033;
+
+/// Everything a run produced, frame by frame.
+#[derive(Debug, Clone, Default)]
+pub struct Recording {
+    /// Time step.
+    pub dt: f32,
+    /// Legs per character.
+    pub legs: usize,
+    /// Character names.
+    pub names: Vec<String>,
+    /// Per frame and character: root x, y, z, yaw.
+    pub root: Vec<[f32; 4]>,
+    /// Per frame, character and foot: footbase x, y, z, yaw, planted (0/1), ground height
+    /// under it.
+    pub feet: Vec<[f32; 6]>,
+    /// Per frame, character and foot: IK target x, y, z and predicted next footstep x, y, z.
+    pub targets: Vec<[f32; 6]>,
+    /// Footsteps: character, foot, frame, landed x y z, predicted x y z (NaN: none), and
+    /// whether a transition interrupted the swing.
+    pub footsteps: Vec<(usize, usize, usize, Vec3, Vec3, bool)>,
+    /// Per frame and character: skeleton index and joint positions (when recorded).
+    pub joints: Vec<(usize, Vec<Vec3>)>,
+    /// Skeleton parents (for drawing), per skeleton.
+    pub parents: Vec<Vec<i32>>,
+    /// Seconds per update.
+    pub frame_seconds: Vec<f64>,
+    /// Searches deferred per frame.
+    pub deferred: Vec<u32>,
+    /// The paths' points (ground plane).
+    pub paths: Vec<Vec<Vec3>>,
+    /// Mean trajectory error and searches per character.
+    pub trajectory_error: Vec<(f64, u32)>,
+    /// Transitions per character.
+    pub transitions: usize,
+    /// Searches with no frame passing the filter.
+    pub no_match: usize,
+    /// Whether each character arrived (stop at end).
+    pub arrived: Vec<bool>,
+    /// Frames simulated.
+    pub frames: usize,
+}
+
+/// Runs `scenario` on `db` and records it; `joints` records world joint positions too.
+pub fn run(
+    db: &Database,
+    index: &SearchIndex,
+    scenario: &Scenario,
+    settings: &Settings,
+    threads: usize,
+    joints: bool,
+) -> Result<(Recording, Box<dyn Ground>)> {
+    scenario.validate().map_err(Error::InvalidArgument)?;
+    let ground = scenario.build_ground();
+    let lib = Library::new(db, index)?;
+    let legs = lib.legs();
+    let mut settings = settings.clone();
+    settings.joints = joints;
+    let goals = scenario.goals()?;
+    let mut crowd = Crowd::new(lib, settings, threads, goals.len())?;
+    let mut rec = Recording {
+        dt: scenario.dt,
+        legs,
+        names: scenario
+            .characters
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                if c.name.is_empty() {
+                    format!("c{i}")
+                } else {
+                    c.name.clone()
+                }
+            })
+            .collect(),
+        paths: goals.iter().map(|g| g.path.points().to_vec()).collect(),
+        parents: db
+            .schema()
+            .skeletons
+            .iter()
+            .map(|s| {
+                s.joints
+                    .iter()
+                    .map(|j| j.parent.map_or(-1, |p| p as i32))
+                    .collect()
+            })
+            .collect(),
+        ..Recording::default()
+    };
+    for g in goals {
+        crowd.spawn(g)?;
+    }
+    let frames = scenario.frames();
+    for frame in 0..frames {
+        let t0 = Instant::now();
+        let stats = crowd.update(scenario.dt, ground.as_ref(), Budget::Unlimited);
+        rec.frame_seconds.push(t0.elapsed().as_secs_f64());
+        rec.deferred.push(stats.deferred as u32);
+        rec.transitions += stats.transitions;
+        rec.no_match += stats.no_match;
+        for i in 0..crowd.len() {
+            let p = crowd.position(i);
+            rec.root.push([p.x, p.y, p.z, crowd.yaw(i)]);
+            for f in crowd.feet(i) {
+                let fb = f.footbase;
+                let g = ground
+                    .raycast_down(fb.position.x, fb.position.z, fb.position.y + 50.0)
+                    .map_or(0.0, |h| h.height);
+                rec.feet.push([
+                    fb.position.x,
+                    fb.position.y,
+                    fb.position.z,
+                    fb.yaw,
+                    f32::from(u8::from(f.planted)),
+                    g,
+                ]);
+                let (t, n) = (f.target.position, f.next.position);
+                rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
+            }
+            if joints {
+                rec.joints
+                    .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            }
+        }
+        for e in crowd.events() {
+            let c = crowd.index_of(e.character).unwrap_or(0);
+            rec.footsteps.push((
+                c,
+                e.foot as usize,
+                frame,
+                e.landed,
+                e.predicted.unwrap_or(Vec3::NAN),
+                e.interrupted,
+            ));
+        }
+    }
+    rec.frames = frames;
+    rec.trajectory_error = (0..crowd.len())
+        .map(|i| crowd.trajectory_error(i))
+        .collect();
+    rec.arrived = (0..crowd.len()).map(|i| crowd.arrived(i)).collect();
+    Ok((rec, ground))
+}
+
+/// Metrics of one character.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct CharacterMetrics {
+    /// Name.
+    pub name: String,
+    /// Foot skate, mm per frame.
+    pub skate_mm_per_frame: f64,
+    /// Footsteps landed.
+    pub footsteps: usize,
+    /// Footsteps with a prediction at lift-off.
+    pub predicted: usize,
+    /// Mean footstep prediction error, metres.
+    pub prediction_mean_m: f64,
+    /// 95th percentile prediction error, metres.
+    pub prediction_p95_m: f64,
+    /// Largest prediction error, metres.
+    pub prediction_max_m: f64,
+    /// Footsteps whose swing no transition interrupted.
+    pub uninterrupted: usize,
+    /// Mean prediction error of those, metres.
+    pub prediction_uninterrupted_mean_m: f64,
+    /// Largest prediction error of those, metres.
+    pub prediction_uninterrupted_max_m: f64,
+    /// Skate of planted feet only, mm per planted foot-frame.
+    pub skate_planted_mm_per_frame: f64,
+    /// RMS lateral deviation of the root from the path, metres.
+    pub path_rms_m: f64,
+    /// Largest lateral deviation, metres.
+    pub path_max_m: f64,
+    /// For characters told to stop: root distance from the path's end at the end, metres.
+    pub stop_root_m: Option<f64>,
+    /// Distance of the feet's midpoint from the path's end at the end, metres.
+    pub stop_feet_m: Option<f64>,
+    /// Largest foot speed over the last 0.25 s, m/s.
+    pub feet_speed_at_end: Option<f64>,
+    /// Whether it came to a stop at the end.
+    pub arrived: bool,
+    /// Mean trajectory error of the chosen frames, metres.
+    pub trajectory_error_m: f64,
+    /// Searches that chose a frame.
+    pub searches: u32,
+}
+
+/// Metrics of a run.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `retargeted` or `baseline`.
+    pub mode: String,
+    /// `distance` or `time`.
+    pub samples: String,
+    /// Frames simulated.
+    pub frames: usize,
+    /// Time step.
+    pub dt: f32,
+    /// Over every character: skate (mm/frame, every foot-frame weighted equally).
+    pub skate_mm_per_frame: f64,
+    /// Over every footstep: mean prediction error, metres.
+    pub prediction_mean_m: f64,
+    /// Over every footstep: largest prediction error, metres.
+    pub prediction_max_m: f64,
+    /// Over every uninterrupted footstep: mean prediction error, metres.
+    pub prediction_uninterrupted_mean_m: f64,
+    /// Over every uninterrupted footstep: largest prediction error, metres.
+    pub prediction_uninterrupted_max_m: f64,
+    /// Footsteps, and those with uninterrupted swings.
+    pub footsteps: (usize, usize),
+    /// Over every frame: RMS lateral deviation, metres.
+    pub path_rms_m: f64,
+    /// Largest lateral deviation, metres.
+    pub path_max_m: f64,
+    /// Largest stop error of the root, metres (characters told to stop).
+    pub stop_root_max_m: Option<f64>,
+    /// Largest stop error of the feet's midpoint, metres.
+    pub stop_feet_max_m: Option<f64>,
+    /// Mean trajectory error of the chosen frames, metres.
+    pub trajectory_error_m: f64,
+    /// Transitions.
+    pub transitions: usize,
+    /// Searches with an empty candidate set.
+    pub no_match: usize,
+    /// Median update time, ms.
+    pub frame_ms_median: f64,
+    /// 99th percentile update time, ms.
+    pub frame_ms_p99: f64,
+    /// Per character.
+    pub characters: Vec<CharacterMetrics>,
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Measures a recording.
+pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Result<Summary> {
+    let n = rec.names.len();
+    let legs = rec.legs;
+    let goals = scenario.goals()?;
+    let frames = rec.frames;
+    let mut chars = Vec::with_capacity(n);
+    let (mut skate_sum, mut skate_count) = (0.0f64, 0usize);
+    let (mut path_sq, mut path_count, mut path_max) = (0.0f64, 0usize, 0.0f64);
+    let mut all_pred: Vec<f64> = Vec::new();
+    let mut all_clean: Vec<f64> = Vec::new();
+    #[allow(clippy::needless_range_loop)]
+    for c in 0..n {
+        let mut m = CharacterMetrics {
+            name: rec.names[c].clone(),
+            arrived: rec.arrived.get(c).copied().unwrap_or(false),
+            ..CharacterMetrics::default()
+        };
+        let foot = |f: usize, k: usize| rec.feet[(f * n + c) * legs + k];
+        let (mut s, mut cnt) = (0.0f64, 0usize);
+        let (mut sp, mut cp) = (0.0f64, 0usize);
+        for f in 1..frames {
+            for k in 0..legs {
+                let (a, b) = (foot(f - 1, k), foot(f, k));
+                let h = 0.5 * ((a[1] - a[5]) + (b[1] - b[5]));
+                let disp = ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+                let mut v = 0.0;
+                if h < SKATE_HEIGHT && disp.is_finite() {
+                    let w = 2.0 - 2f32.powf(h.max(0.0) / SKATE_HEIGHT);
+                    v = (disp * w) as f64;
+                }
+                s += v;
+                cnt += 1;
+                if a[4] > 0.5 && b[4] > 0.5 {
+                    sp += v;
+                    cp += 1;
+                }
+            }
+        }
+        m.skate_planted_mm_per_frame = if cp > 0 { sp / cp as f64 * 1000.0 } else { 0.0 };
+        m.skate_mm_per_frame = if cnt > 0 {
+            s / cnt as f64 * 1000.0
+        } else {
+            0.0
+        };
+        skate_sum += s;
+        skate_count += cnt;
+        let mut errs: Vec<f64> = rec
+            .footsteps
+            .iter()
+            .filter(|e| e.0 == c)
+            .inspect(|_| m.footsteps += 1)
+            .filter(|e| e.4.is_finite())
+            .map(|e| (e.3 - e.4).length() as f64)
+            .collect();
+        m.predicted = errs.len();
+        let clean: Vec<f64> = rec
+            .footsteps
+            .iter()
+            .filter(|e| e.0 == c && e.4.is_finite() && !e.5)
+            .map(|e| (e.3 - e.4).length() as f64)
+            .collect();
+        m.uninterrupted = clean.len();
+        if !clean.is_empty() {
+            m.prediction_uninterrupted_mean_m = clean.iter().sum::<f64>() / clean.len() as f64;
+            m.prediction_uninterrupted_max_m = clean.iter().copied().fold(0.0, f64::max);
+            all_clean.extend(&clean);
+        }
+        if !errs.is_empty() {
+            m.prediction_mean_m = errs.iter().sum::<f64>() / errs.len() as f64;
+            m.prediction_max_m = errs.iter().copied().fold(0.0, f64::max);
+            all_pred.extend(&errs);
+            m.prediction_p95_m = percentile(&mut errs, 0.95);
+        }
+        let path = &goals[c].path;
+        let (mut sq, mut mx) = (0.0f64, 0.0f64);
+        for f in 0..frames {
+            let r = rec.root[f * n + c];
+            let p = Vec3::new(r[0], 0.0, r[2]);
+            let q = path.position(path.closest(p));
+            let d = Vec3::new(p.x - q.x, 0.0, p.z - q.z).length() as f64;
+            sq += d * d;
+            mx = mx.max(d);
+        }
+        m.path_rms_m = if frames > 0 {
+            (sq / frames as f64).sqrt()
+        } else {
+            0.0
+        };
+        m.path_max_m = mx;
+        path_sq += sq;
+        path_count += frames;
+        path_max = path_max.max(mx);
+        if goals[c].stop_at_end && frames > 0 {
+            let end = path.position(path.length());
+            let r = rec.root[(frames - 1) * n + c];
+            m.stop_root_m = Some(((r[0] - end.x).powi(2) + (r[2] - end.z).powi(2)).sqrt() as f64);
+            let mid = (0..legs)
+                .map(|k| {
+                    let f = foot(frames - 1, k);
+                    Vec3::new(f[0], 0.0, f[2])
+                })
+                .sum::<Vec3>()
+                / legs as f32;
+            m.stop_feet_m = Some(Vec3::new(mid.x - end.x, 0.0, mid.z - end.z).length() as f64);
+            let window = ((0.25 / rec.dt).round() as usize).max(1).min(frames - 1);
+            let mut v = 0.0f64;
+            for f in frames - window..frames {
+                for k in 0..legs {
+                    let (a, b) = (foot(f - 1, k), foot(f, k));
+                    let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2))
+                        .sqrt();
+                    v = v.max((d / rec.dt) as f64);
+                }
+            }
+            m.feet_speed_at_end = Some(v);
+        }
+        let (e, k) = rec.trajectory_error.get(c).copied().unwrap_or((0.0, 0));
+        m.trajectory_error_m = e;
+        m.searches = k;
+        chars.push(m);
+    }
+    let mut ms: Vec<f64> = rec.frame_seconds.iter().map(|s| s * 1000.0).collect();
+    let searches: u32 = chars.iter().map(|c| c.searches).sum();
+    Ok(Summary {
+        scenario: scenario.name.clone(),
+        mode: format!("{:?}", settings.mode).to_lowercase(),
+        samples: format!("{:?}", settings.samples).to_lowercase(),
+        frames,
+        dt: rec.dt,
+        skate_mm_per_frame: if skate_count > 0 {
+            skate_sum / skate_count as f64 * 1000.0
+        } else {
+            0.0
+        },
+        prediction_mean_m: if all_pred.is_empty() {
+            0.0
+        } else {
+            all_pred.iter().sum::<f64>() / all_pred.len() as f64
+        },
+        prediction_max_m: all_pred.iter().copied().fold(0.0, f64::max),
+        prediction_uninterrupted_mean_m: if all_clean.is_empty() {
+            0.0
+        } else {
+            all_clean.iter().sum::<f64>() / all_clean.len() as f64
+        },
+        prediction_uninterrupted_max_m: all_clean.iter().copied().fold(0.0, f64::max),
+        footsteps: (rec.footsteps.len(), all_clean.len()),
+        path_rms_m: if path_count > 0 {
+            (path_sq / path_count as f64).sqrt()
+        } else {
+            0.0
+        },
+        path_max_m: path_max,
+        stop_root_max_m: chars.iter().filter_map(|c| c.stop_root_m).reduce(f64::max),
+        stop_feet_max_m: chars.iter().filter_map(|c| c.stop_feet_m).reduce(f64::max),
+        trajectory_error_m: if searches > 0 {
+            chars
+                .iter()
+                .map(|c| c.trajectory_error_m * c.searches as f64)
+                .sum::<f64>()
+                / searches as f64
+        } else {
+            0.0
+        },
+        transitions: rec.transitions,
+        no_match: rec.no_match,
+        frame_ms_median: percentile(&mut ms, 0.5),
+        frame_ms_p99: percentile(&mut ms, 0.99),
+        characters: chars,
+    })
+}
+
+fn create(dir: &FsPath, name: &str) -> Result<std::io::BufWriter<std::fs::File>> {
+    let p = dir.join(name);
+    std::fs::File::create(&p)
+        .map(std::io::BufWriter::new)
+        .map_err(|e| Error::io(&p, e))
+}
+
+/// Writes `root.csv`, `feet.csv`, `footsteps.csv`, `joints.csv` (when recorded) and
+/// `summary.json` into `dir`.
+pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let n = rec.names.len();
+    let legs = rec.legs;
+    let io = |p: &str| {
+        let p = dir.join(p);
+        move |e: std::io::Error| Error::io(&p, e)
+    };
+    let mut w = create(dir, "root.csv")?;
+    writeln!(w, "frame,time,character,x,y,z,yaw").map_err(io("root.csv"))?;
+    for f in 0..rec.frames {
+        for c in 0..n {
+            let r = rec.root[f * n + c];
+            writeln!(
+                w,
+                "{f},{:.5},{},{:.5},{:.5},{:.5},{:.5}",
+                f as f32 * rec.dt,
+                rec.names[c],
+                r[0],
+                r[1],
+                r[2],
+                r[3]
+            )
+            .map_err(io("root.csv"))?;
+        }
+    }
+    w.flush().map_err(io("root.csv"))?;
+    let mut w = create(dir, "feet.csv")?;
+    writeln!(w, "frame,time,character,foot,x,y,z,yaw,planted").map_err(io("feet.csv"))?;
+    for f in 0..rec.frames {
+        for c in 0..n {
+            for k in 0..legs {
+                let v = rec.feet[(f * n + c) * legs + k];
+                writeln!(
+                    w,
+                    "{f},{:.5},{},{k},{:.5},{:.5},{:.5},{:.5},{}",
+                    f as f32 * rec.dt,
+                    rec.names[c],
+                    v[0],
+                    v[1],
+                    v[2],
+                    v[3],
+                    v[4] as u8
+                )
+                .map_err(io("feet.csv"))?;
+            }
+        }
+    }
+    w.flush().map_err(io("feet.csv"))?;
+    let mut w = create(dir, "footsteps.csv")?;
+    writeln!(
+        w,
+        "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
+    )
+    .map_err(io("footsteps.csv"))?;
+    for (c, k, f, l, p, _) in &rec.footsteps {
+        let opt = |v: f32| {
+            if v.is_finite() {
+                format!("{v:.5}")
+            } else {
+                String::new()
+            }
+        };
+        writeln!(
+            w,
+            "{},{k},{f},{:.5},{:.5},{:.5},{},{},{}",
+            rec.names[*c],
+            l.x,
+            l.y,
+            l.z,
+            opt(p.x),
+            opt(p.y),
+            opt(p.z)
+        )
+        .map_err(io("footsteps.csv"))?;
+    }
+    w.flush().map_err(io("footsteps.csv"))?;
+    if !rec.joints.is_empty() {
+        let mut w = create(dir, "joints.csv")?;
+        writeln!(w, "frame,time,character,joint,x,y,z").map_err(io("joints.csv"))?;
+        for (i, (_, js)) in rec.joints.iter().enumerate() {
+            let (f, c) = (i / n, i % n);
+            for (j, p) in js.iter().enumerate() {
+                writeln!(
+                    w,
+                    "{f},{:.5},{},{j},{:.5},{:.5},{:.5}",
+                    f as f32 * rec.dt,
+                    rec.names[c],
+                    p.x,
+                    p.y,
+                    p.z
+                )
+                .map_err(io("joints.csv"))?;
+            }
+        }
+        w.flush().map_err(io("joints.csv"))?;
+    }
+    let json = serde_json::to_string_pretty(summary).expect("serialisable");
+    let p = dir.join("summary.json");
+    std::fs::write(&p, json + "\n").map_err(|e| Error::io(&p, e))?;
+    Ok(())
+}

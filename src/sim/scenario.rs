@@ -1,0 +1,287 @@
+//! Scenario files: the ground, the characters and their paths (JSON).
+//!
+//! ```json
+//! {
+//!   "name": "zigzag",
+//!   "dt": 0.016667,
+//!   "duration": 12.0,
+//!   "ground": { "flat": { "height": 0.0 } },
+//!   "characters": [
+//!     { "name": "walker", "path": [[0, 0], [2, 3], [0, 6]], "spline": false,
+//!       "facing": "path", "speed": 1.3, "stop_at_end": true }
+//!   ]
+//! }
+//! ```
+//!
+//! Grounds: `{"flat": {"height": h}}`; `{"profile": {"direction_deg": a, "points": [[along,
+//! height], ...]}}` (a piecewise-linear height profile along a direction: slopes up and
+//! down); `{"steps": {"direction_deg": a, "start": s, "rise": r, "run": d, "count": n}}`
+//! (vertical risers); `{"terrain": {"amplitude": a, "wavelength": w, "seed": k}}` (rolling
+//! hills). Facing: `"path"` or `{"target": [x, z]}`. Path points are `[x, z]` on the ground.
+
+use std::path::Path as FsPath;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::runtime::ground::{FlatGround, Ground, Heightfield, Interpolation};
+use crate::runtime::locomotion::{Facing, Goal};
+use crate::runtime::path::Path;
+
+/// A scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (defaults to the file stem).
+    #[serde(default)]
+    pub name: String,
+    /// Time step, seconds.
+    pub dt: f32,
+    /// Simulated time, seconds.
+    pub duration: f32,
+    /// The ground.
+    pub ground: GroundSpec,
+    /// The characters.
+    pub characters: Vec<CharacterSpec>,
+}
+
+/// The ground of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum GroundSpec {
+    /// A horizontal plane.
+    Flat {
+        /// Height.
+        #[serde(default)]
+        height: f32,
+    },
+    /// A height profile along a direction.
+    Profile {
+        /// Direction of the profile's axis (heading, degrees: 0 = +Z, 90 = +X).
+        #[serde(default)]
+        direction_deg: f32,
+        /// `[along, height]` points, along increasing.
+        points: Vec<[f32; 2]>,
+    },
+    /// A flight of steps along a direction.
+    Steps {
+        /// Direction of the climb (heading, degrees).
+        #[serde(default)]
+        direction_deg: f32,
+        /// Where the first riser is, along the direction.
+        start: f32,
+        /// Height of each riser.
+        rise: f32,
+        /// Depth of each tread.
+        run: f32,
+        /// Number of steps.
+        count: u32,
+    },
+    /// Rolling hills (sums of sines).
+    Terrain {
+        /// Height amplitude, metres.
+        amplitude: f32,
+        /// Wavelength, metres.
+        wavelength: f32,
+        /// Phase seed.
+        #[serde(default)]
+        seed: u32,
+    },
+}
+
+/// Facing in a scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FacingSpec {
+    /// Along the path.
+    Path,
+    /// Toward a point.
+    Target([f32; 2]),
+}
+
+/// One character of a scenario.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CharacterSpec {
+    /// Name.
+    #[serde(default)]
+    pub name: String,
+    /// Path points `[x, z]`.
+    pub path: Vec<[f32; 2]>,
+    /// Smooth the path through its points (Catmull-Rom).
+    #[serde(default)]
+    pub spline: bool,
+    /// Facing mode.
+    #[serde(default = "default_facing")]
+    pub facing: FacingSpec,
+    /// Desired speed, m/s.
+    pub speed: f32,
+    /// Stop at the path's end.
+    #[serde(default)]
+    pub stop_at_end: bool,
+}
+
+fn default_facing() -> FacingSpec {
+    FacingSpec::Path
+}
+
+impl Scenario {
+    /// Reads a scenario file.
+    pub fn read(path: &FsPath) -> Result<Scenario> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut s: Scenario = serde_json::from_str(&text)
+            .map_err(|e| Error::InvalidArgument(format!("{}: {e}", path.display())))?;
+        if s.name.is_empty() {
+            s.name = path
+                .file_stem()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+        }
+        s.validate()
+            .map_err(|e| Error::InvalidArgument(format!("{}: {e}", path.display())))?;
+        Ok(s)
+    }
+
+    /// Checks the numbers (the paths are checked when the goals are built).
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.25) {
+            return Err(format!("dt must be in (0, 0.25] s, got {}", self.dt));
+        }
+        if !(self.duration.is_finite() && self.duration >= 0.0 && self.duration <= 7200.0) {
+            return Err(format!(
+                "duration must be in [0, 7200] s, got {}",
+                self.duration
+            ));
+        }
+        for (i, c) in self.characters.iter().enumerate() {
+            if !(c.speed.is_finite() && c.speed >= 0.0) {
+                return Err(format!("characters[{i}].speed must be >= 0"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Frames to simulate.
+    pub fn frames(&self) -> usize {
+        (self.duration / self.dt).round() as usize
+    }
+
+    /// The characters' goals.
+    pub fn goals(&self) -> Result<Vec<Goal>> {
+        self.characters
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let points: Vec<Vec3> = c.path.iter().map(|p| Vec3::new(p[0], 0.0, p[1])).collect();
+                let path = if c.spline {
+                    Path::spline(&points, 0.05)
+                } else {
+                    Path::polyline(&points)
+                }
+                .map_err(|e| Error::InvalidArgument(format!("characters[{i}].path: {e}")))?;
+                Ok(Goal {
+                    path,
+                    facing: match c.facing {
+                        FacingSpec::Path => Facing::Path,
+                        FacingSpec::Target([x, z]) => Facing::Target(Vec3::new(x, 0.0, z)),
+                    },
+                    speed: c.speed,
+                    stop_at_end: c.stop_at_end,
+                })
+            })
+            .collect()
+    }
+
+    /// The ground, built over the area the paths cover (plus a margin).
+    pub fn build_ground(&self) -> Box<dyn Ground> {
+        let (mut lo, mut hi) = (Vec3::splat(-5.0), Vec3::splat(5.0));
+        for c in &self.characters {
+            for p in &c.path {
+                if p[0].is_finite() && p[1].is_finite() {
+                    lo = lo.min(Vec3::new(p[0], 0.0, p[1]));
+                    hi = hi.max(Vec3::new(p[0], 0.0, p[1]));
+                }
+            }
+        }
+        let margin = 6.0;
+        let origin = (lo.x - margin, lo.z - margin);
+        let size = (hi - lo) + Vec3::splat(2.0 * margin);
+        let grid = |cell: f32, interpolation, f: &dyn Fn(f32, f32) -> f32| -> Box<dyn Ground> {
+            let nx = ((size.x / cell).ceil() as usize + 1).min(4096);
+            let nz = ((size.z / cell).ceil() as usize + 1).min(4096);
+            Box::new(Heightfield::from_fn(origin, cell, nx, nz, interpolation, f))
+        };
+        let along = |deg: f32| {
+            let (s, c) = deg.to_radians().sin_cos();
+            move |x: f32, z: f32| x * s + z * c
+        };
+        match self.ground.clone() {
+            GroundSpec::Flat { height } => Box::new(FlatGround { height }),
+            GroundSpec::Profile {
+                direction_deg,
+                points,
+            } => {
+                let a = along(direction_deg);
+                grid(0.1, Interpolation::Bilinear, &move |x, z| {
+                    profile(&points, a(x, z))
+                })
+            }
+            GroundSpec::Steps {
+                direction_deg,
+                start,
+                rise,
+                run,
+                count,
+            } => {
+                let a = along(direction_deg);
+                grid(0.02, Interpolation::Nearest, &move |x, z| {
+                    let u = a(x, z) - start;
+                    if u < 0.0 {
+                        0.0
+                    } else {
+                        rise * ((u / run.max(0.05)).floor() + 1.0).min(count as f32)
+                    }
+                })
+            }
+            GroundSpec::Terrain {
+                amplitude,
+                wavelength,
+                seed,
+            } => {
+                let k = std::f32::consts::TAU / wavelength.max(0.5);
+                let ph = seed as f32 * 1.7;
+                grid(0.25, Interpolation::Bilinear, &move |x, z| {
+                    amplitude
+                        * 0.5
+                        * ((k * x + ph).sin() * (0.7 * k * z + 0.3 * ph).cos()
+                            + 0.5 * (1.3 * k * (x + z) + 2.0 * ph).sin())
+                })
+            }
+        }
+    }
+}
+
+fn profile(points: &[[f32; 2]], u: f32) -> f32 {
+    match points {
+        [] => 0.0,
+        [p] => p[1],
+        _ => {
+            if u <= points[0][0] {
+                return points[0][1];
+            }
+            for w in points.windows(2) {
+                let (a, b) = (w[0], w[1]);
+                if u <= b[0] {
+                    let t = if b[0] > a[0] {
+                        (u - a[0]) / (b[0] - a[0])
+                    } else {
+                        1.0
+                    };
+                    return a[1] + (b[1] - a[1]) * t;
+                }
+            }
+            points[points.len() - 1][1]
+        }
+    }
+}
