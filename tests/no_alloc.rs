@@ -1,5 +1,5 @@
-//! Runtime code does not allocate per query: a counting allocator watches searches and
-//! batches after warm-up.
+//! Runtime code does not allocate per query or per frame: a counting allocator watches
+//! searches, batches and crowd frames after warm-up.
 
 use std::alloc::{GlobalAlloc, Layout as AllocLayout, System};
 use std::path::PathBuf;
@@ -15,6 +15,8 @@ use footfall::search::{
 struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+/// The counter is global: the tests take turns.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 // SAFETY: forwards every call to the system allocator unchanged; only counts.
 unsafe impl GlobalAlloc for Counting {
@@ -38,6 +40,7 @@ fn allocations() -> usize {
 
 #[test]
 fn searches_and_batches_do_not_allocate_per_query() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop"]
         .iter()
         .map(|n| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{n}.bvh")))
@@ -125,4 +128,59 @@ fn searches_and_batches_do_not_allocate_per_query() {
         large <= small + 8,
         "batch allocations grow with requests: {small} vs {large}"
     );
+}
+
+#[test]
+fn crowd_frames_do_not_allocate() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    use footfall::runtime::ground::FlatGround;
+    use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
+    use footfall::runtime::path::Path;
+    use glam::Vec3;
+    let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop", "walk_slow"]
+        .iter()
+        .map(|n| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{n}.bvh")))
+        .collect();
+    let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let index = SearchIndex::new(&db);
+    for threads in [1, 2] {
+        let lib = Library::new(&db, &index).unwrap();
+        let mut crowd = Crowd::new(lib, Settings::default(), threads, 64).unwrap();
+        for i in 0..64 {
+            let x = (i % 8) as f32 * 2.0;
+            let z = (i / 8) as f32 * 2.0;
+            crowd
+                .spawn(Goal {
+                    path: Path::polyline(&[
+                        Vec3::new(x, 0.0, z),
+                        Vec3::new(x + 3.0, 0.0, z + 8.0),
+                        Vec3::new(x - 2.0, 0.0, z + 14.0),
+                    ])
+                    .unwrap(),
+                    facing: Facing::Path,
+                    speed: 1.2,
+                    stop_at_end: true,
+                })
+                .unwrap();
+        }
+        let ground = FlatGround { height: 0.0 };
+        for _ in 0..30 {
+            crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        }
+        let before = allocations();
+        let mut searches = 0;
+        for _ in 0..300 {
+            searches += crowd
+                .update(1.0 / 60.0, &ground, Budget::Unlimited)
+                .requests;
+        }
+        let n = allocations() - before;
+        assert!(searches > 100, "searches ran: {searches}");
+        // The only allocations left are rayon's: handing a job to the pool from outside
+        // pushes it on the pool's injector queue, which takes a new 63-slot block now and
+        // then (three hand-offs per frame). footfall itself allocates nothing per frame.
+        assert!(n <= 15, "{threads} threads: {n} allocations in 300 frames");
+        println!("{threads} threads: {n} allocations in 300 frames (rayon's job queue)");
+    }
 }

@@ -385,7 +385,9 @@ impl<'db> Crowd<'db> {
         let there = goal.path.position(s);
         let jump = Vec3::new(here.x - there.x, 0.0, here.z - there.z);
         if jump.is_finite() {
-            b.offset.offset += jump;
+            // Where it stands now stays where it stands: the offset takes the whole gap.
+            b.offset.offset = jump;
+            b.offset.velocity = Vec3::ZERO;
         }
         b.s = s;
         b.arrived = false;
@@ -723,7 +725,9 @@ fn advance(
     let (g0, g1, u) = span.frames_at(pb.time);
     let stop_before = interp(lib.db.stop_distance(), g0, g1, u);
     let old = lib.root_at(&span, pb.time);
-    let mut t = pb.time + dt * span.fps;
+    // Arrived: hold the (stopped) pose until a new goal comes.
+    let play = if body.arrived { 0.0 } else { dt };
+    let mut t = pb.time + play * span.fps;
     let mut travelled;
     pb.ended = false;
     if t > span.last() {
@@ -800,7 +804,11 @@ fn advance(
         body.s = 0.0;
     }
     let remaining = goal.path.remaining(body.s);
-    if goal.stop_at_end && remaining < 1e-3 && clip_speed < lib.stop_speed.max(0.05) {
+    let stop_after = interp(lib.db.stop_distance(), h0, h1, hu);
+    if goal.stop_at_end
+        && remaining < 0.005
+        && (stop_after < 0.005 || clip_speed < lib.stop_speed.max(0.05))
+    {
         body.arrived = true;
     }
 
@@ -904,6 +912,12 @@ fn build_query(
     } else {
         Filter::transitions()
     };
+    // Never jump to the frames around the one playing (continuing is scored on its own):
+    // that would stutter.
+    let span = lib.clip_span(pb.clip as usize);
+    let window = (settings.exclude_window * span.fps).ceil() as u32;
+    let (first, last) = (span.first as u32, (span.first + span.frames) as u32);
+    filter.exclude[0] = pb.frame.saturating_sub(window).max(first)..(pb.frame + window).min(last);
     let planted = (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
     if ss.relax < 2 && planted != 0 && !body.fresh {
         // The same feet planted and the same feet swinging: the planted ones stay locked

@@ -100,6 +100,8 @@ pub struct Settings {
     pub search_interval: f32,
     /// Cost added to every frame but the current one (a bias for continuing).
     pub transition_cost: f32,
+    /// Frames within this many seconds of the one playing are never jumped to.
+    pub exclude_window: f32,
     /// Half-life of the inertialization of a transition, seconds.
     pub blend_halflife: f32,
     /// Half-life of the facing spring, seconds.
@@ -144,6 +146,7 @@ impl Default for Settings {
             samples: TrajectorySamples::Distance,
             search_interval: 0.1,
             transition_cost: 0.1,
+            exclude_window: 0.25,
             blend_halflife: 0.08,
             yaw_halflife: 0.12,
             ground_halflife: 0.04,

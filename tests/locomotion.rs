@@ -1,0 +1,383 @@
+//! Locomotion on databases baked from `../shared/corpus`: every shipped scenario in the
+//! retargeted and the baseline mode (metrics printed, planted feet locked, stops exact),
+//! distance against time samples, and robustness (bad paths, teleports, empty filter
+//! results, odd time steps, a simulated hour).
+
+use std::path::{Path as FsPath, PathBuf};
+use std::sync::OnceLock;
+
+use footfall::db::Database;
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::runtime::ground::{FlatGround, Ground, Heightfield, Interpolation};
+use footfall::runtime::locomotion::{
+    Crowd, Facing, Goal, Library, Mode, Settings, TrajectorySamples,
+};
+use footfall::runtime::path::Path;
+use footfall::search::{Budget, SearchIndex};
+use footfall::sim::{self, Scenario, Summary};
+use glam::Vec3;
+
+fn corpus() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus")
+}
+
+fn bake(inputs: &[PathBuf], mirror: bool) -> &'static (Database, SearchIndex) {
+    let config = BakeConfig {
+        mirror,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).expect("bake");
+    let db = Database::from_bytes(&bytes).expect("open");
+    let index = SearchIndex::new(&db);
+    Box::leak(Box::new((db, index)))
+}
+
+/// The human clips with locomotion (LAFAN1 and Bandai), mirrored.
+fn human() -> &'static (Database, SearchIndex) {
+    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+    DB.get_or_init(|| bake(&[corpus().join("lafan1"), corpus().join("bandai")], true))
+}
+
+/// The MANN dog clips (four legs).
+fn dog() -> &'static (Database, SearchIndex) {
+    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+    DB.get_or_init(|| bake(&[corpus().join("mann_dog")], false))
+}
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::read(
+        &FsPath::new(env!("CARGO_MANIFEST_DIR")).join(format!("data/scenarios/{name}.json")),
+    )
+    .expect("scenario")
+}
+
+fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summary {
+    let (rec, _) = sim::run(&db.0, &db.1, sc, settings, 2, false).expect("run");
+    for r in &rec.root {
+        assert!(r.iter().all(|v| v.is_finite()), "{}: root {r:?}", sc.name);
+    }
+    for f in &rec.feet {
+        assert!(f.iter().all(|v| v.is_finite()), "{}: foot {f:?}", sc.name);
+    }
+    sim::measure(&rec, sc, settings).expect("measure")
+}
+
+fn planted_skate(s: &Summary) -> f64 {
+    s.characters
+        .iter()
+        .map(|c| c.skate_planted_mm_per_frame)
+        .fold(0.0, f64::max)
+}
+
+const BIPED: [&str; 8] = [
+    "straight",
+    "zigzag",
+    "s_curve",
+    "turn_180",
+    "slope",
+    "steps",
+    "stop_at_goal",
+    "strafe_target",
+];
+
+#[test]
+fn every_scenario_retargeted_against_baseline() {
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    for (db, names) in [(human(), &BIPED[..]), (dog(), &["dog_trot"][..])] {
+        for name in names {
+            let sc = scenario(name);
+            let r = run(db, &sc, &Settings::default());
+            let b = run(
+                db,
+                &sc,
+                &Settings {
+                    mode: Mode::Baseline,
+                    ..Settings::default()
+                },
+            );
+            // Planted feet are locked (the only motion left is the blend of a re-based
+            // foot's height), and far below the baseline's.
+            assert!(planted_skate(&r) < 0.1, "{name}: {}", planted_skate(&r));
+            assert!(planted_skate(&r) < planted_skate(&b), "{name}");
+            assert!(
+                r.skate_mm_per_frame <= b.skate_mm_per_frame * 1.05,
+                "{name}"
+            );
+            // Characters told to stop reach the end exactly.
+            if let Some(e) = r.stop_root_max_m {
+                if r.characters.iter().all(|c| c.arrived) {
+                    assert!(e < 0.02, "{name}: stop error {e}");
+                }
+            }
+            assert!(r.footsteps.0 > 4, "{name}: {:?} footsteps", r.footsteps);
+            rows.push(format!(
+                "{:14} skate {:5.2} vs {:5.2} mm/frame (planted {:5.3} vs {:5.2})  prediction {:5.1} mm ({:5.1} uninterrupted, {}/{})  path {:4.1}/{:4.1} mm  stop root {:5.1} feet {:5.1} vs {:5.1} mm  transitions {}",
+                name,
+                r.skate_mm_per_frame,
+                b.skate_mm_per_frame,
+                planted_skate(&r),
+                planted_skate(&b),
+                r.prediction_mean_m * 1e3,
+                r.prediction_uninterrupted_mean_m * 1e3,
+                r.footsteps.1,
+                r.footsteps.0,
+                r.path_rms_m * 1e3,
+                r.path_max_m * 1e3,
+                r.stop_root_max_m.unwrap_or(0.0) * 1e3,
+                r.stop_feet_max_m.unwrap_or(0.0) * 1e3,
+                b.stop_feet_max_m.unwrap_or(0.0) * 1e3,
+                r.transitions,
+            ));
+            all.push((r, b));
+        }
+    }
+    for r in &rows {
+        println!("{r}");
+    }
+    let mean =
+        |f: &dyn Fn(&(Summary, Summary)) -> f64| all.iter().map(f).sum::<f64>() / all.len() as f64;
+    println!(
+        "mean skate {:.2} vs {:.2} mm/frame; planted {:.3} vs {:.2}; prediction {:.1} mm ({:.1} uninterrupted)",
+        mean(&|x| x.0.skate_mm_per_frame),
+        mean(&|x| x.1.skate_mm_per_frame),
+        mean(&|x| planted_skate(&x.0)),
+        mean(&|x| planted_skate(&x.1)),
+        mean(&|x| x.0.prediction_mean_m * 1e3),
+        mean(&|x| x.0.prediction_uninterrupted_mean_m * 1e3),
+    );
+}
+
+#[test]
+fn distance_samples_choose_closer_trajectories_than_time_samples() {
+    let db = human();
+    let (mut d_sum, mut t_sum) = (0.0, 0.0);
+    for name in BIPED {
+        let sc = scenario(name);
+        let d = run(db, &sc, &Settings::default());
+        let t = run(
+            db,
+            &sc,
+            &Settings {
+                samples: TrajectorySamples::Time,
+                ..Settings::default()
+            },
+        );
+        println!(
+            "{name:14} trajectory error: distance {:6.1} mm, time {:6.1} mm; skate {:.2} vs {:.2}",
+            d.trajectory_error_m * 1e3,
+            t.trajectory_error_m * 1e3,
+            d.skate_mm_per_frame,
+            t.skate_mm_per_frame
+        );
+        d_sum += d.trajectory_error_m;
+        t_sum += t.trajectory_error_m;
+    }
+    println!(
+        "mean trajectory error: distance {:.1} mm, time {:.1} mm",
+        d_sum / BIPED.len() as f64 * 1e3,
+        t_sum / BIPED.len() as f64 * 1e3
+    );
+    assert!(
+        d_sum < t_sum,
+        "distance samples should match the path better"
+    );
+}
+
+fn crowd_with(db: &'static (Database, SearchIndex), goals: Vec<Goal>) -> Crowd<'static> {
+    let lib = Library::new(&db.0, &db.1).unwrap();
+    let mut crowd = Crowd::new(lib, Settings::default(), 1, goals.len()).unwrap();
+    for g in goals {
+        crowd.spawn(g).unwrap();
+    }
+    crowd
+}
+
+fn goal(points: &[Vec3]) -> Goal {
+    Goal {
+        path: Path::polyline(points).unwrap(),
+        facing: Facing::Path,
+        speed: 1.3,
+        stop_at_end: true,
+    }
+}
+
+fn all_finite(crowd: &Crowd) -> bool {
+    (0..crowd.len()).all(|i| {
+        crowd.position(i).is_finite()
+            && crowd.yaw(i).is_finite()
+            && crowd
+                .feet(i)
+                .all(|f| f.footbase.position.is_finite() && f.target.position.is_finite())
+            && crowd.joints(i).iter().all(|j| j.is_finite())
+    })
+}
+
+#[test]
+fn bad_paths_are_errors_and_degenerate_paths_are_defined() {
+    // NaN or infinite points: an error naming the point, nothing spawned.
+    assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
+    assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, f32::INFINITY)]).is_err());
+    // One point and zero length: the character stays where it is and stands still.
+    let one = goal(&[Vec3::new(1.0, 0.0, 2.0)]);
+    let zero = goal(&[Vec3::new(-1.0, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0)]);
+    let mut crowd = crowd_with(human(), vec![one, zero]);
+    let ground = FlatGround { height: 0.0 };
+    for _ in 0..300 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        assert!(all_finite(&crowd));
+    }
+    assert!((crowd.position(0) - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-4);
+    assert!((crowd.position(1) - Vec3::new(-1.0, 0.0, 0.0)).length() < 1e-4);
+    for i in 0..2 {
+        for f in crowd.feet(i) {
+            let d = f.footbase.position - crowd.position(i);
+            assert!(
+                Vec3::new(d.x, 0.0, d.z).length() < 0.6,
+                "foot stays near: {d}"
+            );
+        }
+    }
+    // A bad desired speed is refused.
+    let mut bad = goal(&[Vec3::ZERO, Vec3::Z]);
+    bad.speed = f32::NAN;
+    assert!(crowd.spawn(bad).is_err());
+}
+
+#[test]
+fn teleports_repaths_and_empty_filter_results() {
+    let straight = goal(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 30.0)]);
+    let mut fast = goal(&[Vec3::new(3.0, 0.0, 0.0), Vec3::new(3.0, 0.0, 30.0)]);
+    // Nothing in the corpus runs at 40 m/s: the speed filter is empty, the search says so
+    // and the character carries on (filters are relaxed), never stuck, never NaN.
+    fast.speed = 40.0;
+    let mut crowd = crowd_with(human(), vec![straight, fast]);
+    let ground = FlatGround { height: 0.0 };
+    let mut no_match = 0;
+    for _ in 0..120 {
+        no_match += crowd
+            .update(1.0 / 60.0, &ground, Budget::Unlimited)
+            .no_match;
+    }
+    assert!(no_match > 0, "the impossible speed gives empty results");
+    assert!(
+        crowd.path_distance(1) > 1.0,
+        "and the character still walks"
+    );
+    let id = crowd.ids()[0];
+    crowd
+        .teleport(id, Vec3::new(20.0, 0.0, 5.0), 1.0)
+        .expect("teleport");
+    assert!(crowd.teleport(id, Vec3::NAN, 0.0).is_err());
+    crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+    assert!(all_finite(&crowd));
+    let p = crowd.position(0);
+    assert!((p - Vec3::new(20.0, 0.0, 5.0)).length() < 0.3, "{p}");
+    for f in crowd.feet(0) {
+        let d = f.footbase.position - p;
+        assert!(
+            Vec3::new(d.x, 0.0, d.z).length() < 0.7,
+            "feet placed afresh: {d}"
+        );
+    }
+    // A new path from where it stands: it walks on without a jump in any frame.
+    let here = crowd.position(0);
+    crowd
+        .set_goal(id, goal(&[here, here + Vec3::new(0.0, 0.0, 6.0)]))
+        .unwrap();
+    let mut last = here;
+    for _ in 0..240 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        let p = crowd.position(0);
+        assert!((p - last).length() < 0.05, "no jump: {last} -> {p}");
+        last = p;
+    }
+    assert!(
+        (last.x - here.x).abs() < 0.05 && last.z > here.z + 2.0,
+        "on the new path: {last}"
+    );
+    // Re-pathing mid-walk.
+    crowd
+        .set_goal(id, goal(&[last, last + Vec3::new(5.0, 0.0, 0.0)]))
+        .unwrap();
+    for _ in 0..120 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        assert!(all_finite(&crowd));
+    }
+    assert!(crowd.position(0).x > last.x + 0.5);
+    // Removing keeps the other character addressable.
+    let other = crowd.ids()[1];
+    assert!(crowd.remove(id));
+    assert!(!crowd.remove(id));
+    assert_eq!(crowd.index_of(other), Some(0));
+}
+
+#[test]
+fn odd_time_steps() {
+    let ground = Heightfield::from_fn(
+        (-10.0, -10.0),
+        0.5,
+        60,
+        60,
+        Interpolation::Bilinear,
+        |x, z| 0.2 * (0.5 * x).sin() * (0.4 * z).cos(),
+    );
+    for dt in [0.0, 1.0 / 240.0, 1.0 / 10.0, -1.0, f32::NAN, f32::INFINITY] {
+        let mut crowd = crowd_with(human(), vec![goal(&[Vec3::ZERO, Vec3::new(4.0, 0.0, 8.0)])]);
+        for _ in 0..200 {
+            crowd.update(dt, &ground, Budget::Unlimited);
+            assert!(all_finite(&crowd), "dt {dt}");
+        }
+        let moved = crowd.path_distance(0);
+        if dt.is_finite() && dt > 0.0 {
+            assert!(
+                moved > 0.5 * (200.0 * dt).min(1.0),
+                "dt {dt}: moved {moved}"
+            );
+        } else {
+            assert!(moved < 0.05, "dt {dt} must not move anything: {moved}");
+        }
+        for f in crowd.feet(0) {
+            let h = ground.raycast_down(f.footbase.position.x, f.footbase.position.z, 10.0);
+            let below = h.map_or(0.0, |h| h.height) - f.footbase.position.y;
+            assert!(below < 0.03, "dt {dt}: foot {below} m under the ground");
+        }
+    }
+}
+
+#[test]
+fn a_simulated_hour_keeps_going_without_drift_or_growth() {
+    // Round a ring in two halves, re-pathed whenever it arrives: an hour at 30 Hz.
+    let ring: Vec<Vec3> = (0..=24)
+        .map(|i| {
+            let a = i as f32 * std::f32::consts::TAU / 24.0;
+            Vec3::new(4.0 * a.sin(), 0.0, 4.0 - 4.0 * a.cos())
+        })
+        .collect();
+    let halves = [ring[..=12].to_vec(), ring[12..].to_vec()];
+    let mut crowd = crowd_with(human(), vec![goal(&halves[0])]);
+    let ground = FlatGround { height: 0.0 };
+    let dt = 1.0 / 30.0;
+    let frames = (3600.0 / dt) as usize;
+    let mut laps = 0;
+    let mut worst_off_path = 0.0f32;
+    for f in 0..frames {
+        crowd.update(dt, &ground, Budget::Unlimited);
+        if f % 300 == 0 {
+            assert!(all_finite(&crowd), "frame {f}");
+        }
+        let p = crowd.position(0);
+        let r = (Vec3::new(p.x, 0.0, p.z - 4.0)).length();
+        worst_off_path = worst_off_path.max((r - 4.0).abs());
+        if crowd.arrived(0) {
+            laps += 1;
+            let id = crowd.ids()[0];
+            crowd.set_goal(id, goal(&halves[laps % 2])).unwrap();
+        }
+    }
+    assert!(all_finite(&crowd));
+    println!("{laps} half laps in an hour; worst distance from the ring {worst_off_path:.3} m");
+    assert!(laps > 100, "it keeps walking: {laps} half laps");
+    assert!(laps < 400, "every half lap is walked: {laps}");
+    assert!(worst_off_path < 0.3, "no drift: {worst_off_path}");
+}
