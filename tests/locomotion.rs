@@ -106,9 +106,11 @@ fn every_scenario_retargeted_against_baseline() {
             );
             // Characters told to stop reach the end exactly.
             if let Some(e) = r.stop_root_max_m {
-                if r.characters.iter().all(|c| c.arrived) {
-                    assert!(e < 0.02, "{name}: stop error {e}");
-                }
+                assert!(
+                    r.characters.iter().all(|c| c.arrived),
+                    "{name}: not arrived"
+                );
+                assert!(e < 0.02, "{name}: stop error {e}");
             }
             assert!(r.footsteps.0 > 4, "{name}: {:?} footsteps", r.footsteps);
             rows.push(format!(
