@@ -1,5 +1,7 @@
-//! The main job (`cargo run --release`): runs the pipeline, as far as it is built, on the
-//! bundled synthetic data and prints what it finds against the ground truth.
+//! The main job (`cargo run --release`): runs the whole pipeline on the bundled synthetic
+//! data — import, strides against the ground truth, bake (once), search against brute force,
+//! then a crowd on terrain, retargeted and baseline — prints what it finds and writes the
+//! viewer and plots to `target/footfall-demo/`.
 
 use std::path::Path;
 use std::time::Instant;
@@ -8,6 +10,30 @@ use footfall::offline::strides::{AnalysisOptions, analyse};
 use footfall::offline::synth::truth::{check_stance, match_plants, read_truth};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::{Error, Result};
+
+/// Bakes `inputs` into `db` unless `db` is newer than all of them (`None`: reused).
+fn bake_once(
+    inputs: &[std::path::PathBuf],
+    db: &Path,
+) -> Result<Option<footfall::offline::bake::BakeReport>> {
+    let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    if let Some(t) = modified(db)
+        && inputs.iter().all(|i| modified(i).is_some_and(|m| m <= t))
+        && footfall::db::Database::open(db).is_ok_and(|d| d.verify().is_ok())
+    {
+        return Ok(None);
+    }
+    footfall::offline::bake::bake_file(
+        inputs,
+        db,
+        &footfall::offline::bake::BakeConfig {
+            mirror: true,
+            ..Default::default()
+        },
+        &|| {},
+    )
+    .map(Some)
+}
 
 /// `data/synth` of the working directory, or of the checkout this binary was built from.
 pub fn default_data_dir() -> std::path::PathBuf {
@@ -122,35 +148,31 @@ pub fn run(data: &Path) -> Result<()> {
         .join("target/footfall-demo");
     let db_path = out_dir.join("synth-biped.ffdb");
     let baked = Instant::now();
-    let report = footfall::offline::bake::bake_file(
-        &bipeds,
-        &db_path,
-        &footfall::offline::bake::BakeConfig {
-            mirror: true,
-            ..Default::default()
-        },
-        &|| {},
-    )?;
+    let report = bake_once(&bipeds, &db_path)?;
     let bake_s = baked.elapsed().as_secs_f64();
     let opened = Instant::now();
     let db = footfall::db::Database::open(&db_path)?;
     let open_us = opened.elapsed().as_secs_f64() * 1e6;
     db.verify()?;
-    say!(
-        "\nBaked {} biped clips (mirrored: {} clips, {} frames, {} feature dimensions) into {} in {bake_s:.2} s:",
-        bipeds.len(),
-        report.clips,
-        report.frames,
-        report.dims,
-        db_path.display()
-    );
-    say!(
-        "  {:.1} MB ({:.0} bytes per frame), opened in {open_us:.0} µs, all checksums verified, poses within {:.3} mm.",
-        report.bytes as f64 / 1e6,
-        report.bytes as f64 / report.frames as f64,
-        report.max_pose_error * 1000.0
-    );
-
+    match report {
+        Some(report) => say!(
+            "\nBaked {} biped clips (mirrored: {} clips, {} frames, {} feature dimensions) into {} in {bake_s:.2} s:\n  {:.1} MB ({:.0} bytes per frame), opened in {open_us:.0} µs, all checksums verified, poses within {:.3} mm.",
+            bipeds.len(),
+            report.clips,
+            report.frames,
+            report.dims,
+            db_path.display(),
+            report.bytes as f64 / 1e6,
+            report.bytes as f64 / report.frames as f64,
+            report.max_pose_error * 1000.0
+        ),
+        None => say!(
+            "\nReused {} (newer than the clips): {} clips, {} frames; opened in {open_us:.0} µs, all checksums verified.",
+            db_path.display(),
+            db.clip_count(),
+            db.frames()
+        ),
+    }
     // Search it: the pruned search against brute force on the database's own frames with
     // noise, transitions only.
     use footfall::search::{
@@ -190,6 +212,127 @@ pub fn run(data: &Path) -> Result<()> {
         brute_s / pruned_s.max(1e-12),
         queries.len()
     );
-    say!("Next stages (locomotion along paths, crowds, viewer) are not built yet; see the README.");
+    crowd(data, &out_dir, &db, &index)?;
+    say!(
+        "\nDone in {:.1} s. Open {} in a browser to watch both runs side by side.",
+        started.elapsed().as_secs_f64(),
+        out_dir.join("viewer.html").display()
+    );
+    Ok(())
+}
+
+/// Frame budget of the demo crowd's searches.
+const DEMO_BUDGET: std::time::Duration = std::time::Duration::from_millis(1);
+
+/// Simulates the demo crowd (terrain, paths, stops, strafing) retargeted and baseline, prints
+/// the comparison and writes the viewer and plots.
+fn crowd(
+    data: &Path,
+    out_dir: &Path,
+    db: &footfall::db::Database,
+    index: &footfall::search::SearchIndex,
+) -> Result<()> {
+    use footfall::runtime::locomotion::{Mode, Settings};
+    use footfall::search::Budget;
+    use footfall::sim::{self, Scenario};
+    let scenario_path = data
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join("scenarios/demo_crowd.json");
+    let scenario = Scenario::read(&scenario_path)?;
+    let budget = Budget::Time(DEMO_BUDGET);
+    let retargeted = Settings::default();
+    let baseline = Settings {
+        mode: Mode::Baseline,
+        ..Settings::default()
+    };
+    let (rec, ground) = sim::run(db, index, &scenario, &retargeted, 2, true, budget)?;
+    let (rec_b, _) = sim::run(db, index, &scenario, &baseline, 2, true, budget)?;
+    let a = sim::measure(&rec, &scenario, &retargeted)?;
+    let b = sim::measure(&rec_b, &scenario, &baseline)?;
+    let budget_ms = DEMO_BUDGET.as_secs_f64() * 1e3;
+    let times: Vec<f64> = rec.frame_seconds.iter().map(|s| s * 1e3).collect();
+    let over = times.iter().filter(|&&t| t > budget_ms).count();
+    let deferred: u32 = rec.deferred.iter().sum();
+    let requests: u32 = rec.requests.iter().sum();
+    let longest = rec.longest_wait.iter().copied().max().unwrap_or(0);
+    say!(
+        "\nSimulated {} characters for {:.0} s at {:.0} Hz on rolling terrain ({}): paths, stops at goals, strafing, walking backwards.",
+        scenario.characters.len(),
+        scenario.duration,
+        1.0 / scenario.dt,
+        scenario_path.display()
+    );
+    say!(
+        "  frame time {:.3} ms median, {:.3} ms 99th percentile (search budget {budget_ms:.1} ms; {over} of {} frames over); {requests} searches, {deferred} deferred, longest wait {longest} frames",
+        a.frame_ms_median,
+        a.frame_ms_p99,
+        times.len()
+    );
+    say!("  {:28} {:>12} {:>12}", "", "retargeted", "baseline");
+    let row = |name: &str, x: f64, y: f64| say!("  {name:28} {x:>12.3} {y:>12.3}");
+    row(
+        "foot skate, mm/frame",
+        a.skate_mm_per_frame,
+        b.skate_mm_per_frame,
+    );
+    let planted = |s: &sim::Summary| {
+        s.characters
+            .iter()
+            .map(|c| c.skate_planted_mm_per_frame)
+            .sum::<f64>()
+            / s.characters.len().max(1) as f64
+    };
+    row("planted-foot skate, mm/frame", planted(&a), planted(&b));
+    row(
+        "path deviation RMS, mm",
+        a.path_rms_m * 1e3,
+        b.path_rms_m * 1e3,
+    );
+    row(
+        "stop error (root), mm",
+        a.stop_root_max_m.unwrap_or(0.0) * 1e3,
+        b.stop_root_max_m.unwrap_or(0.0) * 1e3,
+    );
+    say!(
+        "  footstep prediction: {:.1} mm mean over {} footsteps ({:.1} mm over the {} whose swing no transition interrupted)",
+        a.prediction_mean_m * 1e3,
+        a.footsteps.0,
+        a.prediction_uninterrupted_mean_m * 1e3,
+        a.footsteps.1
+    );
+    sim::write_outputs(&out_dir.join("retargeted"), &rec, &a)?;
+    sim::write_outputs(&out_dir.join("baseline"), &rec_b, &b)?;
+    sim::viewer::write_viewer(
+        &out_dir.join("viewer.html"),
+        &scenario.name,
+        &[
+            sim::viewer::Run {
+                title: "retargeted",
+                recording: &rec,
+            },
+            sim::viewer::Run {
+                title: "baseline",
+                recording: &rec_b,
+            },
+        ],
+        ground.as_ref(),
+        2,
+    )?;
+    sim::plots::footsteps_svg(&out_dir.join("footsteps.svg"), &rec, &scenario.name)?;
+    sim::plots::frame_time_svg(
+        &out_dir.join("frame_times.svg"),
+        &times,
+        budget_ms,
+        &format!(
+            "{}: frame time of {} characters",
+            scenario.name,
+            scenario.characters.len()
+        ),
+    )?;
+    say!(
+        "  wrote {}: viewer.html, footsteps.svg, frame_times.svg, retargeted/ and baseline/ (CSV and summary.json)",
+        out_dir.display()
+    );
     Ok(())
 }

@@ -155,6 +155,9 @@ enum Command {
         /// Settings (JSON, any subset of the fields of `runtime::locomotion::Settings`).
         #[arg(long)]
         settings: Option<PathBuf>,
+        /// Also write a viewer (one HTML file) with this run and the other mode beside it.
+        #[arg(long)]
+        html: Option<PathBuf>,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
@@ -249,6 +252,7 @@ pub fn run(args: Args) -> Result<()> {
             joints,
             threads,
             settings,
+            html,
         }) => simulate::run(&simulate::Options {
             db: &db,
             scenario: &scenario,
@@ -258,6 +262,7 @@ pub fn run(args: Args) -> Result<()> {
             joints,
             threads,
             settings: settings.as_deref(),
+            html: html.as_deref(),
         }),
         Some(Command::Demo { data }) => demo::run(&data.unwrap_or_else(demo::default_data_dir)),
         None => demo::run(&demo::default_data_dir()),

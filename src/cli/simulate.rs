@@ -5,7 +5,7 @@ use std::path::Path;
 use footfall::Result;
 use footfall::db::Database;
 use footfall::runtime::locomotion::{Mode, Settings, TrajectorySamples};
-use footfall::search::SearchIndex;
+use footfall::search::{Budget, SearchIndex};
 use footfall::sim::{self, Scenario};
 
 /// Options of one run.
@@ -18,6 +18,7 @@ pub struct Options<'a> {
     pub joints: bool,
     pub threads: usize,
     pub settings: Option<&'a Path>,
+    pub html: Option<&'a Path>,
 }
 
 pub fn run(o: &Options) -> Result<()> {
@@ -45,9 +46,58 @@ pub fn run(o: &Options) -> Result<()> {
         },
         ..base
     };
-    let (rec, _ground) = sim::run(&db, &index, &scenario, &settings, o.threads, o.joints)?;
+    let (rec, ground) = sim::run(
+        &db,
+        &index,
+        &scenario,
+        &settings,
+        o.threads,
+        o.joints || o.html.is_some(),
+        Budget::Unlimited,
+    )?;
     let summary = sim::measure(&rec, &scenario, &settings)?;
     sim::write_outputs(o.out, &rec, &summary)?;
+    if let Some(html) = o.html {
+        // The other mode beside it.
+        let other = Settings {
+            mode: match settings.mode {
+                Mode::Retargeted => Mode::Baseline,
+                Mode::Baseline => Mode::Retargeted,
+            },
+            ..settings.clone()
+        };
+        let (rec2, _) = sim::run(
+            &db,
+            &index,
+            &scenario,
+            &other,
+            o.threads,
+            true,
+            Budget::Unlimited,
+        )?;
+        let (a, b) = if settings.mode == Mode::Retargeted {
+            (&rec, &rec2)
+        } else {
+            (&rec2, &rec)
+        };
+        sim::viewer::write_viewer(
+            html,
+            &scenario.name,
+            &[
+                sim::viewer::Run {
+                    title: "retargeted",
+                    recording: a,
+                },
+                sim::viewer::Run {
+                    title: "baseline",
+                    recording: b,
+                },
+            ],
+            ground.as_ref(),
+            1,
+        )?;
+        say!("  wrote the viewer {}", html.display());
+    }
     say!(
         "{}: {} characters, {} frames ({} mode, {} samples)",
         scenario.name,

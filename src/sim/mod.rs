@@ -15,7 +15,9 @@
 //!   chosen frames' future root positions lie from the path's — the measure that compares
 //!   distance-sampled and time-sampled queries.
 
+pub mod plots;
 pub mod scenario;
+pub mod viewer;
 
 use std::io::Write;
 use std::path::Path as FsPath;
@@ -62,6 +64,10 @@ pub struct Recording {
     pub frame_seconds: Vec<f64>,
     /// Searches deferred per frame.
     pub deferred: Vec<u32>,
+    /// Searches requested per frame.
+    pub requests: Vec<u32>,
+    /// The longest wait of a request per frame.
+    pub longest_wait: Vec<u32>,
     /// The paths' points (ground plane).
     pub paths: Vec<Vec<Vec3>>,
     /// Mean trajectory error and searches per character.
@@ -84,6 +90,7 @@ pub fn run(
     settings: &Settings,
     threads: usize,
     joints: bool,
+    budget: Budget,
 ) -> Result<(Recording, Box<dyn Ground>)> {
     scenario.validate().map_err(Error::InvalidArgument)?;
     let ground = scenario.build_ground();
@@ -128,9 +135,11 @@ pub fn run(
     let frames = scenario.frames();
     for frame in 0..frames {
         let t0 = Instant::now();
-        let stats = crowd.update(scenario.dt, ground.as_ref(), Budget::Unlimited);
+        let stats = crowd.update(scenario.dt, ground.as_ref(), budget);
         rec.frame_seconds.push(t0.elapsed().as_secs_f64());
         rec.deferred.push(stats.deferred as u32);
+        rec.requests.push(stats.requests as u32);
+        rec.longest_wait.push(stats.longest_wait);
         rec.transitions += stats.transitions;
         rec.no_match += stats.no_match;
         for i in 0..crowd.len() {

@@ -69,6 +69,8 @@ pub struct FrameStats {
     pub no_match: usize,
     /// The longest any request had waited (frames).
     pub longest_wait: u32,
+    /// Requests that had waited `max_wait` frames and ran outside the budget.
+    pub overdue: usize,
     /// 16-frame blocks scored.
     pub blocks: u64,
 }
@@ -94,6 +96,8 @@ struct Body {
     /// Hides the jump of a re-path.
     offset: Inertializer,
     scale: Spring<f32>,
+    /// The scale in use: `scale` taken over when a foot plants.
+    held_scale: f32,
     clip_speed: Spring<f32>,
     /// The root-motion scale used this frame.
     scale_now: f32,
@@ -165,6 +169,9 @@ pub struct Crowd<'db> {
     filters: Vec<Filter>,
     pending: Vec<u32>,
     results: Vec<SearchResult>,
+    overdue: Vec<u32>,
+    overdue_at: Vec<u32>,
+    overdue_results: Vec<SearchResult>,
     events: Vec<FootstepEvent>,
 }
 
@@ -178,6 +185,7 @@ impl std::fmt::Debug for Crowd<'_> {
 }
 
 /// The pending requests of a frame, as the batch search sees them.
+#[derive(Clone, Copy)]
 struct PendingView<'a> {
     pending: &'a [u32],
     queries: &'a [f32],
@@ -238,6 +246,9 @@ impl<'db> Crowd<'db> {
             filters: Vec::with_capacity(capacity),
             pending: Vec::with_capacity(capacity),
             results: Vec::with_capacity(capacity),
+            overdue: Vec::with_capacity(capacity),
+            overdue_at: Vec::with_capacity(capacity),
+            overdue_results: Vec::with_capacity(capacity),
             events: Vec::with_capacity(capacity * legs),
         })
     }
@@ -309,6 +320,7 @@ impl<'db> Crowd<'db> {
                 velocity: 0.0,
             },
             scale_now: 1.0,
+            held_scale: 1.0,
             fresh: true,
             ..Body::default()
         });
@@ -566,6 +578,39 @@ impl<'db> Crowd<'db> {
                 .searcher
                 .search_batch(lib.db, lib.index, &view, &mut self.results, budget);
             stats.blocks = b.blocks;
+            // The wait is bounded: requests that would wait past `max_wait` run now, whatever
+            // the budget (there are few: deferred ones are first in line next frame).
+            self.overdue.clear();
+            self.overdue_at.clear();
+            for (k, &c) in self.pending.iter().enumerate() {
+                if self.results[k] == SearchResult::Deferred
+                    && self.search[c as usize].waited >= settings.max_wait
+                {
+                    self.overdue.push(c);
+                    self.overdue_at.push(k as u32);
+                }
+            }
+            if !self.overdue.is_empty() {
+                let view = PendingView {
+                    pending: &self.overdue,
+                    ..view
+                };
+                self.overdue_results.clear();
+                self.overdue_results
+                    .resize(self.overdue.len(), SearchResult::Deferred);
+                let b = self.searcher.search_batch(
+                    lib.db,
+                    lib.index,
+                    &view,
+                    &mut self.overdue_results,
+                    Budget::Unlimited,
+                );
+                stats.blocks += b.blocks;
+                stats.overdue = self.overdue.len();
+                for (r, &k) in self.overdue_results.iter().zip(&self.overdue_at) {
+                    self.results[k as usize] = *r;
+                }
+            }
         }
         for (k, &c) in self.pending.iter().enumerate() {
             let c = c as usize;
@@ -790,13 +835,25 @@ fn advance(
         k_goal *= 1.0 - settings.corner_slowdown * turn;
     }
     body.scale.update(k_goal, settings.scale_halflife, dt);
+    // The scale changes only when a foot plants (or by much): a foot in the air then lands
+    // where it was predicted to at lift-off.
+    let planted_bits = |f: usize| (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
+    let new_plant = planted_bits(pb.frame as usize) & !planted_bits(g0) != 0;
+    if new_plant
+        || body.fresh
+        || !body.held_scale.is_finite()
+        || (body.scale.value - body.held_scale).abs() > 0.25
+    {
+        body.held_scale = body.scale.value;
+    }
     let k = if stopping {
         // Self-consistent: the ratio of path left to clip distance left stays constant, so
         // the stop lands exactly on the path's end.
         body.scale.value = stop_scale;
+        body.held_scale = stop_scale;
         stop_scale
     } else {
-        body.scale.value
+        body.held_scale
     };
     body.scale_now = k;
     body.s = (body.s + k * travelled).min(goal.path.length());
@@ -1238,6 +1295,23 @@ fn update_feet_and_pose(
             }
             next.position.y = foot.height.value;
             if next.position.is_finite() && next.yaw.is_finite() {
+                if foot.lifted && !planted_prev {
+                    // In the air the goal moves at a bounded speed: a transition or a path
+                    // change moves the landing gradually, never in a jump.
+                    let step = settings.prediction_follow_speed * dt;
+                    let d = next.position - foot.next.position;
+                    let h = Vec3::new(d.x, 0.0, d.z);
+                    let h = if h.length() > step {
+                        h.normalize() * step
+                    } else {
+                        h
+                    };
+                    next.position = Vec3::new(
+                        foot.next.position.x + h.x,
+                        next.position.y,
+                        foot.next.position.z + h.z,
+                    );
+                }
                 foot.next = next;
             }
         }

@@ -133,6 +133,8 @@ pub struct Settings {
     /// How much of a shorter stride's ratio goes into it (less than 1 keeps toe clearance
     /// when slowing down).
     pub step_height_decrease: f32,
+    /// Once a foot is in the air, how fast its predicted landing may move, m/s.
+    pub prediction_follow_speed: f32,
     /// Frames a deferred request may wait before it is forced.
     pub max_wait: u32,
     /// Compute world joint positions (for viewers and `joints.csv`).
@@ -161,6 +163,7 @@ impl Default for Settings {
             max_stop_scale: 1.3,
             step_height_increase: 1.0,
             step_height_decrease: 0.5,
+            prediction_follow_speed: 0.5,
             max_wait: 4,
             joints: true,
         }
