@@ -1,0 +1,230 @@
+//! The crowd: the same inputs give the same bytes with 1 and 2 threads; a budget that counts
+//! work defers requests but serves every one within the wait bound; spawning, removing and
+//! re-pathing between frames; and the viewer in a headless browser.
+
+use std::path::{Path as FsPath, PathBuf};
+use std::sync::OnceLock;
+
+use footfall::db::Database;
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::runtime::ground::{Heightfield, Interpolation};
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
+use footfall::runtime::path::Path;
+use footfall::search::{Budget, SearchIndex};
+use glam::Vec3;
+
+/// The bundled bipeds, mirrored.
+fn db() -> &'static (Database, SearchIndex) {
+    static DB: OnceLock<(Database, SearchIndex)> = OnceLock::new();
+    DB.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
+        let inputs: Vec<PathBuf> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.extension().is_some_and(|x| x == "bvh")
+                    && !p.file_stem().unwrap().to_string_lossy().starts_with("dog")
+            })
+            .collect();
+        let config = BakeConfig {
+            mirror: true,
+            ..Default::default()
+        };
+        let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
+        let db = Database::from_bytes(&bytes).unwrap();
+        let index = SearchIndex::new(&db);
+        (db, index)
+    })
+}
+
+fn terrain() -> Heightfield {
+    Heightfield::from_fn((-30.0, -30.0), 0.5, 121, 121, Interpolation::Bilinear, |x, z| {
+        0.25 * (0.3 * x).sin() * (0.25 * z).cos()
+    })
+}
+
+/// A deterministic random path.
+fn random_goal(seed: u64) -> Goal {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut r = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut p = Vec3::new(r() * 30.0 - 15.0, 0.0, r() * 30.0 - 15.0);
+    let mut a = r() * std::f32::consts::TAU;
+    let mut points = vec![p];
+    for _ in 0..5 {
+        a += (r() - 0.5) * 2.0;
+        p += Vec3::new(a.sin(), 0.0, a.cos()) * (2.0 + 3.0 * r());
+        points.push(p);
+    }
+    Goal {
+        path: Path::spline(&points, 0.1).unwrap(),
+        facing: if r() < 0.2 {
+            Facing::Target(Vec3::new(0.0, 0.0, 0.0))
+        } else {
+            Facing::Path
+        },
+        speed: 0.9 + r(),
+        stop_at_end: r() < 0.7,
+    }
+}
+
+fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd<'static> {
+    let (db, index) = db();
+    let lib = Library::new(db, index).unwrap();
+    let mut c = Crowd::new(lib, settings, threads, n).unwrap();
+    for i in 0..n {
+        c.spawn(random_goal(i as u64 + 1)).unwrap();
+    }
+    c
+}
+
+/// Every output of a frame, as bytes.
+fn snapshot(c: &Crowd, out: &mut Vec<u8>) {
+    for i in 0..c.len() {
+        out.extend(c.position(i).to_array().map(f32::to_bits).iter().flat_map(|b| b.to_le_bytes()));
+        out.extend(c.yaw(i).to_bits().to_le_bytes());
+        out.extend(c.frame(i).to_le_bytes());
+        for f in c.feet(i) {
+            for v in [f.footbase.position, f.target.position, f.next.position] {
+                out.extend(v.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
+            }
+            out.push(f.planted as u8);
+        }
+        for j in c.joints(i) {
+            out.extend(j.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
+        }
+    }
+    for e in c.events() {
+        out.extend(e.character.0.to_le_bytes());
+        out.extend(e.landed.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_the_same_bytes() {
+    let ground = terrain();
+    let mut outs = Vec::new();
+    for threads in [1, 2] {
+        let mut c = crowd(threads, 40, Settings::default());
+        let mut bytes = Vec::new();
+        for f in 0..400 {
+            c.update(1.0 / 60.0, &ground, Budget::Unlimited);
+            if f == 150 {
+                // Between frames: spawn, remove, re-path.
+                let id = c.ids()[3];
+                c.remove(id);
+                c.spawn(random_goal(999)).unwrap();
+                let id = c.ids()[5];
+                c.set_goal(id, random_goal(1234)).unwrap();
+            }
+            snapshot(&c, &mut bytes);
+        }
+        outs.push(bytes);
+    }
+    assert!(outs[0].len() > 100_000);
+    assert!(outs[0] == outs[1], "1 and 2 threads differ");
+}
+
+#[test]
+fn a_work_budget_defers_but_serves_everyone_within_the_bound() {
+    let ground = terrain();
+    let settings = Settings::default();
+    let bound = settings.max_wait;
+    let mut c = crowd(2, 60, settings);
+    let (mut requests, mut deferred, mut overdue, mut longest) = (0, 0, 0, 0);
+    // 40 blocks of 16 frames a frame: a few searches' worth for 60 characters.
+    for _ in 0..600 {
+        let s = c.update(1.0 / 60.0, &ground, Budget::Blocks(40));
+        requests += s.requests;
+        deferred += s.deferred;
+        overdue += s.overdue;
+        longest = longest.max(s.longest_wait);
+        assert!(s.longest_wait <= bound, "waited {} > {bound}", s.longest_wait);
+    }
+    println!("{requests} requests, {deferred} deferred, {overdue} served past the budget, longest wait {longest}");
+    assert!(deferred > 0, "the budget must bite");
+    assert!(requests > 1000);
+    // Everyone moved: no character is starved of searches.
+    for i in 0..c.len() {
+        assert!(c.path_distance(i) > 1.0 || c.arrived(i), "character {i} stuck");
+    }
+}
+
+#[test]
+fn the_viewer_draws_in_a_headless_browser() {
+    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|b| {
+            std::process::Command::new(b)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+    else {
+        assert!(
+            std::env::var_os("FOOTFALL_BROWSER_TEST").is_none(),
+            "FOOTFALL_BROWSER_TEST is set but no Chromium was found"
+        );
+        println!("no Chromium on this machine: skipped (.ci/run installs it)");
+        return;
+    };
+    let (db, index) = db();
+    let scenario = footfall::sim::Scenario::read(
+        &FsPath::new(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/demo_crowd.json"),
+    )
+    .unwrap();
+    let settings = Settings::default();
+    let (rec, ground) =
+        footfall::sim::run(db, index, &scenario, &settings, 2, true, Budget::Unlimited).unwrap();
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer-test");
+    std::fs::create_dir_all(&out).unwrap();
+    let html = out.join("viewer.html");
+    footfall::sim::viewer::write_viewer(
+        &html,
+        "browser test",
+        &[footfall::sim::viewer::Run {
+            title: "retargeted",
+            recording: &rec,
+        }],
+        ground.as_ref(),
+        2,
+    )
+    .unwrap();
+    let url = format!("file://{}", html.display());
+    let common = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--window-size=1200,800",
+        "--virtual-time-budget=3000",
+    ];
+    let dom = std::process::Command::new(chromium)
+        .args(common)
+        .arg("--dump-dom")
+        .arg(&url)
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    let body = dom
+        .split("<body")
+        .nth(1)
+        .and_then(|b| b.split('>').next())
+        .unwrap_or_default();
+    println!("<body{body}>");
+    assert!(body.contains(r#"data-errors="0""#), "the page reported errors: {body}");
+    assert!(body.contains(r#"data-pixels-changed="true""#), "the canvas did not change: {body}");
+    let shot = out.join("viewer.png");
+    let status = std::process::Command::new(chromium)
+        .args(common)
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(&url)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000, "screenshot saved");
+    println!("screenshot: {}", shot.display());
+}
