@@ -38,9 +38,14 @@ fn db() -> &'static (Database, SearchIndex) {
 }
 
 fn terrain() -> Heightfield {
-    Heightfield::from_fn((-30.0, -30.0), 0.5, 121, 121, Interpolation::Bilinear, |x, z| {
-        0.25 * (0.3 * x).sin() * (0.25 * z).cos()
-    })
+    Heightfield::from_fn(
+        (-30.0, -30.0),
+        0.5,
+        121,
+        121,
+        Interpolation::Bilinear,
+        |x, z| 0.25 * (0.3 * x).sin() * (0.25 * z).cos(),
+    )
 }
 
 /// A deterministic random path.
@@ -85,7 +90,13 @@ fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd<'static> {
 /// Every output of a frame, as bytes.
 fn snapshot(c: &Crowd, out: &mut Vec<u8>) {
     for i in 0..c.len() {
-        out.extend(c.position(i).to_array().map(f32::to_bits).iter().flat_map(|b| b.to_le_bytes()));
+        out.extend(
+            c.position(i)
+                .to_array()
+                .map(f32::to_bits)
+                .iter()
+                .flat_map(|b| b.to_le_bytes()),
+        );
         out.extend(c.yaw(i).to_bits().to_le_bytes());
         out.extend(c.frame(i).to_le_bytes());
         for f in c.feet(i) {
@@ -100,7 +111,12 @@ fn snapshot(c: &Crowd, out: &mut Vec<u8>) {
     }
     for e in c.events() {
         out.extend(e.character.0.to_le_bytes());
-        out.extend(e.landed.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
+        out.extend(
+            e.landed
+                .to_array()
+                .iter()
+                .flat_map(|x| x.to_bits().to_le_bytes()),
+        );
     }
 }
 
@@ -109,7 +125,7 @@ fn one_and_two_threads_give_the_same_bytes() {
     let ground = terrain();
     let mut outs = Vec::new();
     for threads in [1, 2] {
-        let mut c = crowd(threads, 40, Settings::default());
+        let mut c = crowd(threads, 80, Settings::default());
         let mut bytes = Vec::new();
         for f in 0..400 {
             c.update(1.0 / 60.0, &ground, Budget::Unlimited);
@@ -143,14 +159,23 @@ fn a_work_budget_defers_but_serves_everyone_within_the_bound() {
         deferred += s.deferred;
         overdue += s.overdue;
         longest = longest.max(s.longest_wait);
-        assert!(s.longest_wait <= bound, "waited {} > {bound}", s.longest_wait);
+        assert!(
+            s.longest_wait <= bound,
+            "waited {} > {bound}",
+            s.longest_wait
+        );
     }
-    println!("{requests} requests, {deferred} deferred, {overdue} served past the budget, longest wait {longest}");
+    println!(
+        "{requests} requests, {deferred} deferred, {overdue} served past the budget, longest wait {longest}"
+    );
     assert!(deferred > 0, "the budget must bite");
     assert!(requests > 1000);
     // Everyone moved: no character is starved of searches.
     for i in 0..c.len() {
-        assert!(c.path_distance(i) > 1.0 || c.arrived(i), "character {i} stuck");
+        assert!(
+            c.path_distance(i) > 1.0 || c.arrived(i),
+            "character {i} stuck"
+        );
     }
 }
 
@@ -215,8 +240,14 @@ fn the_viewer_draws_in_a_headless_browser() {
         .and_then(|b| b.split('>').next())
         .unwrap_or_default();
     println!("<body{body}>");
-    assert!(body.contains(r#"data-errors="0""#), "the page reported errors: {body}");
-    assert!(body.contains(r#"data-pixels-changed="true""#), "the canvas did not change: {body}");
+    assert!(
+        body.contains(r#"data-errors="0""#),
+        "the page reported errors: {body}"
+    );
+    assert!(
+        body.contains(r#"data-pixels-changed="true""#),
+        "the canvas did not change: {body}"
+    );
     let shot = out.join("viewer.png");
     let status = std::process::Command::new(chromium)
         .args(common)
@@ -225,6 +256,9 @@ fn the_viewer_draws_in_a_headless_browser() {
         .output()
         .unwrap();
     assert!(status.status.success());
-    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000, "screenshot saved");
+    assert!(
+        std::fs::metadata(&shot).unwrap().len() > 10_000,
+        "screenshot saved"
+    );
     println!("screenshot: {}", shot.display());
 }

@@ -14,7 +14,13 @@ use crate::error::{Error, Result};
 pub struct Path {
     points: Vec<Vec3>,
     distance: Vec<f32>,
+    /// For each `BUCKET` metres of distance, the first segment reaching into it: `locate`
+    /// starts there instead of searching the whole path.
+    buckets: Vec<u32>,
 }
+
+/// Metres of path per lookup bucket.
+const BUCKET: f32 = 0.5;
 
 fn flat(p: Vec3) -> Vec3 {
     Vec3::new(p.x, 0.0, p.z)
@@ -49,9 +55,25 @@ impl Path {
             }
             distance.push(total);
         }
+        let len = total;
+        let count = if len.is_finite() {
+            ((len / BUCKET) as usize + 1).min(1 << 20)
+        } else {
+            1
+        };
+        let mut buckets = Vec::with_capacity(count);
+        let mut seg = 0usize;
+        for b in 0..count {
+            let start = b as f32 * BUCKET;
+            while seg + 2 < distance.len() && distance[seg + 1] <= start {
+                seg += 1;
+            }
+            buckets.push(seg as u32);
+        }
         Ok(Path {
             points: out,
             distance,
+            buckets,
         })
     }
 
@@ -119,17 +141,19 @@ impl Path {
         }
     }
 
-    /// The segment holding distance `s` and the fraction along it.
+    /// The segment holding distance `s` and the fraction along it (the last segment whose
+    /// start is at or before `s`).
     fn locate(&self, s: f32) -> (usize, f32) {
         let s = self.clamp(s);
         if self.points.len() < 2 {
             return (0, 0.0);
         }
-        let i = self
-            .distance
-            .partition_point(|&d| d <= s)
-            .clamp(1, self.points.len() - 1)
-            - 1;
+        let last = self.points.len() - 2;
+        let b = ((s / BUCKET) as usize).min(self.buckets.len() - 1);
+        let mut i = (self.buckets[b] as usize).min(last);
+        while i < last && self.distance[i + 1] <= s {
+            i += 1;
+        }
         let len = self.distance[i + 1] - self.distance[i];
         (
             i,

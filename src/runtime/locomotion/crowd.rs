@@ -4,7 +4,7 @@ use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
 use super::library::{ClipSpan, Library};
-use super::{Facing, Goal, Mode, Settings};
+use super::{Facing, Goal, Mode, SearchStrategy, Settings};
 use crate::anim::rotation::{heading_of, wrap_angle, yaw_quat};
 use crate::anim::stride::{Footstep, TrajectorySample, flags as sflags, rebuild_footbase};
 use crate::db::format::frame_flags;
@@ -12,7 +12,9 @@ use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
 use crate::runtime::ik::solve_two_bone;
 use crate::runtime::spring::{Inertializer, Spring};
-use crate::search::{Budget, Filter, Query, Request, Requests, SearchResult, Searcher};
+use crate::search::{
+    Budget, Filter, Kernel, Query, Request, Requests, Scratch, SearchResult, Searcher, brute_force,
+};
 
 /// A stable handle of a character (kept while others are spawned and removed).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -57,6 +59,8 @@ pub struct FrameStats {
     pub characters: usize,
     /// Search requests made.
     pub requests: usize,
+    /// Of which forced (a clip ending, a new path, a first frame, a long wait).
+    pub forced: usize,
     /// Searched to the end.
     pub searched: usize,
     /// Cut short by the budget.
@@ -110,6 +114,8 @@ struct Body {
 #[derive(Debug, Clone, Copy, Default)]
 struct SearchSlot {
     timer: f32,
+    /// Start of the timer after the first search (spreads searches over frames).
+    stagger: f32,
     waited: u32,
     repath: bool,
     relax: u8,
@@ -172,6 +178,8 @@ pub struct Crowd<'db> {
     overdue: Vec<u32>,
     overdue_at: Vec<u32>,
     overdue_results: Vec<SearchResult>,
+    kernel: Kernel,
+    naive_scratch: Scratch,
     events: Vec<FootstepEvent>,
 }
 
@@ -183,6 +191,10 @@ impl std::fmt::Debug for Crowd<'_> {
             .finish()
     }
 }
+
+/// Crowds smaller than this update on the calling thread (the pool's wake-up costs tens of
+/// microseconds; a character's update about two).
+const PARALLEL_FROM: usize = 48;
 
 /// The pending requests of a frame, as the batch search sees them.
 #[derive(Clone, Copy)]
@@ -249,6 +261,8 @@ impl<'db> Crowd<'db> {
             overdue: Vec::with_capacity(capacity),
             overdue_at: Vec::with_capacity(capacity),
             overdue_results: Vec::with_capacity(capacity),
+            kernel: Kernel::best(),
+            naive_scratch: Scratch::new(dims),
             events: Vec::with_capacity(capacity * legs),
         })
     }
@@ -328,6 +342,9 @@ impl<'db> Crowd<'db> {
         self.playback.push(Playback::default());
         self.search.push(SearchSlot {
             repath: true,
+            // Staggered (golden-ratio sequence), so characters spawned together do not all
+            // search in the same frames.
+            stagger: -(id.0 as f32 * 0.618_034).fract() * self.settings.search_interval,
             ..SearchSlot::default()
         });
         self.feet
@@ -530,22 +547,45 @@ impl<'db> Crowd<'db> {
             let (playback, bodies, search) =
                 (&mut self.playback, &mut self.bodies, &mut self.search);
             let (queries, filters) = (&mut self.queries, &mut self.filters);
-            self.searcher.install(|| {
+            type Row<'r> = (
+                (
+                    (
+                        ((&'r mut Playback, &'r mut Body), &'r mut SearchSlot),
+                        &'r mut [f32],
+                    ),
+                    &'r mut Filter,
+                ),
+                &'r Goal,
+            );
+            let one = |(((((pb, body), ss), q), filter), goal): Row| {
+                advance(lib, settings, dt, ground, goal, pb, body);
+                decide(lib, settings, dt, goal, pb, body, ss);
+                if ss.wants {
+                    build_query(lib, settings, goal, pb, body, ss, q, filter);
+                }
+            };
+            if n < PARALLEL_FROM {
+                // Too few to share: waking the pool would cost more than the work.
                 playback
-                    .par_iter_mut()
-                    .zip(bodies.par_iter_mut())
-                    .zip(search.par_iter_mut())
-                    .zip(queries.par_chunks_mut(dims))
-                    .zip(filters.par_iter_mut())
-                    .zip(goals.par_iter())
-                    .for_each(|(((((pb, body), ss), q), filter), goal)| {
-                        advance(lib, settings, dt, ground, goal, pb, body);
-                        decide(lib, settings, dt, goal, pb, body, ss);
-                        if ss.wants {
-                            build_query(lib, settings, goal, pb, body, ss, q, filter);
-                        }
-                    });
-            });
+                    .iter_mut()
+                    .zip(bodies.iter_mut())
+                    .zip(search.iter_mut())
+                    .zip(queries.chunks_mut(dims))
+                    .zip(filters.iter_mut())
+                    .zip(goals.iter())
+                    .for_each(one);
+            } else {
+                self.searcher.install(|| {
+                    playback
+                        .par_iter_mut()
+                        .zip(bodies.par_iter_mut())
+                        .zip(search.par_iter_mut())
+                        .zip(queries.par_chunks_mut(dims))
+                        .zip(filters.par_iter_mut())
+                        .zip(goals.par_iter())
+                        .for_each(one);
+                });
+            }
         }
 
         // 2. One batch of searches; transitions.
@@ -563,7 +603,26 @@ impl<'db> Crowd<'db> {
             requests: self.pending.len(),
             ..FrameStats::default()
         };
-        if !self.pending.is_empty() {
+        if settings.strategy == SearchStrategy::NaiveBruteForce {
+            let view = PendingView {
+                pending: &self.pending,
+                queries: &self.queries,
+                filters: &self.filters,
+                playback: &self.playback,
+                search: &self.search,
+                multipliers: lib.multipliers(settings.samples),
+                dims,
+                transition_cost: settings.transition_cost,
+            };
+            for (k, r) in self.results.iter_mut().enumerate() {
+                *r = brute_force(
+                    lib.db,
+                    self.kernel,
+                    &view.get(k).query,
+                    &mut self.naive_scratch,
+                );
+            }
+        } else if !self.pending.is_empty() {
             let view = PendingView {
                 pending: &self.pending,
                 queries: &self.queries,
@@ -616,6 +675,7 @@ impl<'db> Crowd<'db> {
             let c = c as usize;
             let ss = &mut self.search[c];
             stats.longest_wait = stats.longest_wait.max(ss.waited);
+            stats.forced += usize::from(ss.forced);
             let result = self.results[k];
             match result {
                 SearchResult::Deferred => {
@@ -675,7 +735,7 @@ impl<'db> Crowd<'db> {
                     ss.relax = 3;
                 }
             }
-            ss.timer = 0.0;
+            ss.timer = if ss.searches <= 1 { ss.stagger } else { 0.0 };
             ss.waited = 0;
             ss.repath = false;
         }
@@ -685,17 +745,35 @@ impl<'db> Crowd<'db> {
             let goals = &self.goals;
             let (playback, bodies) = (&self.playback, &mut self.bodies);
             let (feet, poses) = (&mut self.feet, &mut self.poses);
-            self.searcher.install(|| {
+            type Row<'r> = (
+                (
+                    ((&'r Playback, &'r mut Body), &'r mut [Foot]),
+                    &'r mut PoseBuffers,
+                ),
+                &'r Goal,
+            );
+            let one = |((((pb, body), feet), pose), goal): Row| {
+                update_feet_and_pose(lib, settings, dt, ground, goal, pb, body, feet, pose);
+            };
+            if n < PARALLEL_FROM {
                 playback
-                    .par_iter()
-                    .zip(bodies.par_iter_mut())
-                    .zip(feet.par_chunks_mut(legs))
-                    .zip(poses.par_iter_mut())
-                    .zip(goals.par_iter())
-                    .for_each(|((((pb, body), feet), pose), goal)| {
-                        update_feet_and_pose(lib, settings, dt, ground, goal, pb, body, feet, pose);
-                    });
-            });
+                    .iter()
+                    .zip(bodies.iter_mut())
+                    .zip(feet.chunks_mut(legs))
+                    .zip(poses.iter_mut())
+                    .zip(goals.iter())
+                    .for_each(one);
+            } else {
+                self.searcher.install(|| {
+                    playback
+                        .par_iter()
+                        .zip(bodies.par_iter_mut())
+                        .zip(feet.par_chunks_mut(legs))
+                        .zip(poses.par_iter_mut())
+                        .zip(goals.par_iter())
+                        .for_each(one);
+                });
+            }
         }
         self.events.clear();
         for (i, &id) in self.ids.iter().enumerate() {

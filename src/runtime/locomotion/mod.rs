@@ -62,6 +62,18 @@ pub enum TrajectorySamples {
     Time,
 }
 
+/// How a crowd runs its searches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SearchStrategy {
+    /// One budgeted batch per frame over the pruned index, on the pool.
+    #[default]
+    Batched,
+    /// The naive baseline for benchmarks: every request searched by brute force, one after
+    /// another on the calling thread, with no budget.
+    NaiveBruteForce,
+}
+
 /// Where a character looks.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Facing {
@@ -96,6 +108,8 @@ pub struct Settings {
     pub mode: Mode,
     /// Trajectory schema of the queries.
     pub samples: TrajectorySamples,
+    /// How searches run.
+    pub strategy: SearchStrategy,
     /// Seconds between searches (more often on a path change or at a clip's end).
     pub search_interval: f32,
     /// Cost added to every frame but the current one (a bias for continuing).
@@ -146,6 +160,7 @@ impl Default for Settings {
         Settings {
             mode: Mode::Retargeted,
             samples: TrajectorySamples::Distance,
+            strategy: SearchStrategy::Batched,
             search_interval: 0.1,
             transition_cost: 0.1,
             exclude_window: 0.25,

@@ -1,0 +1,181 @@
+//! Crowds inside a frame budget: 100, 1000 and 10 000 characters on random paths over a
+//! heightfield, on a database baked from `../shared/corpus` (LAFAN1 and Bandai, mirrored).
+//! In the same run, the naive baseline: every character searches on its own timer by brute
+//! force, one at a time.
+//!
+//! Criterion measures the mean frame (`iter_custom` over whole frames); beside it the run
+//! prints, per configuration, the median, 99th percentile and largest frame time against the
+//! budget, searches run and deferred per frame and the longest wait.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use footfall::db::Database;
+use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+use footfall::runtime::ground::{Heightfield, Interpolation};
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, SearchStrategy, Settings};
+use footfall::runtime::path::Path;
+use footfall::search::{Budget, SearchIndex};
+use glam::Vec3;
+
+/// The frame budget of the aim (1000 characters in 2 ms on 2 cores).
+const FRAME_BUDGET: Duration = Duration::from_millis(2);
+/// The searches' share of it.
+const SEARCH_BUDGET: Duration = Duration::from_micros(800);
+
+fn database() -> (Database, SearchIndex) {
+    let c = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(&[c.join("lafan1"), c.join("bandai")], &config, &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let index = SearchIndex::new(&db);
+    (db, index)
+}
+
+fn goal(seed: u64, area: f32) -> Goal {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut r = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut p = Vec3::new((r() - 0.5) * area, 0.0, (r() - 0.5) * area);
+    let mut a = r() * std::f32::consts::TAU;
+    let mut points = vec![p];
+    for _ in 0..12 {
+        a += (r() - 0.5) * 1.5;
+        p += Vec3::new(a.sin(), 0.0, a.cos()) * (3.0 + 4.0 * r());
+        points.push(p);
+    }
+    Goal {
+        path: Path::spline(&points, 0.2).unwrap(),
+        facing: if r() < 0.15 {
+            Facing::Target(points[points.len() / 2])
+        } else {
+            Facing::Path
+        },
+        speed: 0.9 + 0.8 * r(),
+        stop_at_end: true,
+    }
+}
+
+fn make<'a>(db: &'a (Database, SearchIndex), n: usize, strategy: SearchStrategy) -> Crowd<'a> {
+    let lib = Library::new(&db.0, &db.1).unwrap();
+    let settings = Settings {
+        strategy,
+        joints: true,
+        ..Settings::default()
+    };
+    let mut c = Crowd::new(lib, settings, 2, n).unwrap();
+    let area = (n as f32).sqrt() * 4.0;
+    for i in 0..n {
+        c.spawn(goal(i as u64 + 7, area)).unwrap();
+    }
+    c
+}
+
+struct Frames {
+    times: Vec<f64>,
+    requests: Vec<usize>,
+    deferred: Vec<usize>,
+    longest_wait: u32,
+}
+
+fn step(c: &mut Crowd, ground: &Heightfield, budget: Budget, f: &mut Frames) -> Duration {
+    let t = Instant::now();
+    let s = c.update(1.0 / 60.0, ground, budget);
+    let e = t.elapsed();
+    f.times.push(e.as_secs_f64() * 1e3);
+    f.requests.push(s.requests);
+    f.deferred.push(s.deferred);
+    f.longest_wait = f.longest_wait.max(s.longest_wait);
+    e
+}
+
+fn report(name: &str, f: &mut Frames) {
+    let n = f.times.len().max(1);
+    f.times.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| f.times[((n - 1) as f64 * p).round() as usize];
+    let over = f
+        .times
+        .iter()
+        .filter(|&&t| t > FRAME_BUDGET.as_secs_f64() * 1e3)
+        .count();
+    println!(
+        "{name}: {n} frames: median {:.3} ms, p99 {:.3} ms, max {:.3} ms (budget {:.1} ms, {over} over); searches {:.1} per frame, deferred {:.1}, longest wait {} frames",
+        q(0.5),
+        q(0.99),
+        f.times[n - 1],
+        FRAME_BUDGET.as_secs_f64() * 1e3,
+        f.requests.iter().sum::<usize>() as f64 / n as f64,
+        f.deferred.iter().sum::<usize>() as f64 / n as f64,
+        f.longest_wait
+    );
+}
+
+fn crowds(c: &mut Criterion) {
+    let db = database();
+    let ground = Heightfield::from_fn(
+        (-250.0, -250.0),
+        1.0,
+        501,
+        501,
+        Interpolation::Bilinear,
+        |x, z| 0.4 * (0.21 * x).sin() * (0.17 * z).cos() + 0.15 * (0.5 * (x + z)).sin(),
+    );
+    let mut g = c.benchmark_group("crowd_frame");
+    g.sample_size(10);
+    g.measurement_time(Duration::from_secs(4));
+    g.warm_up_time(Duration::from_millis(500));
+    for n in [100usize, 1000, 10_000] {
+        for (label, strategy, budget) in [
+            (
+                "batched_budget",
+                SearchStrategy::Batched,
+                Budget::Time(SEARCH_BUDGET),
+            ),
+            (
+                "naive_brute_force",
+                SearchStrategy::NaiveBruteForce,
+                Budget::Unlimited,
+            ),
+        ] {
+            if n == 10_000 && strategy == SearchStrategy::NaiveBruteForce {
+                // Seconds per frame: measured on 1000 already.
+                continue;
+            }
+            let mut crowd = make(&db, n, strategy);
+            let mut frames = Frames {
+                times: Vec::new(),
+                requests: Vec::new(),
+                deferred: Vec::new(),
+                longest_wait: 0,
+            };
+            for _ in 0..30 {
+                step(&mut crowd, &ground, budget, &mut frames);
+            }
+            frames.times.clear();
+            frames.requests.clear();
+            frames.deferred.clear();
+            g.bench_with_input(BenchmarkId::new(label, n), &n, |b, _| {
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        total += step(&mut crowd, &ground, budget, &mut frames);
+                    }
+                    total
+                })
+            });
+            report(&format!("{label}/{n}"), &mut frames);
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, crowds);
+criterion_main!(benches);
