@@ -1,5 +1,7 @@
 //! The crowd: characters as arrays of components, and the frame that updates them all.
 
+use std::sync::Arc;
+
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
@@ -162,7 +164,7 @@ struct PoseBuffers {
 pub struct Crowd<'db> {
     lib: Library<'db>,
     settings: Settings,
-    searcher: Searcher,
+    searcher: Arc<Searcher>,
     ids: Vec<CharacterId>,
     slot_of: Vec<u32>,
     goals: Vec<Goal>,
@@ -239,7 +241,7 @@ impl<'db> Crowd<'db> {
         threads: usize,
         capacity: usize,
     ) -> Result<Crowd<'db>> {
-        let searcher = Searcher::new(threads, lib.dims(), capacity)?;
+        let searcher = Arc::new(Searcher::new(threads, lib.dims(), capacity)?);
         let legs = lib.legs();
         let dims = lib.dims();
         Ok(Crowd {
@@ -530,6 +532,16 @@ impl<'db> Crowd<'db> {
     /// inside `budget`. A non-finite or negative `dt` counts as 0 (nothing moves; outputs
     /// are recomputed); steps longer than 0.25 s are cut to 0.25 s.
     pub fn update(&mut self, dt: f32, ground: &dyn Ground, budget: Budget) -> FrameStats {
+        if self.ids.len() >= PARALLEL_FROM {
+            // One hand-over to the pool per frame: every phase runs inside it.
+            let pool = Arc::clone(&self.searcher);
+            pool.install(|| self.run_frame(dt, ground, budget))
+        } else {
+            self.run_frame(dt, ground, budget)
+        }
+    }
+
+    fn run_frame(&mut self, dt: f32, ground: &dyn Ground, budget: Budget) -> FrameStats {
         let dt = if dt.is_finite() && dt > 0.0 {
             dt.min(0.25)
         } else {
@@ -565,7 +577,8 @@ impl<'db> Crowd<'db> {
                 }
             };
             if n < PARALLEL_FROM {
-                // Too few to share: waking the pool would cost more than the work.
+                // Too few to share (and not inside the pool): waking it would cost more
+                // than the work.
                 playback
                     .iter_mut()
                     .zip(bodies.iter_mut())
@@ -575,16 +588,14 @@ impl<'db> Crowd<'db> {
                     .zip(goals.iter())
                     .for_each(one);
             } else {
-                self.searcher.install(|| {
-                    playback
-                        .par_iter_mut()
-                        .zip(bodies.par_iter_mut())
-                        .zip(search.par_iter_mut())
-                        .zip(queries.par_chunks_mut(dims))
-                        .zip(filters.par_iter_mut())
-                        .zip(goals.par_iter())
-                        .for_each(one);
-                });
+                playback
+                    .par_iter_mut()
+                    .zip(bodies.par_iter_mut())
+                    .zip(search.par_iter_mut())
+                    .zip(queries.par_chunks_mut(dims))
+                    .zip(filters.par_iter_mut())
+                    .zip(goals.par_iter())
+                    .for_each(one);
             }
         }
 
@@ -764,15 +775,13 @@ impl<'db> Crowd<'db> {
                     .zip(goals.iter())
                     .for_each(one);
             } else {
-                self.searcher.install(|| {
-                    playback
-                        .par_iter()
-                        .zip(bodies.par_iter_mut())
-                        .zip(feet.par_chunks_mut(legs))
-                        .zip(poses.par_iter_mut())
-                        .zip(goals.par_iter())
-                        .for_each(one);
-                });
+                playback
+                    .par_iter()
+                    .zip(bodies.par_iter_mut())
+                    .zip(feet.par_chunks_mut(legs))
+                    .zip(poses.par_iter_mut())
+                    .zip(goals.par_iter())
+                    .for_each(one);
             }
         }
         self.events.clear();
@@ -1374,9 +1383,15 @@ fn update_feet_and_pose(
             next.position.y = foot.height.value;
             if next.position.is_finite() && next.yaw.is_finite() {
                 if foot.lifted && !planted_prev {
-                    // In the air the goal moves at a bounded speed: a transition or a path
-                    // change moves the landing gradually, never in a jump.
-                    let step = settings.prediction_follow_speed * dt;
+                    // In the air the goal moves at a bounded speed: a path change moves the
+                    // landing gradually, never in a jump; after a transition the foot keeps
+                    // the landing it was aimed at (the new clip's swing is retargeted to it).
+                    let speed = if foot.interrupted {
+                        settings.prediction_follow_speed_after_transition
+                    } else {
+                        settings.prediction_follow_speed
+                    };
+                    let step = speed * dt;
                     let d = next.position - foot.next.position;
                     let h = Vec3::new(d.x, 0.0, d.z);
                     let h = if h.length() > step {

@@ -149,6 +149,12 @@ pub struct Settings {
     pub step_height_decrease: f32,
     /// Once a foot is in the air, how fast its predicted landing may move, m/s.
     pub prediction_follow_speed: f32,
+    /// The same for a foot that was in the air when the clip changed. 0 (the default): it
+    /// keeps the landing it was aimed at and the new clip's swing is retargeted to it; the
+    /// prediction then holds through transitions (26.8 mm mean error against 68.6 mm when
+    /// the new clip's prediction takes over), at the price of a leg that sometimes cannot
+    /// quite reach a planted foot the body has moved away from.
+    pub prediction_follow_speed_after_transition: f32,
     /// Frames a deferred request may wait before it is forced.
     pub max_wait: u32,
     /// Compute world joint positions (for viewers and `joints.csv`).
@@ -179,6 +185,7 @@ impl Default for Settings {
             step_height_increase: 1.0,
             step_height_decrease: 0.5,
             prediction_follow_speed: 0.5,
+            prediction_follow_speed_after_transition: 0.0,
             max_wait: 4,
             joints: true,
         }
