@@ -64,6 +64,47 @@ where
     }
 }
 
+/// One time step of decay toward zero with a given half-life, worked out once and applied
+/// to many springs (the joints of a pose).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decay {
+    y: f32,
+    e: f32,
+    dt: f32,
+}
+
+impl Decay {
+    /// The step of `dt` seconds at `halflife` (no change for a `dt` that does not advance).
+    pub fn new(halflife: f32, dt: f32) -> Decay {
+        let y = damping(halflife);
+        if advances(dt) {
+            Decay {
+                y,
+                e: decay(y, dt),
+                dt,
+            }
+        } else {
+            Decay { y, e: 1.0, dt: 0.0 }
+        }
+    }
+}
+
+impl Spring<Vec3> {
+    /// Decays value and velocity toward zero by one precomputed step; a spring at rest
+    /// stays exactly at rest.
+    #[inline]
+    pub fn decay(&mut self, d: &Decay) {
+        if d.dt == 0.0 || (self.value == Vec3::ZERO && self.velocity == Vec3::ZERO) {
+            return;
+        }
+        (self.value, self.velocity) = step(self.value, self.velocity, Vec3::ZERO, d.y, d.e, d.dt);
+        if self.value.length_squared() < 1e-14 && self.velocity.length_squared() < 1e-12 {
+            self.value = Vec3::ZERO;
+            self.velocity = Vec3::ZERO;
+        }
+    }
+}
+
 /// An offset that decays to zero: added to a signal after a discontinuity (a clip change,
 /// a re-based footstep), it hides the jump and fades out without overshoot.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -13,7 +13,7 @@ use crate::db::format::frame_flags;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
 use crate::runtime::ik::solve_two_bone;
-use crate::runtime::spring::{Inertializer, Spring};
+use crate::runtime::spring::{Decay, Inertializer, Spring};
 use crate::search::{
     Budget, Filter, Kernel, Query, Request, Requests, Scratch, SearchResult, Searcher, brute_force,
 };
@@ -1177,8 +1177,8 @@ fn footstep(v: [zerocopy::little_endian::F32; 4]) -> Footstep {
 
 /// To the world from character space.
 #[inline]
-fn to_world(body: &Body, drop: f32, p: Vec3) -> Vec3 {
-    body.position + Vec3::new(0.0, -drop, 0.0) + yaw_quat(body.yaw.value) * p
+fn to_world(body: &Body, facing: Quat, drop: f32, p: Vec3) -> Vec3 {
+    body.position + Vec3::new(0.0, -drop, 0.0) + facing * p
 }
 
 /// Feet (prediction and retargeting), then pose and IK, for one character.
@@ -1226,16 +1226,18 @@ fn update_feet_and_pose(
         }
     }
     let transitioned = body.transitioned;
+    let decay = Decay::new(settings.blend_halflife, dt);
     for j in 0..joints {
         let cs = inv * (pose.world[j] - root.position);
+        let o = &mut pose.offsets[j];
         if transitioned {
             // Inertialization: the offset takes over the jump of every joint.
-            let o = &mut pose.offsets[j];
             o.value = pose.cs[j] - cs;
         }
-        pose.offsets[j].update(Vec3::ZERO, settings.blend_halflife, dt);
-        pose.cs[j] = cs + pose.offsets[j].value;
+        o.decay(&decay);
+        pose.cs[j] = cs + o.value;
     }
+    let facing = yaw_quat(body.yaw.value);
 
     // The clip's own footbases (character space) and the retargeted targets.
     let mut need_drop = 0.0f32;
@@ -1259,12 +1261,12 @@ fn update_feet_and_pose(
             yaw: fb_clip.yaw - root.yaw,
         };
         let fb_anim = Footstep {
-            position: to_world(body, 0.0, fb_cs.position),
+            position: to_world(body, facing, 0.0, fb_cs.position),
             yaw: char_yaw + fb_cs.yaw,
         };
         anim[leg] = (
             fb_anim,
-            to_world(body, 0.0, pose.cs[chain[2]]) - fb_anim.position,
+            to_world(body, facing, 0.0, pose.cs[chain[2]]) - fb_anim.position,
         );
         let planted_prev = sample.flags & sflags::PLANTED_PREV != 0;
         let planted_next = sample.flags & sflags::PLANTED_NEXT != 0;
@@ -1486,9 +1488,9 @@ fn update_feet_and_pose(
 
         // How far the pelvis must drop for this target to be reachable.
         let (hip, knee, ankle) = (
-            to_world(body, 0.0, pose.cs[chain[0]]),
-            to_world(body, 0.0, pose.cs[chain[1]]),
-            to_world(body, 0.0, pose.cs[chain[2]]),
+            to_world(body, facing, 0.0, pose.cs[chain[0]]),
+            to_world(body, facing, 0.0, pose.cs[chain[1]]),
+            to_world(body, facing, 0.0, pose.cs[chain[2]]),
         );
         let reach = ((knee - hip).length() + (ankle - knee).length()) * 0.995;
         let (fb_anim, off) = anim[leg];
@@ -1512,7 +1514,7 @@ fn update_feet_and_pose(
     }
     let drop = body.drop.value.max(need);
     for j in 0..joints {
-        pose.world[j] = to_world(body, drop, pose.cs[j]);
+        pose.world[j] = to_world(body, facing, drop, pose.cs[j]);
     }
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
         let (fb_anim, off) = anim[leg];

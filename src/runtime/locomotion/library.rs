@@ -268,7 +268,9 @@ impl<'db> Library<'db> {
         }
         if l1 != l0 && u > 1e-4 && self.db.pose(clip, l1, rot_b, pos_b).is_ok() {
             for j in 0..joints {
-                rot[j] = rot[j].slerp(rot_b[j], u);
+                // Neighbouring frames differ by a few degrees: glam's normalised lerp (on
+                // the shorter arc) is as good as a slerp there and much cheaper.
+                rot[j] = rot[j].lerp(rot_b[j], u);
                 pos[j] = pos[j].lerp(pos_b[j], u);
             }
         }
