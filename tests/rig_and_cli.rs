@@ -1,4 +1,4 @@
-//! Rig files, leg-detection errors, and the `footfall inspect` command.
+//! Rig files, leg-detection errors, and the `footfall inspect` and `footfall simulate` commands.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -174,4 +174,109 @@ fn inspect_fails_with_the_parse_error() {
     assert!(err.contains("truncated motion"), "{err}");
     std::fs::remove_dir_all(dir).ok();
     assert!(!Path::new("bad.bvh").exists());
+}
+
+#[test]
+fn simulate_writes_the_documented_outputs() {
+    let dir = temp_dir("simulate");
+    let db = dir.join("walk.ffdb");
+    let out = footfall(&[
+        "bake",
+        "-o",
+        db.to_str().unwrap(),
+        "data/synth/walk.bvh",
+        "data/synth/walk_slow.bvh",
+        "data/synth/start_stop.bvh",
+        "data/synth/turn_right_90.bvh",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = dir.join("run");
+    let html = dir.join("viewer.html");
+    let out = footfall(&[
+        "simulate",
+        "--db",
+        db.to_str().unwrap(),
+        "--scenario",
+        "data/scenarios/straight.json",
+        "--out",
+        run.to_str().unwrap(),
+        "--joints",
+        "--html",
+        html.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let header = |f: &str| {
+        let text = std::fs::read_to_string(run.join(f)).unwrap();
+        let mut lines = text.lines();
+        let h = lines.next().unwrap().to_string();
+        (h, lines.count())
+    };
+    let frames = 720; // 12 s at 60 Hz, one character
+    assert_eq!(
+        header("root.csv"),
+        ("frame,time,character,x,y,z,yaw".into(), frames)
+    );
+    assert_eq!(
+        header("feet.csv"),
+        (
+            "frame,time,character,foot,x,y,z,yaw,planted".into(),
+            2 * frames
+        )
+    );
+    let (h, steps) = header("footsteps.csv");
+    assert_eq!(
+        h,
+        "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
+    );
+    assert!(steps > 8, "{steps} footsteps");
+    let (h, rows) = header("joints.csv");
+    assert_eq!(h, "frame,time,character,joint,x,y,z");
+    assert_eq!(rows % frames, 0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "skate_mm_per_frame",
+        "prediction_mean_m",
+        "path_rms_m",
+        "stop_root_max_m",
+        "trajectory_error_m",
+        "characters",
+    ] {
+        assert!(!summary[key].is_null(), "summary.json has {key}");
+    }
+    assert_eq!(summary["mode"], "retargeted");
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(
+        page.contains("\"runs\":[") && !page.contains("http"),
+        "self-contained viewer"
+    );
+    // A bad scenario: a clear error naming the file, nothing written.
+    let bad = dir.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"dt": 0, "duration": 1, "ground": {"flat": {}}, "characters": []}"#,
+    )
+    .unwrap();
+    let out = footfall(&[
+        "simulate",
+        "--db",
+        db.to_str().unwrap(),
+        "--scenario",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.join("never").to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.json") && err.contains("dt"), "{err}");
+    assert!(!dir.join("never").exists());
+    std::fs::remove_dir_all(dir).ok();
 }
