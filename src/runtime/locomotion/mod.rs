@@ -31,7 +31,11 @@
 //! the clip has them, for comparison.
 
 mod crowd;
+mod feet;
 mod library;
+mod matching;
+mod motion;
+mod state;
 
 pub use crowd::{CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats};
 pub use library::Library;

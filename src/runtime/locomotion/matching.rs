@@ -1,0 +1,249 @@
+//! Motion matching in the loop: when a character searches, its query and filter, and
+//! what a result costs.
+
+use glam::Vec3;
+
+use super::library::Library;
+use super::motion::{facing_yaw, path_point};
+use super::state::{Body, Playback, SearchSlot};
+use super::{Goal, Settings};
+use crate::anim::rotation::{wrap_angle, yaw_quat};
+use crate::db::format::frame_flags;
+use crate::search::Filter;
+
+/// Whether a character searches this frame.
+pub(super) fn decide(
+    lib: &Library,
+    settings: &Settings,
+    dt: f32,
+    goal: &Goal,
+    pb: &Playback,
+    body: &Body,
+    ss: &mut SearchSlot,
+) {
+    let _ = goal;
+    ss.timer += dt;
+    let flags = lib.db.frame_flags()[pb.frame as usize];
+    let planted = (flags >> frame_flags::PLANTED_SHIFT) & 0xff != 0;
+    let end_zone = flags & frame_flags::END_ZONE != 0 || pb.ended;
+    let must = body.fresh || (end_zone && !body.arrived) || ss.waited >= settings.max_wait;
+    let may = planted && !body.arrived && (ss.timer >= settings.search_interval || ss.repath);
+    ss.wants = must || may || (ss.repath && ss.waited > 0);
+    ss.forced = must || ss.repath;
+}
+
+/// Fills the query and filter of a character from its path and current frame.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn build_query(
+    lib: &Library,
+    settings: &Settings,
+    goal: &Goal,
+    pb: &Playback,
+    body: &Body,
+    ss: &SearchSlot,
+    q: &mut [f32],
+    filter: &mut Filter,
+) {
+    let f = pb.frame as usize;
+    let features = lib.db.features();
+    for (d, v) in q.iter_mut().enumerate() {
+        *v = features[d * lib.padded + f];
+    }
+    let inv = yaw_quat(-body.yaw.value);
+    let here = body.position;
+    for (i, &dist) in lib.distances.iter().enumerate() {
+        let s = body.s + dist;
+        let p = path_point(&goal.path, s);
+        let local = inv * Vec3::new(p.x - here.x, 0.0, p.z - here.z);
+        let (dx, dz) = (
+            lib.trajectory.start + 2 * i,
+            lib.trajectory.start + 2 * i + 1,
+        );
+        q[dx] = lib.normalise(dx, local.x);
+        q[dz] = lib.normalise(dz, local.z);
+        let yaw = facing_yaw(goal, s, p, body.yaw.value);
+        let rel = wrap_angle(yaw - body.yaw.value);
+        let (fs, fc) = (lib.facing.start + 2 * i, lib.facing.start + 2 * i + 1);
+        q[fs] = lib.normalise(fs, rel.sin());
+        q[fc] = lib.normalise(fc, rel.cos());
+    }
+    for (i, &t) in lib.times.iter().enumerate() {
+        let p = path_point(&goal.path, body.s + goal.speed * t);
+        let local = inv * Vec3::new(p.x - here.x, 0.0, p.z - here.z);
+        let (dx, dz) = (lib.time.start + 2 * i, lib.time.start + 2 * i + 1);
+        q[dx] = lib.normalise(dx, local.x);
+        q[dz] = lib.normalise(dz, local.z);
+    }
+    if q.iter().any(|v| !v.is_finite()) {
+        // Bad input upstream (it cannot come from a valid path): search on the pose alone.
+        for (d, v) in q.iter_mut().enumerate() {
+            if !v.is_finite() {
+                *v = features[d * lib.padded + f];
+            }
+        }
+    }
+
+    *filter = if ss.relax >= 3 {
+        Filter::default()
+    } else {
+        Filter::transitions()
+    };
+    // Never jump to the frames around the one playing (continuing is scored on its own):
+    // that would stutter.
+    let span = lib.clip_span(pb.clip as usize);
+    let window = (settings.exclude_window * span.fps).ceil() as u32;
+    let (first, last) = (span.first as u32, (span.first + span.frames) as u32);
+    filter.exclude[0] = pb.frame.saturating_sub(window).max(first)..(pb.frame + window).min(last);
+    let planted = (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
+    if ss.relax < 2 && planted != 0 && !body.fresh {
+        // The same feet planted and the same feet swinging: the planted ones stay locked
+        // and the swinging ones keep swinging toward a landing the new clip predicts.
+        let all = (1u32 << lib.legs) - 1;
+        filter.require_flags |= planted << frame_flags::PLANTED_SHIFT;
+        filter.forbid_flags |= (all & !planted) << frame_flags::PLANTED_SHIFT;
+    }
+    if ss.relax < 1 {
+        let remaining = goal.path.remaining(body.s);
+        if goal.speed <= 0.0 || goal.path.length() < 1e-3 {
+            filter.speed = 0.0..lib.stop_speed.max(0.05) * 2.0;
+        } else if goal.stop_at_end && remaining <= settings.stop_radius {
+            filter.stop_distance =
+                remaining / settings.max_stop_scale..remaining / settings.min_stop_scale + 0.05;
+        } else {
+            let reach = if goal.stop_at_end {
+                remaining.min(settings.stop_radius)
+            } else {
+                settings.stop_radius
+            };
+            filter.stop_distance = reach..f32::INFINITY;
+            filter.speed = goal.speed * 0.75..goal.speed * 1.35 + 0.1;
+        }
+    }
+}
+
+/// The cost of continuing with `frame` (no transition cost).
+pub(super) fn current_cost(lib: &Library, query: &[f32], multipliers: &[f32], frame: u32) -> f32 {
+    let features = lib.db.features();
+    let mut cost = 0.0;
+    for (d, (q, m)) in query.iter().zip(multipliers).enumerate() {
+        let v = q - features[d * lib.padded + frame as usize];
+        cost += m * v * v;
+    }
+    if cost.is_finite() {
+        cost
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// Mean distance (metres) between the desired trajectory positions of a query and those
+/// of the chosen frame, at the distance samples.
+pub(super) fn trajectory_error(lib: &Library, query: &[f32], frame: u32) -> f32 {
+    let mut sum = 0.0;
+    let k = lib.distances.len();
+    for i in 0..k {
+        let (dx, dz) = (
+            lib.trajectory.start + 2 * i,
+            lib.trajectory.start + 2 * i + 1,
+        );
+        let raw = |d: usize, v: f32| {
+            let f = lib.factor[d];
+            if f != 0.0 { v / f + lib.mean[d] } else { 0.0 }
+        };
+        let (qx, qz) = (raw(dx, query[dx]), raw(dz, query[dz]));
+        let (cx, cz) = (lib.raw(dx, frame as usize), lib.raw(dz, frame as usize));
+        sum += ((qx - cx).powi(2) + (qz - cz).powi(2)).sqrt();
+    }
+    if k > 0 { sum / k as f32 } else { 0.0 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::db::Database;
+    use crate::offline::bake::{BakeConfig, bake_to_bytes};
+    use crate::runtime::locomotion::Facing;
+    use crate::runtime::path::Path;
+    use crate::runtime::spring::Spring;
+    use crate::search::SearchIndex;
+
+    fn synth_db(names: &[&str]) -> Vec<u8> {
+        let inputs: Vec<std::path::PathBuf> = names
+            .iter()
+            .map(|n| {
+                std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+                    .join(format!("data/synth/{n}.bvh"))
+            })
+            .collect();
+        bake_to_bytes(&inputs, &BakeConfig::default(), &|| {})
+            .unwrap()
+            .0
+    }
+
+    /// A query built from a clip's own root path equals the clip's stored trajectory
+    /// features: the runtime and the bake agree on spaces, signs and normalisation.
+    #[test]
+    fn a_clips_own_path_gives_its_own_trajectory_features() {
+        let bytes = synth_db(&["turn_right_90", "walk", "strafe_left", "start_stop"]);
+        let db = Database::from_bytes(&bytes).unwrap();
+        let index = SearchIndex::new(&db);
+        let lib = Library::new(&db, &index).unwrap();
+        for clip in 0..db.clip_count() {
+            let span = lib.clip_span(clip);
+            for local in [0usize, 20, 50] {
+                let g = span.first + local;
+                // The clip's root from this frame on, as a path.
+                let points: Vec<Vec3> = (local..span.frames)
+                    .map(|l| lib.root_at(&span, l as f32).position)
+                    .collect();
+                let root = lib.root_at(&span, local as f32);
+                let goal = Goal {
+                    path: Path::polyline(&points).unwrap(),
+                    facing: Facing::Path,
+                    speed: 1.0,
+                    stop_at_end: false,
+                };
+                let body = Body {
+                    position: root.position,
+                    yaw: Spring {
+                        value: root.yaw,
+                        velocity: 0.0,
+                    },
+                    ..Body::default()
+                };
+                let pb = Playback {
+                    clip: clip as u32,
+                    time: local as f32,
+                    frame: g as u32,
+                    ended: false,
+                };
+                let mut q = vec![0.0; lib.dims()];
+                let mut filter = Filter::default();
+                build_query(
+                    &lib,
+                    &Settings::default(),
+                    &goal,
+                    &pb,
+                    &body,
+                    &SearchSlot::default(),
+                    &mut q,
+                    &mut filter,
+                );
+                for d in lib.trajectory.clone() {
+                    let (want, got) = (
+                        lib.raw(d, g),
+                        lib.raw(d, g) - lib.raw(d, g) + {
+                            let f = lib.factor[d];
+                            q[d] / f + lib.mean[d]
+                        },
+                    );
+                    assert!(
+                        (want - got).abs() < 0.03,
+                        "clip {clip} frame {local} dim {d}: stored {want}, query {got}"
+                    );
+                }
+                assert!(trajectory_error(&lib, &q, g as u32) < 0.03);
+            }
+        }
+    }
+}

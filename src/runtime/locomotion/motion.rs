@@ -1,0 +1,188 @@
+//! Playback and root motion along the path: speed control, stopping at the goal, facing.
+
+use glam::Vec3;
+
+use super::library::Library;
+use super::state::{Body, Playback};
+use super::{Facing, Goal, Settings};
+use crate::anim::rotation::{heading_of, wrap_angle};
+use crate::db::format::frame_flags;
+use crate::runtime::ground::Ground;
+use crate::runtime::spring::Spring;
+
+/// The path point at distance `s`, continued straight past the end (as the database
+/// extrapolates clips that end).
+pub(super) fn path_point(path: &crate::runtime::path::Path, s: f32) -> Vec3 {
+    let len = path.length();
+    if s <= len || len <= 0.0 {
+        return path.position(s);
+    }
+    path.position(len) + path.tangent(len) * (s - len)
+}
+
+/// The yaw a character at distance `s` (at `position`) wants.
+pub(super) fn facing_yaw(goal: &Goal, s: f32, position: Vec3, current: f32) -> f32 {
+    match goal.facing {
+        Facing::Path => {
+            if goal.path.length() < 1e-3 {
+                current
+            } else {
+                goal.path.heading(s.min(goal.path.length()))
+            }
+        }
+        Facing::Target(t) => {
+            let d = Vec3::new(t.x - position.x, 0.0, t.z - position.z);
+            if d.is_finite() && d.length_squared() > 0.0025 {
+                heading_of(d)
+            } else {
+                current
+            }
+        }
+    }
+}
+
+#[inline]
+pub(super) fn interp(col: &[f32], g0: usize, g1: usize, u: f32) -> f32 {
+    let (a, b) = (col[g0], col[g1]);
+    if a.is_finite() && b.is_finite() {
+        a + (b - a) * u
+    } else {
+        a
+    }
+}
+
+/// Playback and root motion along the path.
+pub(super) fn advance(
+    lib: &Library,
+    settings: &Settings,
+    dt: f32,
+    ground: &dyn Ground,
+    goal: &Goal,
+    pb: &mut Playback,
+    body: &mut Body,
+) {
+    let span = lib.clip_span(pb.clip as usize);
+    let (g0, g1, u) = span.frames_at(pb.time);
+    let stop_before = interp(lib.db.stop_distance(), g0, g1, u);
+    let old = lib.root_at(&span, pb.time);
+    // Arrived: hold the (stopped) pose until a new goal comes.
+    let play = if body.arrived { 0.0 } else { dt };
+    let mut t = pb.time + play * span.fps;
+    let mut travelled;
+    pb.ended = false;
+    if t > span.last() {
+        if span.looping && span.frames > 1 && t >= span.frames as f32 {
+            t -= span.frames as f32;
+            let dist = lib.db.root_column(3);
+            let last = span.first + span.frames - 1;
+            let step = (dist[last] - dist[last - 1]).max(0.0);
+            travelled = (dist[last] - old.distance).max(0.0)
+                + step
+                + (lib.root_at(&span, t).distance - dist[span.first]).max(0.0);
+        } else if span.looping {
+            travelled = (lib.root_at(&span, t).distance - old.distance).max(0.0);
+        } else {
+            t = span.last();
+            pb.ended = true;
+            travelled = (lib.root_at(&span, t).distance - old.distance).max(0.0);
+        }
+    } else {
+        travelled = (lib.root_at(&span, t).distance - old.distance).max(0.0);
+    }
+    if !travelled.is_finite() {
+        travelled = 0.0;
+    }
+    pb.time = t;
+    pb.frame = span.frames_at(t).0 as u32;
+
+    // The root-motion scale: stop exactly at the end, or follow the desired speed, slopes
+    // and corners.
+    let remaining = goal.path.remaining(body.s);
+    let (h0, h1, hu) = span.frames_at(t);
+    let clip_speed = interp(lib.db.speed(), h0, h1, hu);
+    if !body.clip_speed.value.is_finite() {
+        body.clip_speed.value = clip_speed;
+    }
+    body.clip_speed
+        .update(clip_speed, settings.scale_halflife * 2.0, dt);
+    let stop_scale = remaining / stop_before;
+    let stopping = goal.stop_at_end
+        && remaining <= settings.stop_radius
+        && stop_before.is_finite()
+        && stop_before > 1e-3
+        && (settings.min_stop_scale..=settings.max_stop_scale).contains(&stop_scale);
+    let mut k_goal = 1.0;
+    let v = body.clip_speed.value;
+    if v > 0.05 && goal.speed > 0.0 {
+        k_goal = (goal.speed / v).clamp(settings.min_speed_scale, settings.max_speed_scale);
+    }
+    let hit = ground.raycast_down(body.position.x, body.position.z, body.position.y + 50.0);
+    if let Some(h) = hit {
+        let sin = (1.0 - h.normal.y * h.normal.y).max(0.0).sqrt();
+        k_goal *= 1.0 - settings.slope_slowdown * sin;
+    }
+    if goal.path.length() > 1e-3 {
+        let a = goal.path.heading(body.s);
+        let b = goal
+            .path
+            .heading((body.s + settings.corner_lookahead).min(goal.path.length()));
+        let turn = (wrap_angle(b - a).abs() / std::f32::consts::PI).min(1.0);
+        k_goal *= 1.0 - settings.corner_slowdown * turn;
+    }
+    body.scale.update(k_goal, settings.scale_halflife, dt);
+    // The scale changes only when a foot plants (or by much): a foot in the air then lands
+    // where it was predicted to at lift-off.
+    let planted_bits = |f: usize| (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
+    let new_plant = planted_bits(pb.frame as usize) & !planted_bits(g0) != 0;
+    if new_plant
+        || body.fresh
+        || !body.held_scale.is_finite()
+        || (body.scale.value - body.held_scale).abs() > 0.25
+    {
+        body.held_scale = body.scale.value;
+    }
+    let k = if stopping {
+        // Self-consistent: the ratio of path left to clip distance left stays constant, so
+        // the stop lands exactly on the path's end.
+        body.scale.value = stop_scale;
+        body.held_scale = stop_scale;
+        stop_scale
+    } else {
+        body.held_scale
+    };
+    body.scale_now = k;
+    body.s = (body.s + k * travelled).min(goal.path.length());
+    if !body.s.is_finite() {
+        body.s = 0.0;
+    }
+    let remaining = goal.path.remaining(body.s);
+    let stop_after = interp(lib.db.stop_distance(), h0, h1, hu);
+    if goal.stop_at_end
+        && remaining < 0.005
+        && (stop_after < 0.005 || clip_speed < lib.stop_speed.max(0.05))
+    {
+        body.arrived = true;
+    }
+
+    // Position on the path (plus the decaying re-path offset), height from the ground.
+    body.offset.update(settings.blend_halflife * 2.0, dt);
+    let p = goal.path.position(body.s) + body.offset.offset;
+    let ground_h = ground
+        .raycast_down(p.x, p.z, body.position.y.max(p.y) + 50.0)
+        .map(|h| h.height);
+    match ground_h {
+        Some(h) if !body.height.value.is_finite() => body.height.value = h,
+        Some(h) => body.height.update(h, settings.ground_halflife * 2.0, dt),
+        None if !body.height.value.is_finite() => body.height.value = 0.0,
+        None => {}
+    }
+    body.position = Vec3::new(p.x, body.height.value, p.z);
+
+    // Facing.
+    let want = facing_yaw(goal, body.s, body.position, body.yaw.value);
+    let goal_yaw = body.yaw.value + wrap_angle(want - body.yaw.value);
+    body.yaw.update(goal_yaw, settings.yaw_halflife, dt);
+    if !body.yaw.value.is_finite() {
+        body.yaw = Spring::default();
+    }
+}

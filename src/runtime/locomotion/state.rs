@@ -1,0 +1,131 @@
+//! The per-character components a crowd stores in its arrays.
+
+use glam::{Quat, Vec3};
+
+use super::crowd::FootOutput;
+use crate::anim::stride::Footstep;
+use crate::runtime::spring::{Inertializer, Spring};
+
+/// What a character plays.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Playback {
+    /// Clip index.
+    pub(super) clip: u32,
+    /// Local fractional frame.
+    pub(super) time: f32,
+    /// Global frame at `floor(time)`.
+    pub(super) frame: u32,
+    /// A one-shot clip reached its last frame this frame.
+    pub(super) ended: bool,
+}
+
+/// Where a character is and how it moves.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Body {
+    /// Distance along the path.
+    pub(super) s: f32,
+    /// Root on the ground (world); y is the damped ground height.
+    pub(super) position: Vec3,
+    /// Facing (unwrapped) and its rate.
+    pub(super) yaw: Spring<f32>,
+    /// Damped ground height under the root.
+    pub(super) height: Spring<f32>,
+    /// Hides the jump of a re-path.
+    pub(super) offset: Inertializer,
+    /// The root-motion scale the speed control asks for.
+    pub(super) scale: Spring<f32>,
+    /// The scale in use: `scale` taken over when a foot plants.
+    pub(super) held_scale: f32,
+    /// The playing clip's root speed, smoothed.
+    pub(super) clip_speed: Spring<f32>,
+    /// The root-motion scale used this frame.
+    pub(super) scale_now: f32,
+    /// How far the pelvis is lowered so every IK target stays in reach.
+    pub(super) drop: Spring<f32>,
+    /// Stopped at the end of its path (holds its pose).
+    pub(super) arrived: bool,
+    /// A transition started this frame (feet and pose re-base).
+    pub(super) transitioned: bool,
+    /// Spawned or teleported and not yet placed.
+    pub(super) fresh: bool,
+}
+
+/// A character's motion-matching state.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct SearchSlot {
+    /// Seconds since the last search.
+    pub(super) timer: f32,
+    /// Start of the timer after the first search (spreads searches over frames).
+    pub(super) stagger: f32,
+    /// Frames the pending request has been deferred.
+    pub(super) waited: u32,
+    /// The goal changed: search soon.
+    pub(super) repath: bool,
+    /// How many filter conditions are dropped after empty results (0 to 3).
+    pub(super) relax: u8,
+    /// Searches this frame.
+    pub(super) wants: bool,
+    /// Its request must be served first.
+    pub(super) forced: bool,
+    /// Sum of the chosen frames' trajectory errors (metres).
+    pub(super) trajectory_error: f64,
+    /// Searches that chose a frame.
+    pub(super) searches: u32,
+}
+
+/// One foot: its footsteps, prediction and output.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Foot {
+    /// Where it last landed (world).
+    pub(super) prev: Footstep,
+    /// Where it will land: predicted in the air, locked once landed.
+    pub(super) next: Footstep,
+    /// The database stride it is in.
+    pub(super) stride: u32,
+    /// It rested on `prev` last frame.
+    pub(super) was_planted_prev: bool,
+    /// It has landed on `next` in this stride.
+    pub(super) landed: bool,
+    /// It lifted off in this stride (so a prediction at lift-off exists).
+    pub(super) lifted: bool,
+    /// `next` at lift-off.
+    pub(super) predicted_at_liftoff: Vec3,
+    /// Damped ground height under `next`.
+    pub(super) height: Spring<f32>,
+    /// Damped ground normal under `next`.
+    pub(super) normal: Spring<Vec3>,
+    /// Decaying offset after a re-base.
+    pub(super) blend: Inertializer,
+    /// Placed since the last spawn or teleport.
+    pub(super) initialised: bool,
+    /// What the frame hands out.
+    pub(super) out: FootOutput,
+    /// A transition happened since lift-off.
+    pub(super) interrupted: bool,
+    /// A landing this frame: where, the prediction at lift-off, interrupted.
+    pub(super) event: Option<(Vec3, Option<Vec3>, bool)>,
+}
+
+/// Per-character pose buffers (allocated at spawn, one slot per joint of the largest
+/// skeleton).
+#[derive(Debug, Clone, Default)]
+pub(super) struct PoseBuffers {
+    /// Local rotations of the frame (blended between its two neighbours).
+    pub(super) rot: Vec<Quat>,
+    /// Local translations.
+    pub(super) pos: Vec<Vec3>,
+    /// The second frame's rotations (scratch).
+    pub(super) rot_b: Vec<Quat>,
+    /// The second frame's translations (scratch).
+    pub(super) pos_b: Vec<Vec3>,
+    /// Model-space rotations (FK).
+    pub(super) global_rot: Vec<Quat>,
+    /// Character-space joint positions (after the blend offsets).
+    pub(super) cs: Vec<Vec3>,
+    /// Inertialization offsets per joint (character space).
+    pub(super) offsets: Vec<Spring<Vec3>>,
+    /// World joint positions after IK (also FK scratch).
+    pub(super) world: Vec<Vec3>,
+    /// Joints of the skeleton drawn now (0 when joints are not computed).
+    pub(super) joints: usize,
+}
