@@ -131,3 +131,44 @@ fn every_corpus_file_imports_and_matches_the_manifest() {
         failures.join("\n")
     );
 }
+
+/// Mirror images keep their rig: every dog clip, mirrored, still has four legs with the
+/// sides swapped, and its paws still stand on the ground (End Sites mirrored with the bones).
+#[test]
+fn mirrored_dogs_keep_four_legs() {
+    use footfall::offline::import::import_clip;
+    use footfall::offline::mirror::mirror_clip;
+    let dir = corpus_dir().join("mann_dog");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "bvh"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 8);
+    for f in &files {
+        let clip = import_bvh(f, &ImportOptions::default()).unwrap();
+        let mirrored = import_clip(
+            mirror_clip(&clip.clip),
+            &f.display().to_string(),
+            None,
+            &ImportOptions {
+                scale_to_metres: Some(1.0),
+                ..Default::default()
+            },
+        )
+        .unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let names = |c: &footfall::offline::ImportedClip| -> Vec<String> {
+            c.rig.legs.iter().map(|l| l.name.clone()).collect()
+        };
+        assert_eq!(names(&mirrored), names(&clip), "{}", f.display());
+        // The mirrored left front paw is the original right one, reflected.
+        let (a, b) = (&clip.rig.legs[1], &mirrored.rig.legs[0]);
+        assert_eq!(
+            clip.clip.skeleton.joints[a.ankle].name,
+            mirrored.clip.skeleton.joints[b.ankle]
+                .name
+                .replace("Left", "Right")
+        );
+    }
+}

@@ -38,10 +38,10 @@ fn human() -> &'static (Database, SearchIndex) {
     DB.get_or_init(|| bake(&[corpus().join("lafan1"), corpus().join("bandai")], true))
 }
 
-/// The MANN dog clips (four legs).
+/// The MANN dog clips (four legs), mirrored.
 fn dog() -> &'static (Database, SearchIndex) {
     static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
-    DB.get_or_init(|| bake(&[corpus().join("mann_dog")], false))
+    DB.get_or_init(|| bake(&[corpus().join("mann_dog")], true))
 }
 
 fn scenario(name: &str) -> Scenario {

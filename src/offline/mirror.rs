@@ -95,9 +95,24 @@ pub fn mirror_clip(clip: &Clip) -> Clip {
             local.set(j, f, lq.normalize(), lt);
         }
     }
+    // The rest pose mirrored the same way: each joint's offset and each End Site are its
+    // partner's, reflected (so End Sites point where the mirrored bones do, and an
+    // un-animated translation stays equal to its rest offset).
+    let mut mirrored = skel.clone();
+    for (j, joint) in mirrored.joints.iter_mut().enumerate() {
+        joint.offset = reflect_point(skel.joints[partner[j]].offset);
+    }
+    mirrored.end_sites = skel
+        .end_sites
+        .iter()
+        .map(|e| crate::anim::skeleton::EndSite {
+            parent: partner[e.parent],
+            offset: reflect_point(e.offset),
+        })
+        .collect();
     Clip {
         name: format!("{}_mirror", clip.name),
-        skeleton: skel.clone(),
+        skeleton: mirrored,
         frame_time: clip.frame_time,
         local,
     }
