@@ -494,7 +494,7 @@ impl<'db> Crowd<'db> {
             );
             let one = |(((((pb, body), ss), q), filter), goal): Row| {
                 advance(lib, settings, dt, ground, goal, pb, body);
-                decide(lib, settings, dt, goal, pb, body, ss);
+                decide(lib, settings, dt, pb, body, ss);
                 if ss.wants {
                     build_query(lib, settings, goal, pb, body, ss, q, filter);
                 }

@@ -16,12 +16,10 @@ pub(super) fn decide(
     lib: &Library,
     settings: &Settings,
     dt: f32,
-    goal: &Goal,
     pb: &Playback,
     body: &Body,
     ss: &mut SearchSlot,
 ) {
-    let _ = goal;
     ss.timer += dt;
     let flags = lib.db.frame_flags()[pb.frame as usize];
     let planted = (flags >> frame_flags::PLANTED_SHIFT) & 0xff != 0;
