@@ -308,6 +308,9 @@ function checksum(v) { const d = v.ctx.getImageData(0, 0, v.canvas.width, v.canv
 (function selfCheck() {
   t = 0; draw(); const a = checksum(views[0]);
   t = Math.floor(nFrames / 2); draw(); const b = checksum(views[0]);
+  // Exercise the controls once: a character, the top view, the last frame, then back.
+  who.value = "0"; camSel.value = "top"; t = nFrames - 1; draw();
+  who.value = "-1"; camSel.value = "orbit"; speedSel.value = "2";
   t = 0;
   document.body.dataset.pixelsChanged = String(a !== b);
   document.body.dataset.frames = String(nFrames);
