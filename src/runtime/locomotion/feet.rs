@@ -85,6 +85,12 @@ pub(super) fn update_feet_and_pose(
     let span = lib.clip_span(clip);
     let rig = &lib.skeletons[span.skeleton];
     let joints = rig.parents.len();
+    // Without world joint positions, only the legs and their ancestors are posed.
+    let order: &[usize] = if settings.joints {
+        &rig.all
+    } else {
+        &rig.ik_joints
+    };
     pose.joints = if settings.joints { joints } else { 0 };
 
     // Pose in character space.
@@ -100,7 +106,7 @@ pub(super) fn update_feet_and_pose(
     let root = lib.root_at(&span, pb.time);
     let inv = yaw_quat(-root.yaw);
     // FK into `world` (used as clip-space scratch), then character space into `cs`.
-    for j in 0..joints {
+    for &j in order {
         match rig.parents[j] {
             Some(p) => {
                 pose.global_rot[j] = pose.global_rot[p] * pose.rot[j];
@@ -114,7 +120,7 @@ pub(super) fn update_feet_and_pose(
     }
     let transitioned = body.transitioned;
     let decay = Decay::new(settings.blend_halflife, dt);
-    for j in 0..joints {
+    for &j in order {
         let cs = inv * (pose.world[j] - root.position);
         let o = &mut pose.offsets[j];
         if transitioned {
@@ -400,7 +406,7 @@ pub(super) fn update_feet_and_pose(
         body.drop = Spring::default();
     }
     let drop = body.drop.value.max(need);
-    for j in 0..joints {
+    for &j in order {
         pose.world[j] = to_world(body, facing, drop, pose.cs[j]);
     }
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {

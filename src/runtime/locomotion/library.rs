@@ -22,6 +22,11 @@ pub(crate) struct SkeletonRig {
     pub chains: Vec<[usize; 3]>,
     /// Per leg: the joints below the ankle (moved rigidly with it by IK).
     pub below_ankle: Vec<Vec<usize>>,
+    /// Every joint, in order.
+    pub all: Vec<usize>,
+    /// The joints IK needs (the leg chains and their ancestors), in order: all a frame
+    /// computes when world joint positions are not asked for.
+    pub ik_joints: Vec<usize>,
 }
 
 /// Precomputed, read-only view of a database for the frame loop.
@@ -118,7 +123,19 @@ impl<'db> Library<'db> {
                         out
                     })
                     .collect();
+                let mut needed = vec![false; parents.len()];
+                for c in &chains {
+                    for &j in c {
+                        let mut k = Some(j);
+                        while let Some(i) = k {
+                            needed[i] = true;
+                            k = parents[i];
+                        }
+                    }
+                }
                 SkeletonRig {
+                    all: (0..parents.len()).collect(),
+                    ik_joints: (0..parents.len()).filter(|&j| needed[j]).collect(),
                     parents,
                     chains,
                     below_ankle,
