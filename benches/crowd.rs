@@ -3,6 +3,9 @@
 //! In the same run, the naive baseline: every character searches on its own timer by brute
 //! force, one at a time.
 //!
+//! `batched_budget_ik_only` skips the world joint positions an engine that skins from its
+//! own pose does not need (only the legs and their ancestors are posed).
+//!
 //! Criterion measures the mean frame (`iter_custom` over whole frames); beside it the run
 //! prints, per configuration, the median, 99th percentile and largest frame time against the
 //! budget, searches run and deferred per frame and the longest wait.
@@ -64,11 +67,16 @@ fn goal(seed: u64, area: f32) -> Goal {
     }
 }
 
-fn make<'a>(db: &'a (Database, SearchIndex), n: usize, strategy: SearchStrategy) -> Crowd<'a> {
+fn make<'a>(
+    db: &'a (Database, SearchIndex),
+    n: usize,
+    strategy: SearchStrategy,
+    joints: bool,
+) -> Crowd<'a> {
     let lib = Library::new(&db.0, &db.1).unwrap();
     let settings = Settings {
         strategy,
-        joints: true,
+        joints,
         ..Settings::default()
     };
     let mut c = Crowd::new(lib, settings, 2, n).unwrap();
@@ -133,23 +141,34 @@ fn crowds(c: &mut Criterion) {
     g.measurement_time(Duration::from_secs(4));
     g.warm_up_time(Duration::from_millis(500));
     for n in [100usize, 1000, 10_000] {
-        for (label, strategy, budget) in [
+        for (label, strategy, budget, joints) in [
             (
                 "batched_budget",
                 SearchStrategy::Batched,
                 Budget::Time(SEARCH_BUDGET),
+                true,
+            ),
+            (
+                "batched_budget_ik_only",
+                SearchStrategy::Batched,
+                Budget::Time(SEARCH_BUDGET),
+                false,
             ),
             (
                 "naive_brute_force",
                 SearchStrategy::NaiveBruteForce,
                 Budget::Unlimited,
+                true,
             ),
         ] {
             if n == 10_000 && strategy == SearchStrategy::NaiveBruteForce {
                 // Seconds per frame: measured on 1000 already.
                 continue;
             }
-            let mut crowd = make(&db, n, strategy);
+            if !joints && n != 1000 {
+                continue;
+            }
+            let mut crowd = make(&db, n, strategy, joints);
             let mut frames = Frames {
                 times: Vec::new(),
                 requests: Vec::new(),
