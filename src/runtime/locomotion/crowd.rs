@@ -537,17 +537,17 @@ impl<'db> Crowd<'db> {
             requests: self.pending.len(),
             ..FrameStats::default()
         };
+        let view = PendingView {
+            pending: &self.pending,
+            queries: &self.queries,
+            filters: &self.filters,
+            playback: &self.playback,
+            search: &self.search,
+            multipliers: lib.multipliers(settings.samples),
+            dims,
+            transition_cost: settings.transition_cost,
+        };
         if settings.strategy == SearchStrategy::NaiveBruteForce {
-            let view = PendingView {
-                pending: &self.pending,
-                queries: &self.queries,
-                filters: &self.filters,
-                playback: &self.playback,
-                search: &self.search,
-                multipliers: lib.multipliers(settings.samples),
-                dims,
-                transition_cost: settings.transition_cost,
-            };
             for (k, r) in self.results.iter_mut().enumerate() {
                 *r = brute_force(
                     lib.db,
@@ -557,16 +557,6 @@ impl<'db> Crowd<'db> {
                 );
             }
         } else if !self.pending.is_empty() {
-            let view = PendingView {
-                pending: &self.pending,
-                queries: &self.queries,
-                filters: &self.filters,
-                playback: &self.playback,
-                search: &self.search,
-                multipliers: lib.multipliers(settings.samples),
-                dims,
-                transition_cost: settings.transition_cost,
-            };
             let b = self
                 .searcher
                 .search_batch(lib.db, lib.index, &view, &mut self.results, budget);
