@@ -199,38 +199,30 @@ pub(super) fn update_feet_and_pose(
         } else if transitioned {
             // Re-base on the new clip: the foot stays where it is in the world.
             let here = foot.out.footbase;
-            let on_ground = |p: Vec3| {
-                ground
+            if planted {
+                // The new clip has this foot planted: it rests where it is, on the ground
+                // (its height above the ground blends out).
+                let p = here.position;
+                let g = ground
                     .raycast_down(p.x, p.z, p.y + 50.0)
-                    .map_or(p.y, |h| h.height)
-            };
-            if planted && foot.lifted && !foot.landed {
-                // It lands as the clip changes: where it is now.
-                let g = on_ground(here.position);
-                foot.event = Some((
-                    Vec3::new(here.position.x, g, here.position.z),
-                    Some(foot.predicted_at_liftoff),
-                    true,
-                ));
-            }
-            if planted_prev {
-                let g = on_ground(here.position);
-                foot.prev = Footstep {
-                    position: Vec3::new(here.position.x, g, here.position.z),
+                    .map_or(p.y, |h| h.height);
+                let rest = Footstep {
+                    position: Vec3::new(p.x, g, p.z),
                     yaw: here.yaw,
                 };
-                foot.blend.offset = Vec3::new(0.0, here.position.y - g, 0.0);
+                if foot.lifted && !foot.landed {
+                    // It lands as the clip changes: where it is now.
+                    foot.event = Some((rest.position, Some(foot.predicted_at_liftoff), true));
+                }
+                if planted_prev {
+                    foot.prev = rest;
+                    foot.landed = false;
+                } else {
+                    foot.next = rest;
+                    foot.landed = true;
+                }
+                foot.blend.offset = Vec3::new(0.0, p.y - g, 0.0);
                 foot.blend.velocity = Vec3::ZERO;
-                foot.landed = false;
-            } else if planted_next {
-                let g = on_ground(here.position);
-                foot.next = Footstep {
-                    position: Vec3::new(here.position.x, g, here.position.z),
-                    yaw: here.yaw,
-                };
-                foot.blend.offset = Vec3::new(0.0, here.position.y - g, 0.0);
-                foot.blend.velocity = Vec3::ZERO;
-                foot.landed = true;
             }
             foot.stride = stride as u32;
             foot.interrupted |= foot.lifted && !planted_prev;

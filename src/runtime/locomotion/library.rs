@@ -201,8 +201,13 @@ impl<'db> Library<'db> {
     /// The raw value of dimension `d` of `frame`.
     #[inline]
     pub(crate) fn raw(&self, d: usize, frame: usize) -> f32 {
+        self.denormalise(d, self.db.features()[d * self.padded + frame])
+    }
+
+    /// The raw value of a normalised value of dimension `d` (the inverse of `normalise`).
+    #[inline]
+    pub(crate) fn denormalise(&self, d: usize, v: f32) -> f32 {
         let f = self.factor[d];
-        let v = self.db.features()[d * self.padded + frame];
         if f != 0.0 { v / f + self.mean[d] } else { 0.0 }
     }
 

@@ -144,11 +144,10 @@ pub(super) fn trajectory_error(lib: &Library, query: &[f32], frame: u32) -> f32 
             lib.trajectory.start + 2 * i,
             lib.trajectory.start + 2 * i + 1,
         );
-        let raw = |d: usize, v: f32| {
-            let f = lib.factor[d];
-            if f != 0.0 { v / f + lib.mean[d] } else { 0.0 }
-        };
-        let (qx, qz) = (raw(dx, query[dx]), raw(dz, query[dz]));
+        let (qx, qz) = (
+            lib.denormalise(dx, query[dx]),
+            lib.denormalise(dz, query[dz]),
+        );
         let (cx, cz) = (lib.raw(dx, frame as usize), lib.raw(dz, frame as usize));
         sum += ((qx - cx).powi(2) + (qz - cz).powi(2)).sqrt();
     }
@@ -228,13 +227,7 @@ mod tests {
                     &mut filter,
                 );
                 for d in lib.trajectory.clone() {
-                    let (want, got) = (
-                        lib.raw(d, g),
-                        lib.raw(d, g) - lib.raw(d, g) + {
-                            let f = lib.factor[d];
-                            q[d] / f + lib.mean[d]
-                        },
-                    );
+                    let (want, got) = (lib.raw(d, g), lib.denormalise(d, q[d]));
                     assert!(
                         (want - got).abs() < 0.03,
                         "clip {clip} frame {local} dim {d}: stored {want}, query {got}"
