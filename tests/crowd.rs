@@ -262,3 +262,37 @@ fn the_viewer_draws_in_a_headless_browser() {
     );
     println!("screenshot: {}", shot.display());
 }
+
+#[test]
+fn world_joints_do_not_change_the_feet() {
+    // Posing only the legs (no world joint positions) gives the same feet to the bit.
+    let ground = terrain();
+    let mut feet = Vec::new();
+    for joints in [true, false] {
+        let mut c = crowd(
+            2,
+            60,
+            Settings {
+                joints,
+                ..Settings::default()
+            },
+        );
+        let mut bytes = Vec::new();
+        for _ in 0..300 {
+            c.update(1.0 / 60.0, &ground, Budget::Unlimited);
+            for i in 0..c.len() {
+                for f in c.feet(i) {
+                    for v in [f.footbase.position, f.target.position] {
+                        bytes.extend(v.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
+                    }
+                }
+            }
+        }
+        assert_eq!(c.joints(0).is_empty(), !joints);
+        feet.push(bytes);
+    }
+    assert!(
+        feet[0] == feet[1],
+        "the feet depend on whether joints are computed"
+    );
+}

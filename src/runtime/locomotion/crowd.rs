@@ -285,6 +285,7 @@ impl<'db> Crowd<'db> {
             offsets: vec![Spring::default(); j],
             world: vec![Vec3::ZERO; j],
             joints: 0,
+            skeleton: None,
         });
         self.queries
             .extend(std::iter::repeat_n(0.0, self.lib.dims()));

@@ -119,13 +119,20 @@ pub(super) fn update_feet_and_pose(
         }
     }
     let transitioned = body.transitioned;
+    // Joints are matched by index, so a clip of another skeleton starts without offsets.
+    let same_skeleton = pose.skeleton == Some(span.skeleton);
+    pose.skeleton = Some(span.skeleton);
     let decay = Decay::new(settings.blend_halflife, dt);
     for &j in order {
         let cs = inv * (pose.world[j] - root.position);
         let o = &mut pose.offsets[j];
         if transitioned {
             // Inertialization: the offset takes over the jump of every joint.
-            o.value = pose.cs[j] - cs;
+            if same_skeleton {
+                o.value = pose.cs[j] - cs;
+            } else {
+                *o = Spring::default();
+            }
         }
         o.decay(&decay);
         pose.cs[j] = cs + o.value;

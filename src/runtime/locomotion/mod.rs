@@ -159,7 +159,7 @@ pub struct Settings {
     pub prediction_follow_speed: f32,
     /// The same for a foot that was in the air when the clip changed. 0 (the default): it
     /// keeps the landing it was aimed at and the new clip's swing is retargeted to it; the
-    /// prediction then holds through transitions (26.7 mm mean error against 68.6 mm when
+    /// prediction then holds through transitions (26.6 mm mean error against 68.6 mm when
     /// the new clip's prediction takes over), at the price of a leg that sometimes cannot
     /// quite reach a planted foot the body has moved away from.
     pub prediction_follow_speed_after_transition: f32,
