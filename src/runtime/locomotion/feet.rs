@@ -119,9 +119,10 @@ pub(super) fn update_feet_and_pose(
         }
     }
     let transitioned = body.transitioned;
-    // Joints are matched by index, so a clip of another skeleton starts without offsets.
-    let same_skeleton = pose.skeleton == Some(span.skeleton);
-    pose.skeleton = Some(span.skeleton);
+    // Joints are matched by index, so a clip of a skeleton with other joints starts without
+    // offsets.
+    let same_skeleton = pose.skeleton == Some(rig.family);
+    pose.skeleton = Some(rig.family);
     let decay = Decay::new(settings.blend_halflife, dt);
     for &j in order {
         let cs = inv * (pose.world[j] - root.position);

@@ -27,6 +27,9 @@ pub(crate) struct SkeletonRig {
     /// The joints IK needs (the leg chains and their ancestors), in order: all a frame
     /// computes when world joint positions are not asked for.
     pub ik_joints: Vec<usize>,
+    /// The first skeleton with the same joint names and parents (a clip and its mirror
+    /// image, or one performer's takes): poses of one family match joint by joint.
+    pub family: usize,
 }
 
 /// Precomputed, read-only view of a database for the frame loop.
@@ -134,6 +137,7 @@ impl<'db> Library<'db> {
                     }
                 }
                 SkeletonRig {
+                    family: 0,
                     all: (0..parents.len()).collect(),
                     ik_joints: (0..parents.len()).filter(|&j| needed[j]).collect(),
                     parents,
@@ -142,6 +146,19 @@ impl<'db> Library<'db> {
                 }
             })
             .collect();
+        let mut skeletons = skeletons;
+        fn shape(s: &crate::db::schema::SkeletonInfo) -> Vec<(&str, Option<usize>)> {
+            s.joints
+                .iter()
+                .map(|j| (j.name.as_str(), j.parent))
+                .collect()
+        }
+        for (i, rig) in skeletons.iter_mut().enumerate() {
+            let me = shape(&schema.skeletons[i]);
+            rig.family = (0..i)
+                .find(|&k| shape(&schema.skeletons[k]) == me)
+                .unwrap_or(i);
+        }
         if skeletons.iter().any(|s| s.chains.len() != legs) {
             return Err(Error::InvalidArgument(
                 "every skeleton of the database needs one rig leg per database leg".into(),

@@ -128,6 +128,6 @@ pub(super) struct PoseBuffers {
     pub(super) world: Vec<Vec3>,
     /// Joints of the skeleton drawn now (0 when joints are not computed).
     pub(super) joints: usize,
-    /// The skeleton posed last frame.
+    /// The skeleton family (`SkeletonRig::family`) posed last frame.
     pub(super) skeleton: Option<usize>,
 }
