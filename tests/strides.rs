@@ -363,6 +363,46 @@ fn gait_clip(speed: f32, turn_deg: f32, run: bool) -> (ImportedClip, ClipAnalysi
     (clip, a)
 }
 
+/// Progression through the swing of every ordinary stride never moves back by more than
+/// 2 cm of the stride. It is not clamped, and as the heel rises at push-off Johansen's
+/// footbase, `b·(toe − L·d̂_stance) + (1 − b)·heel` with `d̂_stance` horizontal, lies
+/// `L·(1 − cos pitch)` behind the heel: about 1 cm for a running foot pitched 20°.
+fn check_monotone_progression(speed: f32, turn: f32, run: bool) -> Result<(), String> {
+    let (clip, a) = gait_clip(speed, turn, run);
+    for foot in 0..a.footbase.len() {
+        for f in 1..clip.clip.frames() {
+            let (s0, s1) = (
+                a.trajectories.stride_of(foot, f - 1),
+                a.trajectories.stride_of(foot, f),
+            );
+            if s0 != s1
+                || a.strides.flags[s1]
+                    & (flags::STATIONARY | flags::PARTIAL_START | flags::PARTIAL_END)
+                    != 0
+            {
+                continue;
+            }
+            let (p0, p1) = (
+                a.trajectories.sample(foot, f - 1).progression,
+                a.trajectories.sample(foot, f).progression,
+            );
+            let slack = 0.02 / a.strides.length[s1].max(0.1);
+            if p1 < p0 - slack {
+                return Err(format!("foot {foot} frame {f}: {p0} -> {p1}"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Cases proptest found: runs at 2.8 and 2.9 m/s whose footbase steps back 9 and 3 mm at
+/// push-off.
+#[test]
+fn progression_tolerates_the_footbase_stepping_back_at_push_off() {
+    check_monotone_progression(1.280_117_2 * 2.2, 0.0, true).unwrap();
+    check_monotone_progression(1.314_772_5 * 2.2, 0.0, true).unwrap();
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
@@ -370,16 +410,8 @@ proptest! {
     #[test]
     fn progression_is_monotone_through_the_swing(speed in 0.6f32..1.7, turn in -60f32..60.0, run in any::<bool>()) {
         let speed = if run { speed * 2.2 } else { speed };
-        let (clip, a) = gait_clip(speed, turn, run);
-        for foot in 0..a.footbase.len() {
-            for f in 1..clip.clip.frames() {
-                let (s0, s1) = (a.trajectories.stride_of(foot, f - 1), a.trajectories.stride_of(foot, f));
-                if s0 != s1 || a.strides.flags[s1] & (flags::STATIONARY | flags::PARTIAL_START | flags::PARTIAL_END) != 0 {
-                    continue;
-                }
-                let (p0, p1) = (a.trajectories.sample(foot, f - 1).progression, a.trajectories.sample(foot, f).progression);
-                prop_assert!(p1 >= p0 - 1e-3, "foot {foot} frame {f}: {p0} -> {p1}");
-            }
+        if let Err(e) = check_monotone_progression(speed, turn, run) {
+            prop_assert!(false, "{}", e);
         }
     }
 
