@@ -26,6 +26,106 @@ use super::query::Filter;
 /// Children per node.
 pub const FANOUT: usize = 16;
 
+/// What a node's frames have, for the filter: whole nodes whose frames no filter could
+/// accept are skipped without their bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Tags some frame has.
+    pub tags_any: u64,
+    /// Tags every frame has.
+    pub tags_all: u64,
+    /// Real frames in the node (0 for padding).
+    pub frames: u32,
+    /// Flags some frame has.
+    pub flags_any: u32,
+    /// Flags every frame has.
+    pub flags_all: u32,
+    /// Smallest stop distance.
+    pub stop_min: f32,
+    /// Largest stop distance.
+    pub stop_max: f32,
+    /// Smallest speed.
+    pub speed_min: f32,
+    /// Largest speed.
+    pub speed_max: f32,
+    /// Smallest frame index.
+    pub first: u32,
+    /// One past the largest frame index.
+    pub end: u32,
+}
+
+impl Summary {
+    /// A node without frames (the identity of [`Summary::merge`]).
+    pub const EMPTY: Summary = Summary {
+        tags_any: 0,
+        tags_all: u64::MAX,
+        frames: 0,
+        flags_any: 0,
+        flags_all: u32::MAX,
+        stop_min: f32::INFINITY,
+        stop_max: f32::NEG_INFINITY,
+        speed_min: f32::INFINITY,
+        speed_max: f32::NEG_INFINITY,
+        first: u32::MAX,
+        end: 0,
+    };
+
+    /// One frame's summary.
+    pub fn frame(frame: u32, flags: u32, tags: u64, stop: f32, speed: f32) -> Summary {
+        Summary {
+            tags_any: tags,
+            tags_all: tags,
+            frames: 1,
+            flags_any: flags,
+            flags_all: flags,
+            stop_min: stop,
+            stop_max: stop,
+            speed_min: speed,
+            speed_max: speed,
+            first: frame,
+            end: frame + 1,
+        }
+    }
+
+    /// The summary of both nodes' frames.
+    pub fn merge(self, o: Summary) -> Summary {
+        Summary {
+            tags_any: self.tags_any | o.tags_any,
+            tags_all: self.tags_all & o.tags_all,
+            frames: self.frames + o.frames,
+            flags_any: self.flags_any | o.flags_any,
+            flags_all: self.flags_all & o.flags_all,
+            stop_min: self.stop_min.min(o.stop_min),
+            stop_max: self.stop_max.max(o.stop_max),
+            speed_min: self.speed_min.min(o.speed_min),
+            speed_max: self.speed_max.max(o.speed_max),
+            first: self.first.min(o.first),
+            end: self.end.max(o.end),
+        }
+    }
+
+    /// Whether the filter could accept some frame of the node (conservative: `true` unless
+    /// no frame can pass; `false` for a node without frames).
+    #[inline]
+    pub fn may_pass(&self, f: &Filter) -> bool {
+        self.frames > 0
+            && self.flags_any & f.require_flags == f.require_flags
+            && self.flags_all & f.forbid_flags == 0
+            && self.tags_any & f.require_tags == f.require_tags
+            && (f.any_tags == 0 || self.tags_any & f.any_tags != 0)
+            && self.tags_all & f.forbid_tags == 0
+            && self.stop_max >= f.stop_distance.start
+            && (self.stop_min < f.stop_distance.end
+                || (f.stop_distance.end == f32::INFINITY && self.stop_min == f32::INFINITY))
+            && self.speed_max >= f.speed.start
+            && self.speed_min < f.speed.end
+            && !f
+                .exclude
+                .iter()
+                .any(|r| r.start <= self.first && self.end <= r.end && r.start < r.end)
+    }
+}
+
 /// One level of the hierarchy.
 #[derive(Debug, Clone, Default)]
 pub struct Level {
@@ -33,29 +133,12 @@ pub struct Level {
     pub nodes: usize,
     /// Box minimum, in groups of 16 siblings: node `n`'s dimension `d` is at
     /// [`Level::at`]`(d, n)`, so the 16 children of one parent share one contiguous run.
+    /// A node without frames has an empty box (`lo = +∞`, `hi = −∞`).
     pub lo: Vec<f32>,
     /// Box maximum, laid out like `lo`.
     pub hi: Vec<f32>,
-    /// Flags some frame has.
-    pub flags_any: Vec<u32>,
-    /// Flags every frame has.
-    pub flags_all: Vec<u32>,
-    /// Tags some frame has.
-    pub tags_any: Vec<u64>,
-    /// Tags every frame has.
-    pub tags_all: Vec<u64>,
-    /// Smallest stop distance.
-    pub stop_min: Vec<f32>,
-    /// Largest stop distance.
-    pub stop_max: Vec<f32>,
-    /// Smallest speed.
-    pub speed_min: Vec<f32>,
-    /// Largest speed.
-    pub speed_max: Vec<f32>,
-    /// First frame of the node.
-    pub first: Vec<u32>,
-    /// One past its last real frame.
-    pub end: Vec<u32>,
+    /// Filter summary per node.
+    pub summary: Vec<Summary>,
 }
 
 impl Level {
@@ -65,25 +148,10 @@ impl Level {
         ((n / FANOUT) * dims + d) * FANOUT + n % FANOUT
     }
 
-    /// Whether the filter could accept some frame of node `n` (conservative: `true` unless
-    /// no frame can pass).
+    /// Whether the filter could accept some frame of node `n`.
     #[inline]
     pub fn may_pass(&self, n: usize, f: &Filter) -> bool {
-        let (first, end) = (self.first[n], self.end[n]);
-        self.flags_any[n] & f.require_flags == f.require_flags
-            && self.flags_all[n] & f.forbid_flags == 0
-            && self.tags_any[n] & f.require_tags == f.require_tags
-            && (f.any_tags == 0 || self.tags_any[n] & f.any_tags != 0)
-            && self.tags_all[n] & f.forbid_tags == 0
-            && self.stop_max[n] >= f.stop_distance.start
-            && (self.stop_min[n] < f.stop_distance.end
-                || (f.stop_distance.end == f32::INFINITY && self.stop_min[n] == f32::INFINITY))
-            && self.speed_max[n] >= f.speed.start
-            && self.speed_min[n] < f.speed.end
-            && !f
-                .exclude
-                .iter()
-                .any(|r| r.start <= first && end <= r.end && r.start < r.end)
+        self.summary[n].may_pass(f)
     }
 }
 
@@ -92,9 +160,10 @@ impl Level {
 pub enum Layout {
     /// Blocks of 16 consecutive frames (the database's own order and index).
     Temporal,
-    /// Blocks are the leaves of a KD-tree: frames ordered by recursive median splits on the
-    /// dimension of largest weighted spread, so every block holds 16 similar frames from
-    /// anywhere in the database (a reordered copy of the features is kept).
+    /// Blocks are the leaves of a KD-tree: frames ordered by recursive splits on the axis
+    /// of largest spread, so every block holds 16 similar frames from anywhere in the
+    /// database, and every node above is one subtree (a reordered copy of the features is
+    /// kept).
     KdTree,
 }
 
@@ -237,12 +306,12 @@ fn principal_axes(db: &Database) -> Option<Axes> {
     Some((dims, rotation, m, rotated))
 }
 
-/// Boxes of every level from per-slot coordinates (`coord(slot, d)`), with the node layout
-/// of `shape`.
+/// Boxes of every level from per-slot coordinates (`coord(slot, d)`, asked only for slots
+/// that hold a frame), with the node layout of `shape`.
 fn boxes(
     shape: &[Level],
     dims: usize,
-    frames: usize,
+    slot_frame: &[u32],
     coord: impl Fn(usize, usize) -> f32,
 ) -> Vec<Level> {
     let mut out: Vec<Level> = Vec::with_capacity(shape.len());
@@ -258,7 +327,10 @@ fn boxes(
             for d in 0..dims {
                 let at = l.at(d, n, dims);
                 if li == 0 {
-                    for slot in n * BLOCK..((n + 1) * BLOCK).min(frames) {
+                    for slot in n * BLOCK..(n + 1) * BLOCK {
+                        if slot_frame[slot] == u32::MAX {
+                            continue;
+                        }
                         let v = coord(slot, d);
                         l.lo[at] = l.lo[at].min(v);
                         l.hi[at] = l.hi[at].max(v);
@@ -289,9 +361,11 @@ pub struct SearchIndex {
     pub dims: usize,
     /// How blocks were formed.
     pub layout: Layout,
-    /// Columns of the reordered copies.
-    pub padded: usize,
-    /// Frame held by each slot (`padded` entries; padding slots hold `u32::MAX`).
+    /// Frames of the database the index was built for.
+    pub frames: usize,
+    /// Slots of the reordered copies (a multiple of 16; padding included).
+    pub slots: usize,
+    /// Frame held by each slot (`slots` entries; padding slots hold `u32::MAX`).
     pub slot_frame: Vec<u32>,
     /// Features in slot order, block-major: block `b`'s dimension `d` holds its 16 values at
     /// `(b·dims + d)·16`, so scoring a block reads one contiguous run of memory.
@@ -306,9 +380,13 @@ pub struct SearchIndex {
     pub speed: Vec<f32>,
 }
 
-/// Orders `slots` (a run of the permutation starting at a multiple of 16) by recursive
-/// median splits, so every 16 consecutive slots form a KD-tree leaf.
-fn kd_order(slots: &mut [u32], features: &[f32], padded: usize, weights: &[f32]) {
+/// Orders `slots` (the frames of slots `offset..offset + slots.len()`, `offset` a multiple
+/// of 16) by recursive splits on the dimension of largest weighted spread, so every 16
+/// consecutive slots form a leaf. Every split falls on a multiple of the largest node
+/// capacity (16, 256, 4096, … slots) found strictly inside the range, nearest its middle:
+/// then every node of the fixed 16-ary level structure that the range covers is one
+/// subtree, and its box as tight as the split allows.
+fn kd_order(slots: &mut [u32], offset: usize, features: &[f32], padded: usize, weights: &[f32]) {
     let n = slots.len();
     if n <= BLOCK {
         return;
@@ -332,15 +410,34 @@ fn kd_order(slots: &mut [u32], features: &[f32], padded: usize, weights: &[f32])
             best = (d, spread);
         }
     }
-    let blocks = n.div_ceil(BLOCK);
-    let mid = blocks.div_ceil(2) * BLOCK;
+    let (start, end) = (offset, offset + n);
+    // Largest capacity with a multiple strictly inside (start, end); 16 always has one.
+    let inside = |unit: usize| (end - 1) / unit * unit > start;
+    let mut unit = BLOCK;
+    while inside(unit * FANOUT) {
+        unit *= FANOUT;
+    }
+    let first = start.div_ceil(unit) * unit;
+    let first = if first == start { start + unit } else { first };
+    let last = (end - 1) / unit * unit;
+    let split = ((start + n / 2 + unit / 2) / unit * unit).clamp(first, last);
+    let mid = split - start;
     let col = &features[best.0 * padded..];
     slots.select_nth_unstable_by(mid, |&a, &b| {
         col[a as usize].total_cmp(&col[b as usize]).then(a.cmp(&b))
     });
     let (left, right) = slots.split_at_mut(mid);
-    kd_order(left, features, padded, weights);
-    kd_order(right, features, padded, weights);
+    kd_order(left, start, features, padded, weights);
+    kd_order(right, split, features, padded, weights);
+}
+
+/// Slot order of the KD-tree layout: every frame in KD order, padded with `u32::MAX` to a
+/// multiple of 16.
+fn kd_slots(db: &Database, features: &[f32], weights: &[f32]) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..db.frames() as u32).collect();
+    kd_order(&mut order, 0, features, db.padded_frames(), weights);
+    order.resize(db.padded_frames(), u32::MAX);
+    order
 }
 
 impl SearchIndex {
@@ -350,28 +447,25 @@ impl SearchIndex {
         let dims = db.dims();
         let frames = db.frames();
         let padded = db.padded_frames();
-        let mut slot_frame: Vec<u32> = (0..frames as u32).collect();
         let axes = if layout == Layout::KdTree {
             principal_axes(db)
         } else {
             None
         };
-        if layout == Layout::KdTree {
-            match &axes {
-                Some((dims_a, _, _, rotated)) => {
-                    kd_order(&mut slot_frame, rotated, padded, &vec![1.0; dims_a.len()]);
-                }
-                None => kd_order(
-                    &mut slot_frame,
-                    db.features(),
-                    padded,
-                    &db.schema().default_multipliers(),
-                ),
+        let slot_frame: Vec<u32> = match (layout, &axes) {
+            (Layout::Temporal, _) => (0..padded as u32)
+                .map(|f| if (f as usize) < frames { f } else { u32::MAX })
+                .collect(),
+            (Layout::KdTree, Some((dims_a, _, _, rotated))) => {
+                kd_slots(db, rotated, &vec![1.0; dims_a.len()])
             }
-        }
-        slot_frame.resize(padded, u32::MAX);
+            (Layout::KdTree, None) => {
+                kd_slots(db, db.features(), &db.schema().default_multipliers())
+            }
+        };
+        let slots = slot_frame.len();
         let src = db.features();
-        let mut features = vec![0.0f32; dims * padded];
+        let mut features = vec![0.0f32; dims * slots];
         for (slot, &f) in slot_frame.iter().enumerate() {
             if f == u32::MAX {
                 continue;
@@ -407,97 +501,46 @@ impl SearchIndex {
         let stop = gather_f(db.stop_distance());
         let speed = gather_f(db.speed());
 
-        let blocks = padded / BLOCK;
         // Filter summaries per node; the boxes come after, from `boxes`.
-        let mut l0 = Level {
+        let blocks = slots / BLOCK;
+        let summary = (0..blocks)
+            .map(|b| {
+                (b * BLOCK..(b + 1) * BLOCK)
+                    .filter(|&slot| slot_frame[slot] != u32::MAX)
+                    .map(|slot| {
+                        Summary::frame(
+                            slot_frame[slot],
+                            flags[slot],
+                            tags[slot],
+                            stop[slot],
+                            speed[slot],
+                        )
+                    })
+                    .fold(Summary::EMPTY, Summary::merge)
+            })
+            .collect();
+        let mut levels = vec![Level {
             nodes: blocks,
+            summary,
             ..Level::default()
-        };
-        for b in 0..blocks {
-            let first = b * BLOCK;
-            let end = ((b + 1) * BLOCK).min(frames);
-            let r = first..end;
-            // For exclusion ranges the node's frame span matters: the smallest and one past
-            // the largest frame it holds.
-            let (fmin, fmax) = slot_frame[r.clone()]
-                .iter()
-                .fold((u32::MAX, 0u32), |(a, b), &f| (a.min(f), b.max(f)));
-            l0.first.push(fmin);
-            l0.end.push(fmax + 1);
-            l0.flags_any
-                .push(flags[r.clone()].iter().fold(0, |a, &x| a | x));
-            l0.flags_all
-                .push(flags[r.clone()].iter().fold(u32::MAX, |a, &x| a & x));
-            l0.tags_any
-                .push(tags[r.clone()].iter().fold(0, |a, &x| a | x));
-            l0.tags_all
-                .push(tags[r.clone()].iter().fold(u64::MAX, |a, &x| a & x));
-            l0.stop_min.push(
-                stop[r.clone()]
-                    .iter()
-                    .copied()
-                    .fold(f32::INFINITY, f32::min),
-            );
-            l0.stop_max.push(
-                stop[r.clone()]
-                    .iter()
-                    .copied()
-                    .fold(f32::NEG_INFINITY, f32::max),
-            );
-            l0.speed_min.push(
-                speed[r.clone()]
-                    .iter()
-                    .copied()
-                    .fold(f32::INFINITY, f32::min),
-            );
-            l0.speed_max
-                .push(speed[r].iter().copied().fold(f32::NEG_INFINITY, f32::max));
-        }
-        let mut levels = vec![l0];
+        }];
         while levels.last().expect("level 0").nodes > 64 {
             let below = levels.last().expect("a level");
-            let n = below.nodes.div_ceil(FANOUT);
-            let mut up = Level {
-                nodes: n,
+            let nodes = below.nodes.div_ceil(FANOUT);
+            let summary = (0..nodes)
+                .map(|p| {
+                    below.summary[p * FANOUT..((p + 1) * FANOUT).min(below.nodes)]
+                        .iter()
+                        .fold(Summary::EMPTY, |a, &c| a.merge(c))
+                })
+                .collect();
+            levels.push(Level {
+                nodes,
+                summary,
                 ..Level::default()
-            };
-            for p in 0..n {
-                let kids = p * FANOUT..((p + 1) * FANOUT).min(below.nodes);
-                up.first
-                    .push(kids.clone().map(|c| below.first[c]).min().unwrap_or(0));
-                up.end
-                    .push(kids.clone().map(|c| below.end[c]).max().unwrap_or(0));
-                up.flags_any
-                    .push(kids.clone().fold(0, |a, c| a | below.flags_any[c]));
-                up.flags_all
-                    .push(kids.clone().fold(u32::MAX, |a, c| a & below.flags_all[c]));
-                up.tags_any
-                    .push(kids.clone().fold(0, |a, c| a | below.tags_any[c]));
-                up.tags_all
-                    .push(kids.clone().fold(u64::MAX, |a, c| a & below.tags_all[c]));
-                up.stop_min.push(
-                    kids.clone()
-                        .map(|c| below.stop_min[c])
-                        .fold(f32::INFINITY, f32::min),
-                );
-                up.stop_max.push(
-                    kids.clone()
-                        .map(|c| below.stop_max[c])
-                        .fold(f32::NEG_INFINITY, f32::max),
-                );
-                up.speed_min.push(
-                    kids.clone()
-                        .map(|c| below.speed_min[c])
-                        .fold(f32::INFINITY, f32::min),
-                );
-                up.speed_max.push(
-                    kids.map(|c| below.speed_max[c])
-                        .fold(f32::NEG_INFINITY, f32::max),
-                );
-            }
-            levels.push(up);
+            });
         }
-        let original = boxes(&levels, dims, frames, |slot, d| {
+        let original = boxes(&levels, dims, &slot_frame, |slot, d| {
             features[((slot / BLOCK) * dims + d) * BLOCK + slot % BLOCK]
         });
         for (level, b) in levels.iter_mut().zip(original) {
@@ -506,7 +549,7 @@ impl SearchIndex {
         }
         let pca = axes.map(|(dims_a, rotation, multipliers, rotated)| {
             let k = dims_a.len();
-            let levels = boxes(&levels, k, frames, |slot, d| {
+            let levels = boxes(&levels, k, &slot_frame, |slot, d| {
                 rotated[d * padded + slot_frame[slot] as usize]
             });
             Pca {
@@ -521,7 +564,8 @@ impl SearchIndex {
             levels,
             dims,
             layout,
-            padded,
+            frames,
+            slots,
             slot_frame,
             features,
             flags,
@@ -538,11 +582,17 @@ impl SearchIndex {
 
     /// Bytes the index holds.
     pub fn bytes(&self) -> usize {
-        let levels: usize = self
+        let boxes = |levels: &[Level]| -> usize {
+            levels.iter().map(|l| 4 * (l.lo.len() + l.hi.len())).sum()
+        };
+        let summaries: usize = self
             .levels
             .iter()
-            .map(|l| l.nodes * (8 * self.dims + 4 * 4 + 8 * 2 + 4 * 6))
+            .map(|l| l.nodes * std::mem::size_of::<Summary>())
             .sum();
-        levels + self.padded * (4 * self.dims + 4 + 4 + 8 + 4 + 4)
+        let pca = self.pca.as_ref().map_or(0, |p| {
+            boxes(&p.levels) + 4 * (p.rotation.len() + p.dims.len())
+        });
+        boxes(&self.levels) + summaries + pca + self.slots * (4 * self.dims + 4 + 4 + 8 + 4 + 4)
     }
 }

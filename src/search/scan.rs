@@ -378,7 +378,7 @@ pub fn search(
     scratch: &mut Scratch,
     allowance: &mut impl Allowance,
 ) -> SearchResult {
-    if !valid(db, query) || index.dims != db.dims() || index.padded != db.padded_frames() {
+    if !valid(db, query) || index.dims != db.dims() || index.frames != db.frames() {
         return SearchResult::InvalidQuery;
     }
     scratch
@@ -475,7 +475,11 @@ fn descend(
     let mut n = 0;
     for (i, &bound) in lb.iter().enumerate().take(range.len()) {
         if bound * (1.0 - PRUNE_MARGIN) + bias <= best.cost
-            && (ctx.trivial_filter || lv.may_pass(range.start + i, ctx.query.filter))
+            && if ctx.trivial_filter {
+                lv.summary[range.start + i].frames > 0
+            } else {
+                lv.may_pass(range.start + i, ctx.query.filter)
+            }
         {
             order[n] = i as u8;
             n += 1;
