@@ -21,6 +21,7 @@
 use crate::db::Database;
 use crate::db::format::BLOCK;
 
+use super::kernel::ActiveDims;
 use super::query::Filter;
 
 /// Children per node.
@@ -131,8 +132,9 @@ impl Summary {
 pub struct Level {
     /// Nodes on this level.
     pub nodes: usize,
-    /// Box minimum, in groups of 16 siblings: node `n`'s dimension `d` is at
-    /// [`Level::at`]`(d, n)`, so the 16 children of one parent share one contiguous run.
+    /// Box minimum, in groups of 16 siblings: node `n`'s dimension at position `p` is at
+    /// [`Level::at`]`(p, n)`, so the 16 children of one parent share one contiguous run
+    /// (positions as in [`SearchIndex::dim_order`], or principal axes for [`Pca`] boxes).
     /// A node without frames has an empty box (`lo = +∞`, `hi = −∞`).
     pub lo: Vec<f32>,
     /// Box maximum, laid out like `lo`.
@@ -178,7 +180,9 @@ pub enum Layout {
 pub struct Pca {
     /// The enabled dimensions, in order.
     pub dims: Vec<u32>,
-    /// Rotation, `k × k` row-major: row `i` is principal axis `i` (largest variance first).
+    /// Rotation, `k × k` column-major: entry `(i, j)` at `j·k + i` is the weight of enabled
+    /// dimension `j` in principal axis `i` (largest variance first), so rotating a query
+    /// is `k` vectorised column updates.
     pub rotation: Vec<f32>,
     /// The multipliers the rotation is valid for (1 on `dims`, 0 elsewhere).
     pub multipliers: Vec<f32>,
@@ -295,15 +299,33 @@ fn principal_axes(db: &Database) -> Option<Axes> {
         }
     }
     let rot64 = symmetric_eigenvectors(cov, k);
-    let rotation: Vec<f32> = rot64.iter().map(|&v| v as f32).collect();
+    let rotation: Vec<f32> = (0..k * k)
+        .map(|at| rot64[(at % k) * k + at / k] as f32)
+        .collect();
     let mut rotated = vec![0.0f32; k * padded];
+    let mut r = vec![0.0f32; k];
     for f in 0..frames {
-        for i in 0..k {
-            let row = &rotation[i * k..(i + 1) * k];
-            rotated[i * padded + f] = row.iter().zip(&cols).map(|(r, c)| r * c[f]).sum();
+        rotate(&rotation, k, |j| cols[j][f], &mut r);
+        for (i, &v) in r.iter().enumerate() {
+            rotated[i * padded + f] = v;
         }
     }
     Some((dims, rotation, m, rotated))
+}
+
+/// `out = R·x` for the column-major `k × k` rotation `R` and `x_j = value(j)`: column by
+/// column, each coordinate summed over `j` in ascending order, so frames (at build time) and
+/// queries (per search) are rotated with identical rounding.
+#[inline]
+pub fn rotate(rotation: &[f32], k: usize, value: impl Fn(usize) -> f32, out: &mut [f32]) {
+    let out = &mut out[..k];
+    out.fill(0.0);
+    for (j, col) in rotation.chunks_exact(k).enumerate() {
+        let x = value(j);
+        for (o, &c) in out.iter_mut().zip(col) {
+            *o += c * x;
+        }
+    }
 }
 
 /// Boxes of every level from per-slot coordinates (`coord(slot, d)`, asked only for slots
@@ -359,6 +381,12 @@ pub struct SearchIndex {
     pub levels: Vec<Level>,
     /// Feature dimensions.
     pub dims: usize,
+    /// Database dimension stored at each position of the index's copies and boxes: the
+    /// dimensions default-weighted queries score, most telling first, then the rest, so
+    /// such a query reads a block front to back.
+    pub dim_order: Vec<u32>,
+    /// Position of each database dimension in `dim_order`.
+    pub dim_position: Vec<u32>,
     /// How blocks were formed.
     pub layout: Layout,
     /// Frames of the database the index was built for.
@@ -367,8 +395,9 @@ pub struct SearchIndex {
     pub slots: usize,
     /// Frame held by each slot (`slots` entries; padding slots hold `u32::MAX`).
     pub slot_frame: Vec<u32>,
-    /// Features in slot order, block-major: block `b`'s dimension `d` holds its 16 values at
-    /// `(b·dims + d)·16`, so scoring a block reads one contiguous run of memory.
+    /// Features in slot order, block-major: block `b`'s dimension at position `p` (see
+    /// `dim_order`) holds its 16 values at `(b·dims + p)·16`, so scoring a block reads one
+    /// contiguous run of memory.
     pub features: Vec<f32>,
     /// Frame flags in slot order.
     pub flags: Vec<u32>,
@@ -464,15 +493,22 @@ impl SearchIndex {
             }
         };
         let slots = slot_frame.len();
-        let src = db.features();
+        let mut default = ActiveDims::default();
+        let m = db.schema().default_multipliers();
+        default.set(&vec![0.0; dims], &m, db.dim_spread());
+        let mut dim_order = default.dims;
+        dim_order.extend((0..dims as u32).filter(|&d| m[d as usize] <= 0.0));
+        let mut dim_position = vec![0u32; dims];
+        for (p, &d) in dim_order.iter().enumerate() {
+            dim_position[d as usize] = p as u32;
+        }
         let mut features = vec![0.0f32; dims * slots];
-        for (slot, &f) in slot_frame.iter().enumerate() {
-            if f == u32::MAX {
-                continue;
-            }
-            let (b, i) = (slot / BLOCK, slot % BLOCK);
-            for d in 0..dims {
-                features[(b * dims + d) * BLOCK + i] = src[d * padded + f as usize];
+        for (p, &d) in dim_order.iter().enumerate() {
+            let col = db.feature_column(d as usize);
+            for (slot, &f) in slot_frame.iter().enumerate() {
+                if f != u32::MAX {
+                    features[((slot / BLOCK) * dims + p) * BLOCK + slot % BLOCK] = col[f as usize];
+                }
             }
         }
         let gather = |col: &[u32]| -> Vec<u32> {
@@ -563,6 +599,8 @@ impl SearchIndex {
             pca,
             levels,
             dims,
+            dim_order,
+            dim_position,
             layout,
             frames,
             slots,

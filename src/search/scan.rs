@@ -3,7 +3,7 @@
 use crate::db::Database;
 use crate::db::format::BLOCK;
 
-use super::index::{FANOUT, Level, SearchIndex};
+use super::index::{FANOUT, Level, SearchIndex, rotate};
 use super::kernel::{ActiveDims, Kernel, Strides};
 use super::query::{Match, Query, SearchResult};
 
@@ -11,10 +11,15 @@ use super::query::{Match, Query, SearchResult};
 /// its lower bound exceeds the best cost by this relative amount.
 const PRUNE_MARGIN: f32 = 1e-4;
 
+/// Leading dimensions of a block prefetched before it is scored.
+const PREFETCH_DIMS: usize = 8;
+
 /// Per-thread working memory of a search (allocated once, reused by every query).
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
     active: ActiveDims,
+    /// `active` with the dimensions at their positions in the index's copy.
+    indexed: ActiveDims,
     /// The query in principal-axis coordinates (unit multipliers), when the index's
     /// rotation applies.
     rotated: ActiveDims,
@@ -32,6 +37,12 @@ impl Scratch {
         s.active.dims.reserve(dims);
         s.active.query.reserve(dims);
         s.active.multiplier.reserve(dims);
+        s.indexed.dims.reserve(dims);
+        s.indexed.query.reserve(dims);
+        s.indexed.multiplier.reserve(dims);
+        s.rotated.dims.reserve(dims);
+        s.rotated.query.reserve(dims);
+        s.rotated.multiplier.reserve(dims);
         s
     }
 }
@@ -73,6 +84,8 @@ struct Ctx<'a> {
     speed: &'a [f32],
     kernel: Kernel,
     query: &'a Query<'a>,
+    /// Blocks are scored with `Scratch::indexed` (the index's dimension order).
+    indexed: bool,
     /// The filter accepts every frame (node summaries need not be checked).
     trivial_filter: bool,
 }
@@ -105,6 +118,7 @@ impl<'a> Ctx<'a> {
             speed: db.speed(),
             kernel,
             query,
+            indexed: false,
             trivial_filter: *query.filter == super::query::Filter::default(),
         }
     }
@@ -121,6 +135,7 @@ impl<'a> Ctx<'a> {
         self.tags = &index.tags;
         self.stop = &index.stop;
         self.speed = &index.speed;
+        self.indexed = true;
         self
     }
 
@@ -168,6 +183,27 @@ impl<'a> Ctx<'a> {
         best
     }
 
+    /// Asks the CPU to start loading a block's leading dimensions (the ones scored first,
+    /// before the early exit usually stops), so the load overlaps the current block's work.
+    #[inline]
+    fn prefetch_block(&self, block: usize) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            let start = block * self.strides.block;
+            let lines = self.strides.block.min(PREFETCH_DIMS * BLOCK);
+            for at in (start..start + lines).step_by(BLOCK) {
+                if let Some(v) = self.features.get(at) {
+                    // SAFETY: SSE is part of every x86-64 CPU; a prefetch only hints the
+                    // cache and never faults (the address is inside `features` anyway).
+                    unsafe { _mm_prefetch::<_MM_HINT_T0>((v as *const f32).cast()) };
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = block;
+    }
+
     /// Scores one block and offers its frames.
     #[inline]
     fn scan_block(&self, block: usize, best: &mut Best, scratch: &mut Scratch) {
@@ -177,11 +213,16 @@ impl<'a> Ctx<'a> {
         // round below such a cost, so the kernel's bound gets a little slack (the exact
         // comparison happens in `offer`).
         let bound = (best.cost - bias) * (1.0 + 1e-6) + f32::MIN_POSITIVE;
+        let active = if self.indexed {
+            &scratch.indexed
+        } else {
+            &scratch.active
+        };
         if !self.kernel.block_costs(
             self.features,
             self.strides,
             block,
-            &scratch.active,
+            active,
             bound,
             &mut scratch.costs,
         ) {
@@ -392,23 +433,31 @@ pub fn search(
         .pca
         .as_ref()
         .filter(|p| p.multipliers.as_slice() == query.multipliers);
+    let ix = &mut scratch.indexed;
+    ix.dims.clear();
+    ix.dims.extend(
+        scratch
+            .active
+            .dims
+            .iter()
+            .map(|&d| index.dim_position[d as usize]),
+    );
+    ix.query.clone_from(&scratch.active.query);
+    ix.multiplier.clone_from(&scratch.active.multiplier);
     if let Some(p) = pca {
         let k = p.k();
         let r = &mut scratch.rotated;
         r.dims.clear();
-        r.query.clear();
+        r.dims.extend(0..k as u32);
         r.multiplier.clear();
-        for i in 0..k {
-            let row = &p.rotation[i * k..(i + 1) * k];
-            let v: f32 = row
-                .iter()
-                .zip(&p.dims)
-                .map(|(a, &d)| a * query.features[d as usize])
-                .sum();
-            r.dims.push(i as u32);
-            r.query.push(v);
-            r.multiplier.push(1.0);
-        }
+        r.multiplier.resize(k, 1.0);
+        r.query.resize(k, 0.0);
+        rotate(
+            &p.rotation,
+            k,
+            |j| query.features[p.dims[j] as usize],
+            &mut r.query,
+        );
     }
     let mut best = ctx.seed(scratch);
     let top = index.levels.len() - 1;
@@ -464,7 +513,7 @@ fn descend(
     let active = if bounds.rotated {
         &scratch.rotated
     } else {
-        &scratch.active
+        &scratch.indexed
     };
     bound_nodes(ctx.kernel, bx, bounds.dims, range.clone(), active, &mut lb);
     scratch.nodes_bounded += range.len() as u64;
@@ -487,12 +536,18 @@ fn descend(
     }
     let order = &mut order[..n];
     order.sort_unstable_by(|&a, &b| lb[a as usize].total_cmp(&lb[b as usize]));
-    for &i in order.iter() {
+    if level == 0 && !order.is_empty() {
+        ctx.prefetch_block(range.start + order[0] as usize);
+    }
+    for (j, &i) in order.iter().enumerate() {
         if lb[i as usize] * (1.0 - PRUNE_MARGIN) + bias > best.cost {
             break;
         }
         let node = range.start + i as usize;
         if level == 0 {
+            if let Some(&next) = order.get(j + 1) {
+                ctx.prefetch_block(range.start + next as usize);
+            }
             if !allowance.next_block() {
                 return false;
             }
