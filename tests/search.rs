@@ -38,6 +38,23 @@ fn db() -> &'static (Database, SearchIndex, SearchIndex) {
             kd.pca.is_some(),
             "default-weighted queries are bounded in principal axes"
         );
+        // Boxes over the frames the usual filters admit: transitions, and transitions
+        // with each planted set of the two legs.
+        let pca = kd.pca.as_ref().unwrap();
+        assert_eq!(pca.conditioned.len(), 4, "{:?}", pca.conditioned.len());
+        let mut locomotion = Filter::transitions();
+        locomotion.require_flags |= 1 << frame_flags::PLANTED_SHIFT;
+        locomotion.forbid_flags |= 2 << frame_flags::PLANTED_SHIFT;
+        for (filter, condition) in [(Filter::transitions(), 0), (locomotion, 1)] {
+            assert!(std::ptr::eq(
+                pca.levels_for(&filter),
+                pca.conditioned[condition].levels.as_slice()
+            ));
+        }
+        assert!(std::ptr::eq(
+            pca.levels_for(&Filter::default()),
+            pca.levels.as_slice()
+        ));
         let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
         assert!(temporal.pca.is_none());
         (db, kd, temporal)
@@ -143,11 +160,20 @@ fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
     if rng.f() < 0.5 {
         f.require_flags |= frame_flags::TRANSITION_ALLOWED;
     }
+    if rng.f() < 0.5 {
+        f.forbid_flags |= frame_flags::END_ZONE;
+    }
     if rng.f() < 0.3 {
         f.forbid_flags |= frame_flags::MIRRORED;
     }
-    if rng.f() < 0.2 {
+    let r = rng.f();
+    if r < 0.2 {
         f.require_flags |= 1 << (frame_flags::PLANTED_SHIFT + rng.below(2) as u32);
+    } else if r < 0.5 {
+        // Exactly one planted set, as locomotion asks (the index keeps boxes for these).
+        let set = 1 + rng.below(3) as u32;
+        f.require_flags |= set << frame_flags::PLANTED_SHIFT;
+        f.forbid_flags |= (3 & !set) << frame_flags::PLANTED_SHIFT;
     }
     if rng.f() < 0.3 {
         f.any_tags = 1 << rng.below(tags);

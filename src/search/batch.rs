@@ -99,6 +99,7 @@ pub struct Searcher {
     kernel: Kernel,
     scratch: Vec<Mutex<Scratch>>,
     order: Mutex<Vec<u32>>,
+    keys: Mutex<Vec<(u64, u32)>>,
     staged: Mutex<Vec<SearchResult>>,
 }
 
@@ -138,6 +139,7 @@ impl Searcher {
                 .map(|_| Mutex::new(Scratch::new(dims)))
                 .collect(),
             order: Mutex::new(Vec::with_capacity(capacity)),
+            keys: Mutex::new(Vec::with_capacity(capacity)),
             staged: Mutex::new(Vec::with_capacity(capacity)),
         })
     }
@@ -176,13 +178,19 @@ impl Searcher {
         );
         let mut order = self.order.lock().expect("not poisoned");
         let mut staged = self.staged.lock().expect("not poisoned");
-        order.clear();
-        order.extend(0..requests.len() as u32);
-        // Forced first, then the longest waiting, then request order.
-        order.sort_unstable_by_key(|&i| {
+        // Forced first, then the longest waiting; within each, nearby queries together
+        // (the index's locality key), then request order.
+        let mut keys = self.keys.lock().expect("not poisoned");
+        keys.clear();
+        keys.extend((0..requests.len() as u32).map(|i| {
             let r = requests.get(i as usize);
-            (!r.forced, std::cmp::Reverse(r.waited), i)
-        });
+            let priority = (u64::from(!r.forced) << 63) | (u64::from(u32::MAX - r.waited) << 31);
+            let near = u64::from(index.locality_key(r.query.features));
+            (priority | near, i)
+        }));
+        keys.sort_unstable();
+        order.clear();
+        order.extend(keys.iter().map(|&(_, i)| i));
         staged.clear();
         staged.resize(requests.len(), SearchResult::Deferred);
 

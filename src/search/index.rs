@@ -189,6 +189,9 @@ pub struct Pca {
     /// Boxes per level (only `lo` and `hi` are filled), in the rotated coordinates, with
     /// the same nodes as [`SearchIndex::levels`].
     pub levels: Vec<Level>,
+    /// The same boxes over only the frames that meet a flag condition (see
+    /// [`Pca::levels_for`]).
+    pub conditioned: Vec<BoxSet>,
 }
 
 impl Pca {
@@ -196,6 +199,85 @@ impl Pca {
     pub fn k(&self) -> usize {
         self.dims.len()
     }
+
+    /// The tightest boxes valid for a filter: those of the most specific condition every
+    /// frame the filter accepts meets (a node's box then leaves out frames the filter
+    /// rejects anyway), or the boxes over all frames.
+    pub fn levels_for(&self, filter: &Filter) -> &[Level] {
+        self.conditioned
+            .iter()
+            .filter(|b| b.condition.implied_by(filter))
+            .max_by_key(|b| (b.condition.require | b.condition.forbid).count_ones())
+            .map_or(&self.levels, |b| &b.levels)
+    }
+}
+
+/// A condition on frame flags: every `require` bit set, no `forbid` bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FlagCondition {
+    /// Bits a frame must have.
+    pub require: u32,
+    /// Bits a frame must not have.
+    pub forbid: u32,
+}
+
+impl FlagCondition {
+    /// Whether a frame with these flags meets the condition.
+    pub fn admits(&self, flags: u32) -> bool {
+        flags & self.require == self.require && flags & self.forbid == 0
+    }
+
+    /// Whether every frame the filter accepts meets the condition.
+    pub fn implied_by(&self, f: &Filter) -> bool {
+        f.require_flags & self.require == self.require
+            && f.forbid_flags & self.forbid == self.forbid
+    }
+}
+
+/// Boxes over only the frames that meet a condition (a node with none has empty boxes,
+/// `lo = +∞`, `hi = −∞`, whose bound is +∞).
+#[derive(Debug, Clone)]
+pub struct BoxSet {
+    /// Which frames the boxes hold.
+    pub condition: FlagCondition,
+    /// Boxes per level, like [`Pca::levels`].
+    pub levels: Vec<Level>,
+}
+
+/// Frames that fail a condition are left out of its boxes at least this often (in frames
+/// per frame of the database) for the condition to get boxes of its own.
+const MIN_SHARE: usize = 50;
+
+/// The conditions the standard motion-matching filters imply, for which the index keeps
+/// boxes: transitions allowed (a foot planted, not in an end zone), and that with exactly
+/// one planted set of legs, for every set at least one frame in [`MIN_SHARE`] has.
+fn conditions(db: &Database) -> Vec<FlagCondition> {
+    use crate::db::format::frame_flags::{END_ZONE, PLANTED_SHIFT, TRANSITION_ALLOWED};
+    let transitions = FlagCondition {
+        require: TRANSITION_ALLOWED,
+        forbid: END_ZONE,
+    };
+    let flags = db.frame_flags();
+    let legs = flags
+        .iter()
+        .fold(0u32, |a, &f| a | (f >> PLANTED_SHIFT) & 0xff);
+    let mut count = std::collections::BTreeMap::<u32, usize>::new();
+    for &f in flags.iter().filter(|&&f| transitions.admits(f)) {
+        *count.entry((f >> PLANTED_SHIFT) & legs).or_default() += 1;
+    }
+    let mut out = Vec::new();
+    if flags.iter().any(|&f| !transitions.admits(f)) {
+        out.push(transitions);
+    }
+    for (&set, &n) in &count {
+        if set != 0 && n * MIN_SHARE >= flags.len() {
+            out.push(FlagCondition {
+                require: TRANSITION_ALLOWED | set << PLANTED_SHIFT,
+                forbid: END_ZONE | (legs & !set) << PLANTED_SHIFT,
+            });
+        }
+    }
+    out
 }
 
 /// Eigenvectors (rows, by descending eigenvalue) of a symmetric `k × k` matrix, by cyclic
@@ -328,12 +410,12 @@ pub fn rotate(rotation: &[f32], k: usize, value: impl Fn(usize) -> f32, out: &mu
     }
 }
 
-/// Boxes of every level from per-slot coordinates (`coord(slot, d)`, asked only for slots
-/// that hold a frame), with the node layout of `shape`.
+/// Boxes of every level from per-slot coordinates (`coord(slot, d)`, asked only for the
+/// slots `include` admits), with the node layout of `shape`.
 fn boxes(
     shape: &[Level],
     dims: usize,
-    slot_frame: &[u32],
+    include: impl Fn(usize) -> bool,
     coord: impl Fn(usize, usize) -> f32,
 ) -> Vec<Level> {
     let mut out: Vec<Level> = Vec::with_capacity(shape.len());
@@ -350,7 +432,7 @@ fn boxes(
                 let at = l.at(d, n, dims);
                 if li == 0 {
                     for slot in n * BLOCK..(n + 1) * BLOCK {
-                        if slot_frame[slot] == u32::MAX {
+                        if !include(slot) {
                             continue;
                         }
                         let v = coord(slot, d);
@@ -387,6 +469,8 @@ pub struct SearchIndex {
     pub dim_order: Vec<u32>,
     /// Position of each database dimension in `dim_order`.
     pub dim_position: Vec<u32>,
+    /// The axes of [`SearchIndex::locality_key`].
+    pub locality: LocalityAxes,
     /// How blocks were formed.
     pub layout: Layout,
     /// Frames of the database the index was built for.
@@ -407,6 +491,43 @@ pub struct SearchIndex {
     pub stop: Vec<f32>,
     /// Speed in slot order.
     pub speed: Vec<f32>,
+}
+
+/// Three axes over the database's dimensions and the range of the frames on each, for
+/// [`SearchIndex::locality_key`].
+#[derive(Debug, Clone, Default)]
+pub struct LocalityAxes {
+    /// Axis `a`'s weight of dimension `d` at `a·dims + d`.
+    pub weights: Vec<f32>,
+    /// Smallest frame coordinate per axis.
+    pub lo: [f32; 3],
+    /// One over the coordinate range per axis (0 for a flat axis).
+    pub inv: [f32; 3],
+}
+
+impl LocalityAxes {
+    /// The first three axes of `top` boxes: principal axes (`pca`) or index positions.
+    fn new(dims: usize, top: &Level, top_dims: usize, axis: impl Fn(usize, usize) -> f32) -> Self {
+        let mut l = LocalityAxes {
+            weights: vec![0.0; 3 * dims],
+            ..LocalityAxes::default()
+        };
+        for a in 0..3.min(top_dims) {
+            for d in 0..dims {
+                l.weights[a * dims + d] = axis(a, d);
+            }
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for n in 0..top.nodes {
+                lo = lo.min(top.lo[top.at(a, n, top_dims)]);
+                hi = hi.max(top.hi[top.at(a, n, top_dims)]);
+            }
+            if lo < hi {
+                l.lo[a] = lo;
+                l.inv[a] = 1.0 / (hi - lo);
+            }
+        }
+        l
+    }
 }
 
 /// Orders `slots` (the frames of slots `offset..offset + slots.len()`, `offset` a multiple
@@ -576,7 +697,8 @@ impl SearchIndex {
                 ..Level::default()
             });
         }
-        let original = boxes(&levels, dims, &slot_frame, |slot, d| {
+        let real = |slot: usize| slot_frame[slot] != u32::MAX;
+        let original = boxes(&levels, dims, real, |slot, d| {
             features[((slot / BLOCK) * dims + d) * BLOCK + slot % BLOCK]
         });
         for (level, b) in levels.iter_mut().zip(original) {
@@ -585,22 +707,47 @@ impl SearchIndex {
         }
         let pca = axes.map(|(dims_a, rotation, multipliers, rotated)| {
             let k = dims_a.len();
-            let levels = boxes(&levels, k, &slot_frame, |slot, d| {
-                rotated[d * padded + slot_frame[slot] as usize]
-            });
+            let rotated_at =
+                |slot: usize, d: usize| rotated[d * padded + slot_frame[slot] as usize];
+            let conditioned = conditions(db)
+                .into_iter()
+                .map(|condition| BoxSet {
+                    condition,
+                    levels: boxes(
+                        &levels,
+                        k,
+                        |slot| real(slot) && condition.admits(flags[slot]),
+                        rotated_at,
+                    ),
+                })
+                .collect();
             Pca {
+                levels: boxes(&levels, k, real, rotated_at),
+                conditioned,
                 dims: dims_a,
                 rotation,
                 multipliers,
-                levels,
             }
         });
+        let top = levels.len() - 1;
+        let locality = match &pca {
+            Some(p) => LocalityAxes::new(dims, &p.levels[top], p.k(), |a, d| {
+                p.dims
+                    .iter()
+                    .position(|&x| x as usize == d)
+                    .map_or(0.0, |j| p.rotation[j * p.k() + a])
+            }),
+            None => LocalityAxes::new(dims, &levels[top], dims, |a, d| {
+                if dim_order[a] as usize == d { 1.0 } else { 0.0 }
+            }),
+        };
         SearchIndex {
             pca,
             levels,
             dims,
             dim_order,
             dim_position,
+            locality,
             layout,
             frames,
             slots,
@@ -611,6 +758,29 @@ impl SearchIndex {
             stop,
             speed,
         }
+    }
+
+    /// A key that puts nearby queries next to each other: the query's position on the
+    /// index's three leading axes (principal axes, or the most telling dimensions),
+    /// quantised to 10 bits each and interleaved (Morton order). A batch searches its
+    /// requests in this order within each priority, so consecutive searches find the
+    /// nodes and blocks they share still in cache. A query of the wrong length gets 0.
+    pub fn locality_key(&self, features: &[f32]) -> u32 {
+        let k = &self.locality;
+        if features.len() != self.dims {
+            return 0;
+        }
+        let mut key = 0u32;
+        for a in 0..3 {
+            let w = &k.weights[a * self.dims..(a + 1) * self.dims];
+            let c: f32 = w.iter().zip(features).map(|(w, x)| w * x).sum();
+            let t = ((c - k.lo[a]) * k.inv[a]).clamp(0.0, 1.0);
+            let q = if t.is_nan() { 0 } else { (t * 1023.0) as u32 };
+            for bit in 0..10 {
+                key |= ((q >> bit) & 1) << (3 * bit + a as u32);
+            }
+        }
+        key
     }
 
     /// Builds the default index (KD-tree blocks: see the README for the measurement).
@@ -629,7 +799,8 @@ impl SearchIndex {
             .map(|l| l.nodes * std::mem::size_of::<Summary>())
             .sum();
         let pca = self.pca.as_ref().map_or(0, |p| {
-            boxes(&p.levels) + 4 * (p.rotation.len() + p.dims.len())
+            let sets: usize = p.conditioned.iter().map(|b| boxes(&b.levels)).sum();
+            boxes(&p.levels) + sets + 4 * (p.rotation.len() + p.dims.len())
         });
         boxes(&self.levels) + summaries + pca + self.slots * (4 * self.dims + 4 + 4 + 8 + 4 + 4)
     }

@@ -463,7 +463,7 @@ pub fn search(
     let top = index.levels.len() - 1;
     let bounds = match pca {
         Some(p) => Bounds {
-            levels: &p.levels,
+            levels: p.levels_for(query.filter),
             dims: p.k(),
             rotated: true,
         },
