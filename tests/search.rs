@@ -154,6 +154,78 @@ fn every_kernel_matches_a_plain_f64_sum() {
     }
 }
 
+#[test]
+fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
+    let (db, kd, _) = db();
+    let mut rng = Rng(7);
+    let dims = db.dims();
+    let level = &kd.levels[0];
+    let groups = level.nodes.div_ceil(16);
+    let mut active = ActiveDims::default();
+    let mut out = [0.0f32; 16];
+    for _ in 0..300 {
+        let q: Vec<f32> = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
+        let m: Vec<f32> = (0..dims)
+            .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
+            .collect();
+        // Positions in the index's dimension order hold these multipliers.
+        active.set(&q, &m, db.dim_spread());
+        let g = rng.below(groups);
+        let base = g * dims * 16;
+        let reference: Vec<f64> = (0..16)
+            .map(|i| {
+                (0..dims)
+                    .map(|d| {
+                        let (lo, hi) = (level.lo[base + d * 16 + i], level.hi[base + d * 16 + i]);
+                        if lo > hi {
+                            return f64::INFINITY * m[d] as f64;
+                        }
+                        let gap = (lo as f64 - q[d] as f64)
+                            .max(q[d] as f64 - hi as f64)
+                            .max(0.0);
+                        m[d] as f64 * gap * gap
+                    })
+                    .sum::<f64>()
+            })
+            .collect();
+        for k in Kernel::available() {
+            assert!(k.box_bounds(&level.lo, &level.hi, base, &active, f32::INFINITY, &mut out));
+            for i in 0..16 {
+                let r = reference[i];
+                if r.is_nan() || r.is_infinite() {
+                    assert!(
+                        out[i].is_infinite() || r.is_nan(),
+                        "{}: empty box",
+                        k.name()
+                    );
+                    continue;
+                }
+                assert!(
+                    (out[i] as f64 - r).abs() <= 1e-5 * r.max(1.0),
+                    "{}: {} vs {r}",
+                    k.name(),
+                    out[i]
+                );
+            }
+            // The early exit fires only when every bound is above the limit.
+            let low = reference.iter().copied().fold(f64::INFINITY, f64::min);
+            if low.is_finite() {
+                let limit = (low * 1.001 + 1e-6) as f32;
+                assert!(k.box_bounds(&level.lo, &level.hi, base, &active, limit, &mut out));
+                let any = k.box_bounds(
+                    &level.lo,
+                    &level.hi,
+                    base,
+                    &active,
+                    (low * 0.5) as f32,
+                    &mut out,
+                );
+                assert!(!any || low == 0.0, "{}", k.name());
+            }
+        }
+    }
+}
+
 /// A random filter over the database's channels.
 fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
     let mut f = Filter::default();

@@ -617,7 +617,7 @@ impl SearchIndex {
         let mut default = ActiveDims::default();
         let m = db.schema().default_multipliers();
         default.set(&vec![0.0; dims], &m, db.dim_spread());
-        let mut dim_order = default.dims;
+        let mut dim_order = default.dims().to_vec();
         dim_order.extend((0..dims as u32).filter(|&d| m[d as usize] <= 0.0));
         let mut dim_position = vec![0u32; dims];
         for (p, &d) in dim_order.iter().enumerate() {

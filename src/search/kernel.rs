@@ -22,38 +22,108 @@ pub const BLOCK: usize = crate::db::format::BLOCK;
 /// multiplier 0 are left out). Built once per query.
 #[derive(Debug, Clone, Default)]
 pub struct ActiveDims {
-    /// Dimension indices.
-    pub dims: Vec<u32>,
-    /// Query value per active dimension.
-    pub query: Vec<f32>,
-    /// Multiplier per active dimension.
-    pub multiplier: Vec<f32>,
+    dims: Vec<u32>,
+    query: Vec<f32>,
+    multiplier: Vec<f32>,
+    /// The largest entry of `dims` (so a kernel checks its reads once per block).
+    max_dim: u32,
+    /// The multipliers and spreads `dims` was ordered for by [`ActiveDims::set`] (empty
+    /// after any other way of filling).
+    ordered_for: (Vec<f32>, Vec<f32>),
 }
 
 impl ActiveDims {
+    /// Room for `dims` dimensions (so filling never allocates).
+    pub fn with_capacity(dims: usize) -> ActiveDims {
+        ActiveDims {
+            dims: Vec::with_capacity(dims),
+            query: Vec::with_capacity(dims),
+            multiplier: Vec::with_capacity(dims),
+            max_dim: 0,
+            ordered_for: (Vec::with_capacity(dims), Vec::with_capacity(dims)),
+        }
+    }
+
     /// Fills from a query and multipliers (reusing the allocation), most telling
     /// dimensions first: ordered by `multiplier × spread²` (`spread` per dimension, e.g. the
     /// group weight folded into the features), so the early exit comes sooner. Every search
     /// of a query orders its dimensions the same way, so costs are bit-identical.
     pub fn set(&mut self, query: &[f32], multipliers: &[f32], spread: &[f32]) {
-        self.dims.clear();
+        // The order depends only on the multipliers and spreads: kept from the last call
+        // when they are the same (a frame loop's queries mostly share them).
+        if self.ordered_for.0 != multipliers || self.ordered_for.1 != spread {
+            self.ordered_for.0.clear();
+            self.ordered_for.0.extend_from_slice(multipliers);
+            self.ordered_for.1.clear();
+            self.ordered_for.1.extend_from_slice(spread);
+            self.dims.clear();
+            for (d, &m) in multipliers.iter().enumerate() {
+                if m > 0.0 {
+                    self.dims.push(d as u32);
+                }
+            }
+            let key = |d: u32| {
+                let s = spread.get(d as usize).copied().unwrap_or(1.0);
+                multipliers[d as usize] * s * s
+            };
+            // A total order (ties by index), so the unstable sort is deterministic.
+            self.dims
+                .sort_unstable_by(|&a, &b| key(b).total_cmp(&key(a)).then(a.cmp(&b)));
+        }
         self.query.clear();
         self.multiplier.clear();
-        for (d, &m) in multipliers.iter().enumerate() {
-            if m > 0.0 {
-                self.dims.push(d as u32);
-            }
-        }
-        let key = |d: u32| {
-            let s = spread.get(d as usize).copied().unwrap_or(1.0);
-            multipliers[d as usize] * s * s
-        };
-        self.dims
-            .sort_by(|&a, &b| key(b).total_cmp(&key(a)).then(a.cmp(&b)));
         for &d in &self.dims {
             self.query.push(query[d as usize]);
             self.multiplier.push(multipliers[d as usize]);
         }
+        self.max_dim = self.dims.iter().copied().max().unwrap_or(0);
+    }
+
+    /// The same dimensions, values and order as `from`, with dimension `d` renamed
+    /// `position[d]` (for data stored in another dimension order).
+    pub fn remap(&mut self, from: &ActiveDims, position: &[u32]) {
+        self.ordered_for.0.clear();
+        self.ordered_for.1.clear();
+        self.dims.clear();
+        self.dims
+            .extend(from.dims.iter().map(|&d| position[d as usize]));
+        self.query.clone_from(&from.query);
+        self.multiplier.clone_from(&from.multiplier);
+        self.max_dim = self.dims.iter().copied().max().unwrap_or(0);
+    }
+
+    /// Dimensions `0..values.len()` with these values and multiplier 1 (a query in
+    /// principal-axis coordinates).
+    pub fn set_unit(&mut self, values: &[f32]) {
+        self.ordered_for.0.clear();
+        self.ordered_for.1.clear();
+        self.dims.clear();
+        self.dims.extend(0..values.len() as u32);
+        self.query.clear();
+        self.query.extend_from_slice(values);
+        self.multiplier.clear();
+        self.multiplier.resize(values.len(), 1.0);
+        self.max_dim = values.len().saturating_sub(1) as u32;
+    }
+
+    /// Dimension indices, most telling first.
+    pub fn dims(&self) -> &[u32] {
+        &self.dims
+    }
+
+    /// Query value per active dimension.
+    pub fn query(&self) -> &[f32] {
+        &self.query
+    }
+
+    /// Multiplier per active dimension.
+    pub fn multipliers(&self) -> &[f32] {
+        &self.multiplier
+    }
+
+    /// The largest dimension index (0 when empty).
+    pub fn max_dim(&self) -> usize {
+        self.max_dim as usize
     }
 
     /// Number of active dimensions.
@@ -150,22 +220,107 @@ impl Kernel {
         bound: f32,
         out: &mut [f32; BLOCK],
     ) -> bool {
+        let base = block * strides.block;
+        self.lanes(
+            Lanes::Points(features),
+            base,
+            strides.dim,
+            active,
+            bound,
+            out,
+        )
+    }
+
+    /// Lower bounds of the distance to 16 boxes into `out`: per dimension, the gap between
+    /// the query and the box (0 inside it), squared and weighted. Box `i`'s dimension `d`
+    /// spans `lo[base + 16·d + i] ..= hi[base + 16·d + i]` (an index level's group of 16
+    /// siblings). An empty box (`lo = +∞`, `hi = −∞`) is infinitely far. Returns `false`
+    /// (and leaves `out` partial) when every bound exceeds `bound`.
+    ///
+    /// # Panics
+    /// If `lo` or `hi` does not hold the group.
+    #[inline]
+    pub fn box_bounds(
+        self,
+        lo: &[f32],
+        hi: &[f32],
+        base: usize,
+        active: &ActiveDims,
+        bound: f32,
+        out: &mut [f32; BLOCK],
+    ) -> bool {
+        self.lanes(Lanes::Boxes(lo, hi), base, BLOCK, active, bound, out)
+    }
+
+    #[inline]
+    fn lanes(
+        self,
+        data: Lanes,
+        base: usize,
+        dim_stride: usize,
+        active: &ActiveDims,
+        bound: f32,
+        out: &mut [f32; BLOCK],
+    ) -> bool {
+        if active.is_empty() {
+            out.fill(0.0);
+            return 0.0 <= bound;
+        }
+        // Every read lies below the last one of the largest dimension: one check here lets
+        // the vector kernels read without further checks.
+        let end = base + active.max_dim() * dim_stride + BLOCK;
+        let len = match data {
+            Lanes::Points(x) => x.len(),
+            Lanes::Boxes(lo, hi) => lo.len().min(hi.len()),
+        };
+        assert!(end <= len, "the data holds every lane read");
+        match data {
+            Lanes::Points(x) => self.run::<false>(x, x, base, dim_stride, active, bound, out),
+            Lanes::Boxes(lo, hi) => self.run::<true>(lo, hi, base, dim_stride, active, bound, out),
+        }
+    }
+
+    /// The implementation, for points (`a` the values) or boxes (`a`, `b` the minima and
+    /// maxima), reads already checked.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn run<const BOXES: bool>(
+        self,
+        a: &[f32],
+        b: &[f32],
+        base: usize,
+        dim_stride: usize,
+        active: &ActiveDims,
+        bound: f32,
+        out: &mut [f32; BLOCK],
+    ) -> bool {
         match self {
-            Kernel::Scalar => block_scalar(features, strides, block, active, bound, out),
-            Kernel::Sse2 => block_sse2(features, strides, block, active, bound, out),
+            Kernel::Scalar => scalar::<BOXES>(a, b, base, dim_stride, active, bound, out),
+            Kernel::Sse2 => sse2::<BOXES>(a, b, base, dim_stride, active, bound, out),
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 if self.is_available() => {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                unsafe { x86::block_avx2(features, strides, block, active, bound, out) }
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above), and every
+                // read lies inside the data (asserted by the caller).
+                unsafe { x86::avx2::<BOXES>(a, b, base, dim_stride, active, bound, out) }
             }
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 if self.is_available() => {
-                // SAFETY: the CPU supports AVX-512F (checked just above).
-                unsafe { x86::block_avx512(features, strides, block, active, bound, out) }
+                // SAFETY: the CPU supports AVX-512F (checked just above), and every read
+                // lies inside the data (asserted by the caller).
+                unsafe { x86::avx512::<BOXES>(a, b, base, dim_stride, active, bound, out) }
             }
-            _ => block_sse2(features, strides, block, active, bound, out),
+            _ => sse2::<BOXES>(a, b, base, dim_stride, active, bound, out),
         }
     }
+}
+
+/// What the 16 lanes of a kernel measure the distance to.
+#[derive(Debug, Clone, Copy)]
+enum Lanes<'a> {
+    /// Points: frames' feature values.
+    Points(&'a [f32]),
+    /// Boxes: minima and maxima.
+    Boxes(&'a [f32], &'a [f32]),
 }
 
 /// How often (in dimensions) the kernels test for the early exit.
@@ -180,17 +335,23 @@ pub struct Strides {
     pub block: usize,
 }
 
-#[inline]
-fn column(features: &[f32], s: Strides, d: u32, block: usize) -> &[f32; BLOCK] {
-    features[d as usize * s.dim + block * s.block..][..BLOCK]
-        .try_into()
-        .expect("a block is 16 values")
+/// Signed distance of a lane to the query: `x − q` for points (`a` the values), the gap
+/// `max(lo − q, q − hi, 0)` for boxes (`a`, `b` the minima and maxima).
+#[inline(always)]
+fn gap<const BOXES: bool>(a: &[f32], b: &[f32], at: usize, q: f32) -> f32 {
+    if BOXES {
+        (a[at] - q).max(q - b[at]).max(0.0)
+    } else {
+        a[at] - q
+    }
 }
 
-fn block_scalar(
-    features: &[f32],
-    strides: Strides,
-    block: usize,
+#[allow(clippy::too_many_arguments)]
+fn scalar<const BOXES: bool>(
+    a: &[f32],
+    b: &[f32],
+    base: usize,
+    dim_stride: usize,
     active: &ActiveDims,
     bound: f32,
     out: &mut [f32; BLOCK],
@@ -203,10 +364,10 @@ fn block_scalar(
         .zip(&active.multiplier)
         .enumerate()
     {
-        let col = column(features, strides, d, block);
-        for (a, &x) in acc.iter_mut().zip(col) {
-            let diff = x - q;
-            *a += m * (diff * diff);
+        let at = base + d as usize * dim_stride;
+        for (i, sum) in acc.iter_mut().enumerate() {
+            let g = gap::<BOXES>(a, b, at + i, q);
+            *sum += m * (g * g);
         }
         if k % EXIT_EVERY == EXIT_EVERY - 1 && acc.iter().all(|&a| a > bound) {
             return false;
@@ -216,17 +377,27 @@ fn block_scalar(
     acc.iter().any(|&a| a <= bound)
 }
 
-fn block_sse2(
-    features: &[f32],
-    strides: Strides,
-    block: usize,
+#[allow(clippy::too_many_arguments)]
+fn sse2<const BOXES: bool>(
+    a: &[f32],
+    b: &[f32],
+    base: usize,
+    dim_stride: usize,
     active: &ActiveDims,
     bound: f32,
     out: &mut [f32; BLOCK],
 ) -> bool {
+    let load = |v: &[f32], at: usize| -> (f32x8, f32x8) {
+        let col: &[f32; BLOCK] = v[at..at + BLOCK].try_into().expect("16 lanes");
+        let (lo, hi) = col.split_at(8);
+        (
+            f32x8::from(<[f32; 8]>::try_from(lo).expect("8")),
+            f32x8::from(<[f32; 8]>::try_from(hi).expect("8")),
+        )
+    };
     let mut a0 = f32x8::ZERO;
     let mut a1 = f32x8::ZERO;
-    let b = f32x8::splat(bound);
+    let limit = f32x8::splat(bound);
     for (k, ((&d, &q), &m)) in active
         .dims
         .iter()
@@ -234,122 +405,170 @@ fn block_sse2(
         .zip(&active.multiplier)
         .enumerate()
     {
-        let col = column(features, strides, d, block);
-        let (lo, hi) = col.split_at(8);
+        let at = base + d as usize * dim_stride;
         let qv = f32x8::splat(q);
         let mv = f32x8::splat(m);
-        let d0 = f32x8::from(<[f32; 8]>::try_from(lo).expect("8")) - qv;
-        let d1 = f32x8::from(<[f32; 8]>::try_from(hi).expect("8")) - qv;
+        let (d0, d1) = if BOXES {
+            let (l0, l1) = load(a, at);
+            let (h0, h1) = load(b, at);
+            (
+                (l0 - qv).max(qv - h0).max(f32x8::ZERO),
+                (l1 - qv).max(qv - h1).max(f32x8::ZERO),
+            )
+        } else {
+            let (x0, x1) = load(a, at);
+            (x0 - qv, x1 - qv)
+        };
         a0 += mv * (d0 * d0);
         a1 += mv * (d1 * d1);
-        if k % EXIT_EVERY == EXIT_EVERY - 1 && !(a0.simd_le(b) | a1.simd_le(b)).any() {
+        if k % EXIT_EVERY == EXIT_EVERY - 1 && !(a0.simd_le(limit) | a1.simd_le(limit)).any() {
             return false;
         }
     }
     out[..8].copy_from_slice(&a0.to_array());
     out[8..].copy_from_slice(&a1.to_array());
-    (a0.simd_le(b) | a1.simd_le(b)).any()
+    (a0.simd_le(limit) | a1.simd_le(limit)).any()
 }
 
 #[cfg(target_arch = "x86_64")]
 mod x86 {
+    //! The vector kernels. Each keeps two accumulators (even and odd dimensions), so
+    //! consecutive fused multiply-adds do not wait on each other, and adds them at every
+    //! early-exit test and at the end (brute force and the pruned search call the same
+    //! kernel, so their costs stay bit-identical).
     use std::arch::x86_64::*;
 
-    use super::{ActiveDims, BLOCK, EXIT_EVERY, Strides, column};
-
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    fn load8(v: &[f32]) -> __m256 {
-        assert!(v.len() >= 8);
-        // SAFETY: `v` holds at least 8 floats (asserted); the load is unaligned.
-        unsafe { _mm256_loadu_ps(v.as_ptr()) }
-    }
+    use super::{ActiveDims, BLOCK, EXIT_EVERY};
 
     /// # Safety
-    /// The CPU must support AVX2 and FMA.
+    /// The CPU must support AVX2 and FMA, and every lane read (`base + d·dim_stride + 0..16`
+    /// for every active `d`) must lie inside the data.
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn block_avx2(
-        features: &[f32],
-        strides: Strides,
-        block: usize,
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn avx2<const BOXES: bool>(
+        a: &[f32],
+        b: &[f32],
+        base: usize,
+        dim_stride: usize,
         active: &ActiveDims,
         bound: f32,
         out: &mut [f32; BLOCK],
     ) -> bool {
-        let mut a0 = _mm256_setzero_ps();
-        let mut a1 = _mm256_setzero_ps();
-        let b = _mm256_set1_ps(bound);
-        for (k, ((&d, &q), &m)) in active
-            .dims
-            .iter()
-            .zip(&active.query)
-            .zip(&active.multiplier)
-            .enumerate()
-        {
-            let col = column(features, strides, d, block);
+        let zero = _mm256_setzero_ps();
+        let limit = _mm256_set1_ps(bound);
+        // Accumulators: [lanes 0..8, lanes 8..16] × [even, odd dimensions].
+        let mut acc = [[zero; 2]; 2];
+        let n = active.dims.len();
+        for k in 0..n {
+            // SAFETY: `k < n`, the length of all three vectors.
+            let (d, q, m) = unsafe {
+                (
+                    *active.dims.get_unchecked(k) as usize,
+                    *active.query.get_unchecked(k),
+                    *active.multiplier.get_unchecked(k),
+                )
+            };
+            let at = base + d * dim_stride;
             let qv = _mm256_set1_ps(q);
             let mv = _mm256_set1_ps(m);
-            let d0 = _mm256_sub_ps(load8(&col[..8]), qv);
-            let d1 = _mm256_sub_ps(load8(&col[8..]), qv);
-            a0 = _mm256_fmadd_ps(mv, _mm256_mul_ps(d0, d0), a0);
-            a1 = _mm256_fmadd_ps(mv, _mm256_mul_ps(d1, d1), a1);
+            let parity = k & 1;
+            for (h, half) in acc.iter_mut().enumerate() {
+                // SAFETY: `at + 8·h + 8 ≤ base + max_dim·dim_stride + 16`, inside the data
+                // (the caller's contract); unaligned loads.
+                let g = unsafe {
+                    let x = _mm256_loadu_ps(a.as_ptr().add(at + 8 * h));
+                    if BOXES {
+                        let u = _mm256_loadu_ps(b.as_ptr().add(at + 8 * h));
+                        _mm256_max_ps(
+                            _mm256_max_ps(_mm256_sub_ps(x, qv), _mm256_sub_ps(qv, u)),
+                            zero,
+                        )
+                    } else {
+                        _mm256_sub_ps(x, qv)
+                    }
+                };
+                half[parity] = _mm256_fmadd_ps(mv, _mm256_mul_ps(g, g), half[parity]);
+            }
             if k % EXIT_EVERY == EXIT_EVERY - 1 {
+                let s0 = _mm256_add_ps(acc[0][0], acc[0][1]);
+                let s1 = _mm256_add_ps(acc[1][0], acc[1][1]);
                 let le = _mm256_or_ps(
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(a0, b),
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(a1, b),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(s0, limit),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(s1, limit),
                 );
                 if _mm256_movemask_ps(le) == 0 {
                     return false;
                 }
             }
         }
-        let mut lo = [0.0f32; 8];
-        let mut hi = [0.0f32; 8];
-        // SAFETY: each array holds exactly 8 floats; unaligned stores.
+        let s0 = _mm256_add_ps(acc[0][0], acc[0][1]);
+        let s1 = _mm256_add_ps(acc[1][0], acc[1][1]);
+        // SAFETY: `out` holds 16 floats; unaligned stores.
         unsafe {
-            _mm256_storeu_ps(lo.as_mut_ptr(), a0);
-            _mm256_storeu_ps(hi.as_mut_ptr(), a1);
+            _mm256_storeu_ps(out.as_mut_ptr(), s0);
+            _mm256_storeu_ps(out.as_mut_ptr().add(8), s1);
         }
-        out[..8].copy_from_slice(&lo);
-        out[8..].copy_from_slice(&hi);
         let le = _mm256_or_ps(
-            _mm256_cmp_ps::<_CMP_LE_OQ>(a0, b),
-            _mm256_cmp_ps::<_CMP_LE_OQ>(a1, b),
+            _mm256_cmp_ps::<_CMP_LE_OQ>(s0, limit),
+            _mm256_cmp_ps::<_CMP_LE_OQ>(s1, limit),
         );
         _mm256_movemask_ps(le) != 0
     }
 
     /// # Safety
-    /// The CPU must support AVX-512F.
+    /// The CPU must support AVX-512F, and every lane read (`base + d·dim_stride + 0..16` for
+    /// every active `d`) must lie inside the data.
     #[target_feature(enable = "avx512f")]
-    pub(super) unsafe fn block_avx512(
-        features: &[f32],
-        strides: Strides,
-        block: usize,
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn avx512<const BOXES: bool>(
+        a: &[f32],
+        b: &[f32],
+        base: usize,
+        dim_stride: usize,
         active: &ActiveDims,
         bound: f32,
         out: &mut [f32; BLOCK],
     ) -> bool {
-        let mut acc = _mm512_setzero_ps();
-        let b = _mm512_set1_ps(bound);
-        for (k, ((&d, &q), &m)) in active
-            .dims
-            .iter()
-            .zip(&active.query)
-            .zip(&active.multiplier)
-            .enumerate()
-        {
-            let col = column(features, strides, d, block);
-            // SAFETY: `col` holds exactly 16 floats; the load is unaligned.
-            let x = unsafe { _mm512_loadu_ps(col.as_ptr()) };
-            let diff = _mm512_sub_ps(x, _mm512_set1_ps(q));
-            acc = _mm512_fmadd_ps(_mm512_set1_ps(m), _mm512_mul_ps(diff, diff), acc);
-            if k % EXIT_EVERY == EXIT_EVERY - 1 && _mm512_cmp_ps_mask::<_CMP_LE_OQ>(acc, b) == 0 {
+        let zero = _mm512_setzero_ps();
+        let limit = _mm512_set1_ps(bound);
+        let mut acc = [zero; 2];
+        let n = active.dims.len();
+        for k in 0..n {
+            // SAFETY: `k < n`, the length of all three vectors.
+            let (d, q, m) = unsafe {
+                (
+                    *active.dims.get_unchecked(k) as usize,
+                    *active.query.get_unchecked(k),
+                    *active.multiplier.get_unchecked(k),
+                )
+            };
+            let at = base + d * dim_stride;
+            let qv = _mm512_set1_ps(q);
+            // SAFETY: `at + 16 ≤ base + max_dim·dim_stride + 16`, inside the data (the
+            // caller's contract); unaligned loads.
+            let g = unsafe {
+                let x = _mm512_loadu_ps(a.as_ptr().add(at));
+                if BOXES {
+                    let u = _mm512_loadu_ps(b.as_ptr().add(at));
+                    _mm512_max_ps(
+                        _mm512_max_ps(_mm512_sub_ps(x, qv), _mm512_sub_ps(qv, u)),
+                        zero,
+                    )
+                } else {
+                    _mm512_sub_ps(x, qv)
+                }
+            };
+            let parity = k & 1;
+            acc[parity] = _mm512_fmadd_ps(_mm512_set1_ps(m), _mm512_mul_ps(g, g), acc[parity]);
+            if k % EXIT_EVERY == EXIT_EVERY - 1
+                && _mm512_cmp_ps_mask::<_CMP_LE_OQ>(_mm512_add_ps(acc[0], acc[1]), limit) == 0
+            {
                 return false;
             }
         }
-        // SAFETY: `out` holds exactly 16 floats; unaligned store.
-        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), acc) };
-        _mm512_cmp_ps_mask::<_CMP_LE_OQ>(acc, b) != 0
+        let sum = _mm512_add_ps(acc[0], acc[1]);
+        // SAFETY: `out` holds 16 floats; unaligned store.
+        unsafe { _mm512_storeu_ps(out.as_mut_ptr(), sum) };
+        _mm512_cmp_ps_mask::<_CMP_LE_OQ>(sum, limit) != 0
     }
 }

@@ -23,6 +23,8 @@ pub struct Scratch {
     /// The query in principal-axis coordinates (unit multipliers), when the index's
     /// rotation applies.
     rotated: ActiveDims,
+    /// Buffer of the rotated query's values.
+    rotated_query: Vec<f32>,
     costs: [f32; BLOCK],
     /// Blocks scored by the last search.
     pub blocks_scored: u64,
@@ -33,17 +35,13 @@ pub struct Scratch {
 impl Scratch {
     /// Scratch sized for `dims` dimensions.
     pub fn new(dims: usize) -> Scratch {
-        let mut s = Scratch::default();
-        s.active.dims.reserve(dims);
-        s.active.query.reserve(dims);
-        s.active.multiplier.reserve(dims);
-        s.indexed.dims.reserve(dims);
-        s.indexed.query.reserve(dims);
-        s.indexed.multiplier.reserve(dims);
-        s.rotated.dims.reserve(dims);
-        s.rotated.query.reserve(dims);
-        s.rotated.multiplier.reserve(dims);
-        s
+        Scratch {
+            active: ActiveDims::with_capacity(dims),
+            indexed: ActiveDims::with_capacity(dims),
+            rotated: ActiveDims::with_capacity(dims),
+            rotated_query: Vec::with_capacity(dims),
+            ..Scratch::default()
+        }
     }
 }
 
@@ -284,7 +282,7 @@ pub fn brute_force(
 }
 
 /// Lower bounds of nodes `range` of `level` (whole groups of 16 siblings, at most 64
-/// nodes), into `out`, with the widest vector instructions the kernel may use.
+/// nodes) into `out`; a group whose every bound exceeds `limit` is left at +∞ (pruned).
 #[inline]
 fn bound_nodes(
     kernel: Kernel,
@@ -292,86 +290,18 @@ fn bound_nodes(
     dims: usize,
     range: std::ops::Range<usize>,
     active: &ActiveDims,
-    out: &mut [f32],
-) {
-    #[cfg(target_arch = "x86_64")]
-    match kernel {
-        Kernel::Avx512 if kernel.is_available() => {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
-            return unsafe { bound_nodes_avx512(level, dims, range, active, out) };
-        }
-        Kernel::Avx2 if kernel.is_available() => {
-            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-            return unsafe { bound_nodes_avx2(level, dims, range, active, out) };
-        }
-        _ => {}
-    }
-    let _ = kernel;
-    bound_nodes_body(level, dims, range, active, out)
-}
-
-/// [`bound_nodes_body`] compiled for AVX-512F.
-///
-/// # Safety
-/// The CPU must support AVX-512F.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn bound_nodes_avx512(
-    level: &Level,
-    dims: usize,
-    range: std::ops::Range<usize>,
-    active: &ActiveDims,
-    out: &mut [f32],
-) {
-    bound_nodes_body(level, dims, range, active, out)
-}
-
-/// [`bound_nodes_body`] compiled for AVX2 and FMA.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn bound_nodes_avx2(
-    level: &Level,
-    dims: usize,
-    range: std::ops::Range<usize>,
-    active: &ActiveDims,
-    out: &mut [f32],
-) {
-    bound_nodes_body(level, dims, range, active, out)
-}
-
-/// The bounds themselves: plain Rust that the compiler vectorises 16 siblings wide.
-#[inline(always)]
-fn bound_nodes_body(
-    level: &Level,
-    dims: usize,
-    range: std::ops::Range<usize>,
-    active: &ActiveDims,
+    limit: f32,
     out: &mut [f32],
 ) {
     let first_group = range.start / FANOUT;
-    let groups = range.len().div_ceil(FANOUT);
-    for g in 0..groups {
-        let mut acc = [0.0f32; FANOUT];
-        let group = first_group + g;
-        for ((&d, &q), &m) in active
-            .dims
-            .iter()
-            .zip(&active.query)
-            .zip(&active.multiplier)
-        {
-            let at = (group * dims + d as usize) * FANOUT;
-            let lo: &[f32; FANOUT] = level.lo[at..at + FANOUT].try_into().expect("a group");
-            let hi: &[f32; FANOUT] = level.hi[at..at + FANOUT].try_into().expect("a group");
-            for i in 0..FANOUT {
-                let gap = (lo[i] - q).max(q - hi[i]).max(0.0);
-                acc[i] += m * (gap * gap);
-            }
+    let mut lanes = [0.0f32; FANOUT];
+    for (g, out) in out[..range.len()].chunks_mut(FANOUT).enumerate() {
+        let base = (first_group + g) * dims * FANOUT;
+        if kernel.box_bounds(&level.lo, &level.hi, base, active, limit, &mut lanes) {
+            out.copy_from_slice(&lanes[..out.len()]);
+        } else {
+            out.fill(f32::INFINITY);
         }
-        let n = (range.len() - g * FANOUT).min(FANOUT);
-        out[g * FANOUT..g * FANOUT + n].copy_from_slice(&acc[..n]);
     }
 }
 
@@ -433,31 +363,17 @@ pub fn search(
         .pca
         .as_ref()
         .filter(|p| p.multipliers.as_slice() == query.multipliers);
-    let ix = &mut scratch.indexed;
-    ix.dims.clear();
-    ix.dims.extend(
-        scratch
-            .active
-            .dims
-            .iter()
-            .map(|&d| index.dim_position[d as usize]),
-    );
-    ix.query.clone_from(&scratch.active.query);
-    ix.multiplier.clone_from(&scratch.active.multiplier);
+    scratch.indexed.remap(&scratch.active, &index.dim_position);
     if let Some(p) = pca {
         let k = p.k();
-        let r = &mut scratch.rotated;
-        r.dims.clear();
-        r.dims.extend(0..k as u32);
-        r.multiplier.clear();
-        r.multiplier.resize(k, 1.0);
-        r.query.resize(k, 0.0);
+        scratch.rotated_query.resize(k, 0.0);
         rotate(
             &p.rotation,
             k,
             |j| query.features[p.dims[j] as usize],
-            &mut r.query,
+            &mut scratch.rotated_query,
         );
+        scratch.rotated.set_unit(&scratch.rotated_query);
     }
     let mut best = ctx.seed(scratch);
     let top = index.levels.len() - 1;
@@ -515,9 +431,20 @@ fn descend(
     } else {
         &scratch.indexed
     };
-    bound_nodes(ctx.kernel, bx, bounds.dims, range.clone(), active, &mut lb);
-    scratch.nodes_bounded += range.len() as u64;
     let bias = ctx.query.transition_cost;
+    // Nodes with a bound above this cannot hold a better frame (the exact test is below;
+    // the slack keeps the kernel's early exit from ever pruning a node the test keeps).
+    let limit = (best.cost - bias) / (1.0 - PRUNE_MARGIN) * (1.0 + 1e-6);
+    bound_nodes(
+        ctx.kernel,
+        bx,
+        bounds.dims,
+        range.clone(),
+        active,
+        limit,
+        &mut lb,
+    );
+    scratch.nodes_bounded += range.len() as u64;
     // Candidates: nodes whose bound may beat the best so far and whose frames the filter
     // may accept; visited nearest first.
     let mut order = [0u8; MAX];
@@ -525,7 +452,9 @@ fn descend(
     for (i, &bound) in lb.iter().enumerate().take(range.len()) {
         if bound * (1.0 - PRUNE_MARGIN) + bias <= best.cost
             && if ctx.trivial_filter {
-                lv.summary[range.start + i].frames > 0
+                // Only nodes without frames (empty boxes) are infinitely far, unless the
+                // query's values overflow the bound; then the summary decides.
+                bound < f32::INFINITY || lv.summary[range.start + i].frames > 0
             } else {
                 lv.may_pass(range.start + i, ctx.query.filter)
             }
