@@ -74,15 +74,24 @@ impl Rng {
 
 /// Real queries: database frames with noise ±0.05.
 fn queries(db: &Database, n: usize) -> Vec<Vec<f32>> {
+    queries_where(db, n, |_| true)
+}
+
+/// Real queries from the frames `from` accepts.
+fn queries_where(db: &Database, n: usize, from: impl Fn(usize) -> bool) -> Vec<Vec<f32>> {
     let mut rng = Rng(0x9e3779b97f4a7c15);
-    (0..n)
-        .map(|_| {
-            let f = ((rng.f() * db.frames() as f32) as usize).min(db.frames() - 1);
-            (0..db.dims())
-                .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.1)
-                .collect()
-        })
-        .collect()
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let f = ((rng.f() * db.frames() as f32) as usize).min(db.frames() - 1);
+        if from(f) {
+            out.push(
+                (0..db.dims())
+                    .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.1)
+                    .collect(),
+            );
+        }
+    }
+    out
 }
 
 fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
@@ -179,13 +188,25 @@ fn batches(c: &mut Criterion, db: &Database) {
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
     let qs = queries(db, 1000);
+    // Queries from frames the filter admits, as a character's are (it searches while a
+    // foot is planted): the others look for their nearest admitted frame farther away.
+    let admitted = queries_where(db, 1000, |f| {
+        filter.accepts(
+            f as u32,
+            db.frame_flags()[f],
+            db.frame_tags()[f],
+            db.stop_distance()[f],
+            db.speed()[f],
+        )
+    });
     let mut g = c.benchmark_group("batch/corpus");
     g.sample_size(10)
         .measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_millis(500));
     for threads in [1usize, 2] {
         let searcher = Searcher::new(threads, db.dims(), 1000).unwrap();
-        for n in [1usize, 100, 1000] {
+        for (set, n) in [("", 1usize), ("", 100), ("", 1000), ("admitted_", 1000)] {
+            let qs = if set.is_empty() { &qs } else { &admitted };
             let reqs: Vec<Request> = qs[..n]
                 .iter()
                 .map(|q| Request {
@@ -203,7 +224,7 @@ fn batches(c: &mut Criterion, db: &Database) {
             let mut results = vec![SearchResult::Deferred; n];
             g.throughput(Throughput::Elements(n as u64));
             g.bench_with_input(
-                BenchmarkId::new(format!("{threads}_threads"), n),
+                BenchmarkId::new(format!("{set}{threads}_threads"), n),
                 &n,
                 |b, _| {
                     b.iter(|| {

@@ -162,15 +162,34 @@ impl Rng {
 
 /// Real queries: frames of the database with noise.
 pub fn real_queries(db: &Database, n: usize, noise: f32, seed: u64) -> Vec<Vec<f32>> {
+    real_queries_from(db, n, noise, seed, |_| true)
+}
+
+/// Real queries from the frames `from` accepts (e.g. those a filter admits: a character
+/// searches only while a foot is planted, so its pose is such a frame).
+pub fn real_queries_from(
+    db: &Database,
+    n: usize,
+    noise: f32,
+    seed: u64,
+    from: impl Fn(usize) -> bool,
+) -> Vec<Vec<f32>> {
     let mut rng = Rng(seed | 1);
-    (0..n)
-        .map(|_| {
-            let f = ((rng.next() * db.frames() as f32) as usize).min(db.frames() - 1);
+    let mut out = Vec::with_capacity(n);
+    let mut tries = 0usize;
+    while out.len() < n && tries < 1000 * n {
+        tries += 1;
+        let f = ((rng.next() * db.frames() as f32) as usize).min(db.frames() - 1);
+        if !from(f) {
+            continue;
+        }
+        out.push(
             (0..db.dims())
                 .map(|d| db.feature_column(d)[f] + (rng.next() - 0.5) * 2.0 * noise)
-                .collect()
-        })
-        .collect()
+                .collect(),
+        );
+    }
+    out
 }
 
 fn time_per_query(mut f: impl FnMut(usize), n: usize) -> f64 {
@@ -275,6 +294,42 @@ pub fn bench(db_path: &Path) -> Result<()> {
             say!(
                 "  {threads} thread(s), {n:4} queries: {:10.0} q/s  ({:.3} ms per batch)",
                 n as f64 / per,
+                per * 1e3
+            );
+        }
+    }
+    // The same from frames the filter admits: a character searches while a foot is
+    // planted, so its own pose passes; queries from other frames look for their nearest
+    // admitted frame farther away and visit several times more blocks.
+    let admitted = real_queries_from(&db, 1000, 0.05, 7, |f| {
+        filter.accepts(
+            f as u32,
+            db.frame_flags()[f],
+            db.frame_tags()[f],
+            db.stop_distance()[f],
+            db.speed()[f],
+        )
+    });
+    if admitted.len() == 1000 {
+        let requests: Vec<Request> = admitted
+            .iter()
+            .map(|features| Request {
+                query: Query { features, ..q(0) },
+                forced: false,
+                waited: 0,
+            })
+            .collect();
+        let mut results = vec![SearchResult::Deferred; 1000];
+        for threads in [1, 2] {
+            let searcher = Searcher::new(threads, db.dims(), 1000)?;
+            let t = Instant::now();
+            for _ in 0..3 {
+                searcher.search_batch(&db, &index, &requests, &mut results, Budget::Unlimited);
+            }
+            let per = t.elapsed().as_secs_f64() / 3.0;
+            say!(
+                "  {threads} thread(s), 1000 queries from admitted frames: {:10.0} q/s  ({:.3} ms per batch)",
+                1000.0 / per,
                 per * 1e3
             );
         }

@@ -335,15 +335,10 @@ pub struct Strides {
     pub block: usize,
 }
 
-/// Signed distance of a lane to the query: `x − q` for points (`a` the values), the gap
-/// `max(lo − q, q − hi, 0)` for boxes (`a`, `b` the minima and maxima).
+/// The 16 lanes of one dimension starting at `at`.
 #[inline(always)]
-fn gap<const BOXES: bool>(a: &[f32], b: &[f32], at: usize, q: f32) -> f32 {
-    if BOXES {
-        (a[at] - q).max(q - b[at]).max(0.0)
-    } else {
-        a[at] - q
-    }
+fn lanes16(v: &[f32], at: usize) -> &[f32; BLOCK] {
+    v[at..at + BLOCK].try_into().expect("16 lanes")
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -365,9 +360,18 @@ fn scalar<const BOXES: bool>(
         .enumerate()
     {
         let at = base + d as usize * dim_stride;
-        for (i, sum) in acc.iter_mut().enumerate() {
-            let g = gap::<BOXES>(a, b, at + i, q);
-            *sum += m * (g * g);
+        let x = lanes16(a, at);
+        if BOXES {
+            let hi = lanes16(b, at);
+            for ((sum, &lo), &hi) in acc.iter_mut().zip(x).zip(hi) {
+                let g = (lo - q).max(q - hi).max(0.0);
+                *sum += m * (g * g);
+            }
+        } else {
+            for (sum, &x) in acc.iter_mut().zip(x) {
+                let g = x - q;
+                *sum += m * (g * g);
+            }
         }
         if k % EXIT_EVERY == EXIT_EVERY - 1 && acc.iter().all(|&a| a > bound) {
             return false;
@@ -388,8 +392,7 @@ fn sse2<const BOXES: bool>(
     out: &mut [f32; BLOCK],
 ) -> bool {
     let load = |v: &[f32], at: usize| -> (f32x8, f32x8) {
-        let col: &[f32; BLOCK] = v[at..at + BLOCK].try_into().expect("16 lanes");
-        let (lo, hi) = col.split_at(8);
+        let (lo, hi) = lanes16(v, at).split_at(8);
         (
             f32x8::from(<[f32; 8]>::try_from(lo).expect("8")),
             f32x8::from(<[f32; 8]>::try_from(hi).expect("8")),

@@ -447,7 +447,9 @@ fn descend(
     scratch.nodes_bounded += range.len() as u64;
     // Candidates: nodes whose bound may beat the best so far and whose frames the filter
     // may accept; visited nearest first.
-    let mut order = [0u8; MAX];
+    // Sort keys: the bound's bits (non-negative floats order like their bits), then the
+    // node, so the order is total and the sort a plain integer sort.
+    let mut order = [0u64; MAX];
     let mut n = 0;
     for (i, &bound) in lb.iter().enumerate().take(range.len()) {
         if bound * (1.0 - PRUNE_MARGIN) + bias <= best.cost
@@ -459,23 +461,25 @@ fn descend(
                 lv.may_pass(range.start + i, ctx.query.filter)
             }
         {
-            order[n] = i as u8;
+            order[n] = (u64::from(bound.to_bits()) << 8) | i as u64;
             n += 1;
         }
     }
     let order = &mut order[..n];
-    order.sort_unstable_by(|&a, &b| lb[a as usize].total_cmp(&lb[b as usize]));
+    order.sort_unstable();
+    let child = |key: u64| (key & 0xff) as usize;
     if level == 0 && !order.is_empty() {
-        ctx.prefetch_block(range.start + order[0] as usize);
+        ctx.prefetch_block(range.start + child(order[0]));
     }
-    for (j, &i) in order.iter().enumerate() {
-        if lb[i as usize] * (1.0 - PRUNE_MARGIN) + bias > best.cost {
+    for (j, &key) in order.iter().enumerate() {
+        let i = child(key);
+        if lb[i] * (1.0 - PRUNE_MARGIN) + bias > best.cost {
             break;
         }
-        let node = range.start + i as usize;
+        let node = range.start + i;
         if level == 0 {
             if let Some(&next) = order.get(j + 1) {
-                ctx.prefetch_block(range.start + next as usize);
+                ctx.prefetch_block(range.start + child(next));
             }
             if !allowance.next_block() {
                 return false;
