@@ -9,11 +9,13 @@ use footfall::db::Database;
 use footfall::db::format::frame_flags;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::offline::synth::standard_set;
+use footfall::search::index::{f16_down, f16_up};
 use footfall::search::kernel::ActiveDims;
 use footfall::search::{
     Blocks, Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult,
     Searcher, Strides, Unlimited, brute_force, search,
 };
+use half::f16;
 use proptest::prelude::*;
 
 /// The bundled bipeds, mirrored (36 clips, 11 640 frames), baked once.
@@ -176,7 +178,10 @@ fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
             .map(|i| {
                 (0..dims)
                     .map(|d| {
-                        let (lo, hi) = (level.lo[base + d * 16 + i], level.hi[base + d * 16 + i]);
+                        let (lo, hi) = (
+                            f32::from(level.lo[base + d * 16 + i]),
+                            f32::from(level.hi[base + d * 16 + i]),
+                        );
                         if lo > hi {
                             return f64::INFINITY * m[d] as f64;
                         }
@@ -319,6 +324,30 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         }
     }
     found
+}
+
+proptest! {
+    /// Half-precision box edges round outwards, to the nearest value on their side.
+    #[test]
+    fn box_edges_round_outwards(x in prop_oneof![
+        any::<f32>().prop_filter("not NaN", |v| !v.is_nan()),
+        -1e-6f32..1e-6,
+        -70000.0f32..70000.0,
+    ]) {
+        let (lo, hi) = (f16_down(x), f16_up(x));
+        prop_assert!(f32::from(lo) <= x && x <= f32::from(hi), "{x}: {lo} {hi}");
+        // Tight: the next value outwards of each would be on the wrong side... inwards.
+        if f32::from(lo) < x {
+            let next = f16::from_bits(if lo.to_bits() & 0x8000 == 0 { lo.to_bits() + 1 }
+                else if lo.to_bits() == 0x8000 { 1 } else { lo.to_bits() - 1 });
+            prop_assert!(f32::from(next) > x, "{x}: {lo} not the largest below");
+        }
+        if f32::from(hi) > x {
+            let prev = f16::from_bits(if hi.to_bits() & 0x8000 != 0 { hi.to_bits() + 1 }
+                else if hi.to_bits() == 0 { 0x8001 } else { hi.to_bits() - 1 });
+            prop_assert!(f32::from(prev) < x, "{x}: {hi} not the smallest above");
+        }
+    }
 }
 
 proptest! {

@@ -18,6 +18,8 @@
 //! reason (see [`Layout`]). Building the index reads every frame's channels
 //! once (O(frames)); it happens once per database, not per search.
 
+use half::f16;
+
 use crate::db::Database;
 use crate::db::format::BLOCK;
 
@@ -135,10 +137,12 @@ pub struct Level {
     /// Box minimum, in groups of 16 siblings: node `n`'s dimension at position `p` is at
     /// [`Level::at`]`(p, n)`, so the 16 children of one parent share one contiguous run
     /// (positions as in [`SearchIndex::dim_order`], or principal axes for [`Pca`] boxes).
-    /// A node without frames has an empty box (`lo = +∞`, `hi = −∞`).
-    pub lo: Vec<f32>,
-    /// Box maximum, laid out like `lo`.
-    pub hi: Vec<f32>,
+    /// A node without frames has an empty box (`lo = +∞`, `hi = −∞`). Half precision,
+    /// rounded down from the frames' minimum (half the memory, so a search streams half
+    /// the bytes; the box only grows, so its bound stays a lower bound).
+    pub lo: Vec<f16>,
+    /// Box maximum, laid out like `lo`, rounded up.
+    pub hi: Vec<f16>,
     /// Filter summary per node.
     pub summary: Vec<Summary>,
 }
@@ -421,37 +425,67 @@ fn boxes(
     let mut out: Vec<Level> = Vec::with_capacity(shape.len());
     for (li, s) in shape.iter().enumerate() {
         let groups = s.nodes.div_ceil(FANOUT);
-        let mut l = Level {
-            nodes: s.nodes,
-            lo: vec![f32::INFINITY; dims * groups * FANOUT],
-            hi: vec![f32::NEG_INFINITY; dims * groups * FANOUT],
-            ..Level::default()
-        };
+        let mut lo = vec![f32::INFINITY; dims * groups * FANOUT];
+        let mut hi = vec![f32::NEG_INFINITY; dims * groups * FANOUT];
         for n in 0..s.nodes {
             for d in 0..dims {
-                let at = l.at(d, n, dims);
+                let at = s.at(d, n, dims);
                 if li == 0 {
                     for slot in n * BLOCK..(n + 1) * BLOCK {
                         if !include(slot) {
                             continue;
                         }
                         let v = coord(slot, d);
-                        l.lo[at] = l.lo[at].min(v);
-                        l.hi[at] = l.hi[at].max(v);
+                        lo[at] = lo[at].min(v);
+                        hi[at] = hi[at].max(v);
                     }
                 } else {
-                    let below = &out[li - 1];
+                    // The children's half-precision boxes already enclose their frames.
+                    let below: &Level = &out[li - 1];
                     for c in n * FANOUT..((n + 1) * FANOUT).min(below.nodes) {
                         let bat = below.at(d, c, dims);
-                        l.lo[at] = l.lo[at].min(below.lo[bat]);
-                        l.hi[at] = l.hi[at].max(below.hi[bat]);
+                        lo[at] = lo[at].min(f32::from(below.lo[bat]));
+                        hi[at] = hi[at].max(f32::from(below.hi[bat]));
                     }
                 }
             }
         }
-        out.push(l);
+        out.push(Level {
+            nodes: s.nodes,
+            lo: lo.into_iter().map(f16_down).collect(),
+            hi: hi.into_iter().map(f16_up).collect(),
+            ..Level::default()
+        });
     }
     out
+}
+
+/// The largest half-precision value not above `x` (a box minimum rounded outwards).
+pub fn f16_down(x: f32) -> f16 {
+    let h = f16::from_f32(x);
+    if f32::from(h) <= x {
+        return h;
+    }
+    let b = h.to_bits();
+    f16::from_bits(match b {
+        0x0000 | 0x8000 => 0x8001,
+        b if b & 0x8000 == 0 => b - 1,
+        b => b + 1,
+    })
+}
+
+/// The smallest half-precision value not below `x` (a box maximum rounded outwards).
+pub fn f16_up(x: f32) -> f16 {
+    let h = f16::from_f32(x);
+    if f32::from(h) >= x {
+        return h;
+    }
+    let b = h.to_bits();
+    f16::from_bits(match b {
+        0x0000 | 0x8000 => 0x0001,
+        b if b & 0x8000 == 0 => b + 1,
+        b => b - 1,
+    })
 }
 
 /// The hierarchy; `levels[0]` are the 16-frame blocks, the last level the roots.
@@ -518,8 +552,8 @@ impl LocalityAxes {
             }
             let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
             for n in 0..top.nodes {
-                lo = lo.min(top.lo[top.at(a, n, top_dims)]);
-                hi = hi.max(top.hi[top.at(a, n, top_dims)]);
+                lo = lo.min(f32::from(top.lo[top.at(a, n, top_dims)]));
+                hi = hi.max(f32::from(top.hi[top.at(a, n, top_dims)]));
             }
             if lo < hi {
                 l.lo[a] = lo;
@@ -791,7 +825,7 @@ impl SearchIndex {
     /// Bytes the index holds.
     pub fn bytes(&self) -> usize {
         let boxes = |levels: &[Level]| -> usize {
-            levels.iter().map(|l| 4 * (l.lo.len() + l.hi.len())).sum()
+            levels.iter().map(|l| 2 * (l.lo.len() + l.hi.len())).sum()
         };
         let summaries: usize = self
             .levels

@@ -13,6 +13,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
+use half::f16;
 use wide::f32x8;
 
 /// Frames per block (the kernel's unit of work).
@@ -166,6 +167,7 @@ impl Kernel {
             Kernel::Avx2 => {
                 std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
+                    && std::arch::is_x86_feature_detected!("f16c")
             }
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
@@ -220,42 +222,46 @@ impl Kernel {
         bound: f32,
         out: &mut [f32; BLOCK],
     ) -> bool {
-        let base = block * strides.block;
-        self.lanes(
-            Lanes::Points(features),
-            base,
-            strides.dim,
-            active,
-            bound,
-            out,
-        )
+        let data = Data {
+            points: features,
+            lo: &[],
+            hi: &[],
+        };
+        self.lanes::<false>(data, block * strides.block, strides.dim, active, bound, out)
     }
 
     /// Lower bounds of the distance to 16 boxes into `out`: per dimension, the gap between
     /// the query and the box (0 inside it), squared and weighted. Box `i`'s dimension `d`
     /// spans `lo[base + 16·d + i] ..= hi[base + 16·d + i]` (an index level's group of 16
-    /// siblings). An empty box (`lo = +∞`, `hi = −∞`) is infinitely far. Returns `false`
-    /// (and leaves `out` partial) when every bound exceeds `bound`.
+    /// siblings), in half precision (rounded outwards when built, so the bound stays a
+    /// lower bound). An empty box (`lo = +∞`, `hi = −∞`) is infinitely far. Returns
+    /// `false` (and leaves `out` partial) when every bound exceeds `bound`.
     ///
     /// # Panics
     /// If `lo` or `hi` does not hold the group.
     #[inline]
     pub fn box_bounds(
         self,
-        lo: &[f32],
-        hi: &[f32],
+        lo: &[f16],
+        hi: &[f16],
         base: usize,
         active: &ActiveDims,
         bound: f32,
         out: &mut [f32; BLOCK],
     ) -> bool {
-        self.lanes(Lanes::Boxes(lo, hi), base, BLOCK, active, bound, out)
+        let data = Data {
+            points: &[],
+            lo,
+            hi,
+        };
+        self.lanes::<true>(data, base, BLOCK, active, bound, out)
     }
 
+    /// Checks the reads, then runs the implementation.
     #[inline]
-    fn lanes(
+    fn lanes<const BOXES: bool>(
         self,
-        data: Lanes,
+        data: Data,
         base: usize,
         dim_stride: usize,
         active: &ActiveDims,
@@ -269,25 +275,20 @@ impl Kernel {
         // Every read lies below the last one of the largest dimension: one check here lets
         // the vector kernels read without further checks.
         let end = base + active.max_dim() * dim_stride + BLOCK;
-        let len = match data {
-            Lanes::Points(x) => x.len(),
-            Lanes::Boxes(lo, hi) => lo.len().min(hi.len()),
+        let len = if BOXES {
+            data.lo.len().min(data.hi.len())
+        } else {
+            data.points.len()
         };
         assert!(end <= len, "the data holds every lane read");
-        match data {
-            Lanes::Points(x) => self.run::<false>(x, x, base, dim_stride, active, bound, out),
-            Lanes::Boxes(lo, hi) => self.run::<true>(lo, hi, base, dim_stride, active, bound, out),
-        }
+        self.run::<BOXES>(data, base, dim_stride, active, bound, out)
     }
 
-    /// The implementation, for points (`a` the values) or boxes (`a`, `b` the minima and
-    /// maxima), reads already checked.
+    /// The implementation, reads already checked.
     #[inline]
-    #[allow(clippy::too_many_arguments)]
     fn run<const BOXES: bool>(
         self,
-        a: &[f32],
-        b: &[f32],
+        data: Data,
         base: usize,
         dim_stride: usize,
         active: &ActiveDims,
@@ -295,32 +296,32 @@ impl Kernel {
         out: &mut [f32; BLOCK],
     ) -> bool {
         match self {
-            Kernel::Scalar => scalar::<BOXES>(a, b, base, dim_stride, active, bound, out),
-            Kernel::Sse2 => sse2::<BOXES>(a, b, base, dim_stride, active, bound, out),
+            Kernel::Scalar => scalar::<BOXES>(data, base, dim_stride, active, bound, out),
+            Kernel::Sse2 => sse2::<BOXES>(data, base, dim_stride, active, bound, out),
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 if self.is_available() => {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above), and every
-                // read lies inside the data (asserted by the caller).
-                unsafe { x86::avx2::<BOXES>(a, b, base, dim_stride, active, bound, out) }
+                // SAFETY: the CPU supports AVX2, FMA and F16C (checked just above), and
+                // every read lies inside the data (asserted by the caller).
+                unsafe { x86::avx2::<BOXES>(data, base, dim_stride, active, bound, out) }
             }
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 if self.is_available() => {
                 // SAFETY: the CPU supports AVX-512F (checked just above), and every read
                 // lies inside the data (asserted by the caller).
-                unsafe { x86::avx512::<BOXES>(a, b, base, dim_stride, active, bound, out) }
+                unsafe { x86::avx512::<BOXES>(data, base, dim_stride, active, bound, out) }
             }
-            _ => sse2::<BOXES>(a, b, base, dim_stride, active, bound, out),
+            _ => sse2::<BOXES>(data, base, dim_stride, active, bound, out),
         }
     }
 }
 
-/// What the 16 lanes of a kernel measure the distance to.
+/// What the 16 lanes of a kernel measure the distance to: points (`points`, the frames'
+/// feature values) or boxes (`lo` and `hi`); the other slices are empty.
 #[derive(Debug, Clone, Copy)]
-enum Lanes<'a> {
-    /// Points: frames' feature values.
-    Points(&'a [f32]),
-    /// Boxes: minima and maxima.
-    Boxes(&'a [f32], &'a [f32]),
+struct Data<'a> {
+    points: &'a [f32],
+    lo: &'a [f16],
+    hi: &'a [f16],
 }
 
 /// How often (in dimensions) the kernels test for the early exit.
@@ -341,10 +342,18 @@ fn lanes16(v: &[f32], at: usize) -> &[f32; BLOCK] {
     v[at..at + BLOCK].try_into().expect("16 lanes")
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The 16 lanes of one dimension of half-precision boxes, widened.
+#[inline(always)]
+fn lanes16_wide(v: &[f16], at: usize) -> [f32; BLOCK] {
+    let mut out = [0.0f32; BLOCK];
+    for (o, &h) in out.iter_mut().zip(&v[at..at + BLOCK]) {
+        *o = f32::from(h);
+    }
+    out
+}
+
 fn scalar<const BOXES: bool>(
-    a: &[f32],
-    b: &[f32],
+    data: Data,
     base: usize,
     dim_stride: usize,
     active: &ActiveDims,
@@ -360,15 +369,14 @@ fn scalar<const BOXES: bool>(
         .enumerate()
     {
         let at = base + d as usize * dim_stride;
-        let x = lanes16(a, at);
         if BOXES {
-            let hi = lanes16(b, at);
-            for ((sum, &lo), &hi) in acc.iter_mut().zip(x).zip(hi) {
+            let (lo, hi) = (lanes16_wide(data.lo, at), lanes16_wide(data.hi, at));
+            for ((sum, &lo), &hi) in acc.iter_mut().zip(&lo).zip(&hi) {
                 let g = (lo - q).max(q - hi).max(0.0);
                 *sum += m * (g * g);
             }
         } else {
-            for (sum, &x) in acc.iter_mut().zip(x) {
+            for (sum, &x) in acc.iter_mut().zip(lanes16(data.points, at)) {
                 let g = x - q;
                 *sum += m * (g * g);
             }
@@ -381,18 +389,16 @@ fn scalar<const BOXES: bool>(
     acc.iter().any(|&a| a <= bound)
 }
 
-#[allow(clippy::too_many_arguments)]
 fn sse2<const BOXES: bool>(
-    a: &[f32],
-    b: &[f32],
+    data: Data,
     base: usize,
     dim_stride: usize,
     active: &ActiveDims,
     bound: f32,
     out: &mut [f32; BLOCK],
 ) -> bool {
-    let load = |v: &[f32], at: usize| -> (f32x8, f32x8) {
-        let (lo, hi) = lanes16(v, at).split_at(8);
+    let load = |v: &[f32; BLOCK]| -> (f32x8, f32x8) {
+        let (lo, hi) = v.split_at(8);
         (
             f32x8::from(<[f32; 8]>::try_from(lo).expect("8")),
             f32x8::from(<[f32; 8]>::try_from(hi).expect("8")),
@@ -412,14 +418,14 @@ fn sse2<const BOXES: bool>(
         let qv = f32x8::splat(q);
         let mv = f32x8::splat(m);
         let (d0, d1) = if BOXES {
-            let (l0, l1) = load(a, at);
-            let (h0, h1) = load(b, at);
+            let (l0, l1) = load(&lanes16_wide(data.lo, at));
+            let (h0, h1) = load(&lanes16_wide(data.hi, at));
             (
                 (l0 - qv).max(qv - h0).max(f32x8::ZERO),
                 (l1 - qv).max(qv - h1).max(f32x8::ZERO),
             )
         } else {
-            let (x0, x1) = load(a, at);
+            let (x0, x1) = load(lanes16(data.points, at));
             (x0 - qv, x1 - qv)
         };
         a0 += mv * (d0 * d0);
@@ -441,16 +447,14 @@ mod x86 {
     //! kernel, so their costs stay bit-identical).
     use std::arch::x86_64::*;
 
-    use super::{ActiveDims, BLOCK, EXIT_EVERY};
+    use super::{ActiveDims, BLOCK, Data, EXIT_EVERY};
 
     /// # Safety
-    /// The CPU must support AVX2 and FMA, and every lane read (`base + d·dim_stride + 0..16`
+    /// The CPU must support AVX2, FMA and F16C, and every lane read (`base + d·dim_stride + 0..16`
     /// for every active `d`) must lie inside the data.
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma,f16c")]
     pub(super) unsafe fn avx2<const BOXES: bool>(
-        a: &[f32],
-        b: &[f32],
+        data: Data,
         base: usize,
         dim_stride: usize,
         active: &ActiveDims,
@@ -479,15 +483,19 @@ mod x86 {
                 // SAFETY: `at + 8·h + 8 ≤ base + max_dim·dim_stride + 16`, inside the data
                 // (the caller's contract); unaligned loads.
                 let g = unsafe {
-                    let x = _mm256_loadu_ps(a.as_ptr().add(at + 8 * h));
                     if BOXES {
-                        let u = _mm256_loadu_ps(b.as_ptr().add(at + 8 * h));
+                        let l = _mm256_cvtph_ps(_mm_loadu_si128(
+                            data.lo.as_ptr().add(at + 8 * h).cast(),
+                        ));
+                        let u = _mm256_cvtph_ps(_mm_loadu_si128(
+                            data.hi.as_ptr().add(at + 8 * h).cast(),
+                        ));
                         _mm256_max_ps(
-                            _mm256_max_ps(_mm256_sub_ps(x, qv), _mm256_sub_ps(qv, u)),
+                            _mm256_max_ps(_mm256_sub_ps(l, qv), _mm256_sub_ps(qv, u)),
                             zero,
                         )
                     } else {
-                        _mm256_sub_ps(x, qv)
+                        _mm256_sub_ps(_mm256_loadu_ps(data.points.as_ptr().add(at + 8 * h)), qv)
                     }
                 };
                 half[parity] = _mm256_fmadd_ps(mv, _mm256_mul_ps(g, g), half[parity]);
@@ -522,10 +530,8 @@ mod x86 {
     /// The CPU must support AVX-512F, and every lane read (`base + d·dim_stride + 0..16` for
     /// every active `d`) must lie inside the data.
     #[target_feature(enable = "avx512f")]
-    #[allow(clippy::too_many_arguments)]
     pub(super) unsafe fn avx512<const BOXES: bool>(
-        a: &[f32],
-        b: &[f32],
+        data: Data,
         base: usize,
         dim_stride: usize,
         active: &ActiveDims,
@@ -550,15 +556,15 @@ mod x86 {
             // SAFETY: `at + 16 ≤ base + max_dim·dim_stride + 16`, inside the data (the
             // caller's contract); unaligned loads.
             let g = unsafe {
-                let x = _mm512_loadu_ps(a.as_ptr().add(at));
                 if BOXES {
-                    let u = _mm512_loadu_ps(b.as_ptr().add(at));
+                    let l = _mm512_cvtph_ps(_mm256_loadu_si256(data.lo.as_ptr().add(at).cast()));
+                    let u = _mm512_cvtph_ps(_mm256_loadu_si256(data.hi.as_ptr().add(at).cast()));
                     _mm512_max_ps(
-                        _mm512_max_ps(_mm512_sub_ps(x, qv), _mm512_sub_ps(qv, u)),
+                        _mm512_max_ps(_mm512_sub_ps(l, qv), _mm512_sub_ps(qv, u)),
                         zero,
                     )
                 } else {
-                    _mm512_sub_ps(x, qv)
+                    _mm512_sub_ps(_mm512_loadu_ps(data.points.as_ptr().add(at)), qv)
                 }
             };
             let parity = k & 1;
