@@ -1,22 +1,25 @@
-//! The search index: a hierarchy of boxes over blocks of consecutive frames.
+//! The search index: a hierarchy of boxes over 16-frame blocks.
 //!
-//! Level 0 is the database's own index: for every 16-frame block, the minimum and maximum of
-//! every feature dimension (consecutive frames are alike, so the boxes are tight). Each level
-//! above groups 16 nodes of the level below, until a level has at most 64 nodes. Every node
-//! also summarises the filter channels of its frames (flags and tags that some or all frames
-//! have, the range of stop distances and speeds), so whole nodes are skipped by the filter
-//! as well as by their distance bound.
+//! Level 0 holds, for every block, the minimum and maximum of every feature dimension; each
+//! level above groups 16 nodes of the level below, until a level has at most 64 nodes. Every
+//! node also summarises the filter channels of its frames (flags and tags that some or all
+//! frames have, the range of stop distances and speeds), so whole nodes are skipped by the
+//! filter as well as by their distance bound. Boxes are kept in half precision, rounded
+//! outwards.
 //!
-//! With the KD-tree layout the tree is split in principal-component coordinates of the
-//! enabled dimensions, and a second set of boxes in those coordinates bounds every query
-//! that uses the schema's default multipliers ([`Pca`]); other multipliers use the boxes in
-//! the original coordinates.
+//! With the default KD-tree layout ([`Layout::KdTree`]) the blocks are the leaves of a
+//! KD-tree split in principal-component coordinates of the enabled dimensions, on multiples
+//! of the node capacity so that every node is one subtree; boxes in those coordinates bound
+//! every query that uses the schema's default multipliers ([`Pca`]), with extra sets over
+//! only the frames the usual filters admit ([`BoxSet`]); other multipliers use the boxes in
+//! the original coordinates. [`Layout::Temporal`] keeps the database's own order (blocks of
+//! consecutive frames), as a baseline.
 //!
 //! Boxes are stored in groups of 16 siblings, dimension by dimension within a group, so the
 //! lower bounds of a node's 16 children are computed from one contiguous run of memory, 16
 //! lanes at a time. The index keeps its own copy of the features in block order for the same
-//! reason (see [`Layout`]). Building the index reads every frame's channels
-//! once (O(frames)); it happens once per database, not per search.
+//! reason. Building the index sorts the frames once (O(frames · log frames)); it happens once
+//! per database, not per search.
 
 use half::f16;
 

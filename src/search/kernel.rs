@@ -1,15 +1,18 @@
-//! The scoring kernel: weighted squared distances of the 16 frames of one block to a query,
-//! over the database's column-major feature matrix, with an early exit once every frame is
-//! worse than the best cost so far.
+//! The kernels: 16 lanes at a time, the weighted squared distances of a block's 16 frames to
+//! a query ([`Kernel::block_costs`]) and the lower bounds of the distance to 16 sibling boxes
+//! ([`Kernel::box_bounds`]), each with an early exit once every lane is worse than the best
+//! cost so far.
 //!
 //! One interface, several instruction-set implementations chosen at run time (tantivy's
-//! pattern): `Avx512` (AVX-512F, one 16-lane register per dimension), `Avx2` (AVX2 + FMA, two
-//! 8-lane registers), `Sse2` (through `wide`, the baseline of every x86-64 CPU) and `Scalar`,
-//! the reference. [`Kernel::best`] picks the fastest available one once and caches it. The
-//! same test suite runs against every implementation the machine has.
+//! pattern): `Avx512` (AVX-512F, one 16-lane register per dimension), `Avx2` (AVX2 + FMA +
+//! F16C, two 8-lane registers), `Sse2` (through `wide`, the baseline of every x86-64 CPU) and
+//! `Scalar`, the reference. [`Kernel::best`] picks the fastest available one once and caches
+//! it. The same test suite runs against every implementation the machine has.
 //!
-//! `Scalar` and `Sse2` compute `acc + m·d²` unfused and give identical costs; the FMA kernels
-//! round once less, so their costs can differ in the last bit, never in the search's logic.
+//! `Scalar` and `Sse2` compute `acc + m·d²` unfused, one accumulator, and give identical
+//! costs; the vector kernels fuse and keep two accumulators, so their costs can differ in the
+//! last bits, never in the search's logic (brute force and the pruned search of one query use
+//! the same kernel, so their costs are bit-identical).
 
 use std::sync::atomic::{AtomicU8, Ordering};
 

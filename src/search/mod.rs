@@ -1,8 +1,9 @@
 //! Motion-matching search: find the frame that best matches a query, exactly, fast, for
 //! many characters at once and inside a budget.
 //!
-//! * [`kernel`]: the SIMD scoring kernel, one implementation per instruction set.
-//! * [`index`]: the hierarchy of boxes over consecutive-frame blocks, with filter summaries.
+//! * [`kernel`]: the SIMD kernels (frame costs and box bounds, 16 lanes at a time), one
+//!   implementation per instruction set.
+//! * [`index`]: the KD-tree hierarchy of boxes over 16-frame blocks, with filter summaries.
 //! * [`scan`]: brute force (the reference) and the pruned, exact search.
 //! * [`batch`]: batches of requests on a dedicated pool, within a work or time budget.
 
