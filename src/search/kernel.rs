@@ -329,6 +329,8 @@ struct Data<'a> {
 
 /// How often (in dimensions) the kernels test for the early exit.
 const EXIT_EVERY: usize = 4;
+// The vector kernels take dimensions in pairs (one per accumulator) and test between pairs.
+const _: () = assert!(EXIT_EVERY.is_multiple_of(2));
 
 /// Where a block's values of each dimension start: `d·dim + b·block`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -348,10 +350,9 @@ fn lanes16(v: &[f32], at: usize) -> &[f32; BLOCK] {
 /// The 16 lanes of one dimension of half-precision boxes, widened.
 #[inline(always)]
 fn lanes16_wide(v: &[f16], at: usize) -> [f32; BLOCK] {
+    use half::slice::HalfFloatSliceExt;
     let mut out = [0.0f32; BLOCK];
-    for (o, &h) in out.iter_mut().zip(&v[at..at + BLOCK]) {
-        *o = f32::from(h);
-    }
+    v[at..at + BLOCK].convert_to_f32_slice(&mut out);
     out
 }
 
@@ -466,26 +467,26 @@ mod x86 {
     ) -> bool {
         let zero = _mm256_setzero_ps();
         let limit = _mm256_set1_ps(bound);
-        // Accumulators: [lanes 0..8, lanes 8..16] × [even, odd dimensions].
-        let mut acc = [[zero; 2]; 2];
         let n = active.dims.len();
-        for k in 0..n {
-            // SAFETY: `k < n`, the length of all three vectors.
-            let (d, q, m) = unsafe {
-                (
-                    *active.dims.get_unchecked(k) as usize,
-                    *active.query.get_unchecked(k),
-                    *active.multiplier.get_unchecked(k),
-                )
-            };
-            let at = base + d * dim_stride;
-            let qv = _mm256_set1_ps(q);
-            let mv = _mm256_set1_ps(m);
-            let parity = k & 1;
-            for (h, half) in acc.iter_mut().enumerate() {
+        // Adds active dimension `k`'s weighted squared distance to `lo` (lanes 0..8) and
+        // `hi` (lanes 8..16).
+        macro_rules! accumulate {
+            ($k:expr, $lo:ident, $hi:ident) => {{
+                let k = $k;
+                // SAFETY: `k < n`, the length of all three vectors.
+                let (d, q, m) = unsafe {
+                    (
+                        *active.dims.get_unchecked(k) as usize,
+                        *active.query.get_unchecked(k),
+                        *active.multiplier.get_unchecked(k),
+                    )
+                };
+                let at = base + d * dim_stride;
+                let qv = _mm256_set1_ps(q);
+                let mv = _mm256_set1_ps(m);
                 // SAFETY: `at + 8·h + 8 ≤ base + max_dim·dim_stride + 16`, inside the data
                 // (the caller's contract); unaligned loads.
-                let g = unsafe {
+                let gap = |h: usize| unsafe {
                     if BOXES {
                         let l = _mm256_cvtph_ps(_mm_loadu_si128(
                             data.lo.as_ptr().add(at + 8 * h).cast(),
@@ -501,22 +502,33 @@ mod x86 {
                         _mm256_sub_ps(_mm256_loadu_ps(data.points.as_ptr().add(at + 8 * h)), qv)
                     }
                 };
-                half[parity] = _mm256_fmadd_ps(mv, _mm256_mul_ps(g, g), half[parity]);
-            }
-            if k % EXIT_EVERY == EXIT_EVERY - 1 {
-                let s0 = _mm256_add_ps(acc[0][0], acc[0][1]);
-                let s1 = _mm256_add_ps(acc[1][0], acc[1][1]);
+                let (g0, g1) = (gap(0), gap(1));
+                $lo = _mm256_fmadd_ps(mv, _mm256_mul_ps(g0, g0), $lo);
+                $hi = _mm256_fmadd_ps(mv, _mm256_mul_ps(g1, g1), $hi);
+            }};
+        }
+        // Even dimensions into `e*`, odd into `o*`; lanes 0..8 in `*0`, 8..16 in `*1`.
+        let (mut e0, mut e1, mut o0, mut o1) = (zero, zero, zero, zero);
+        let mut k = 0;
+        while k + 2 <= n {
+            accumulate!(k, e0, e1);
+            accumulate!(k + 1, o0, o1);
+            k += 2;
+            if k % EXIT_EVERY == 0 {
                 let le = _mm256_or_ps(
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(s0, limit),
-                    _mm256_cmp_ps::<_CMP_LE_OQ>(s1, limit),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_add_ps(e0, o0), limit),
+                    _mm256_cmp_ps::<_CMP_LE_OQ>(_mm256_add_ps(e1, o1), limit),
                 );
                 if _mm256_movemask_ps(le) == 0 {
                     return false;
                 }
             }
         }
-        let s0 = _mm256_add_ps(acc[0][0], acc[0][1]);
-        let s1 = _mm256_add_ps(acc[1][0], acc[1][1]);
+        if k < n {
+            accumulate!(k, e0, e1);
+        }
+        let s0 = _mm256_add_ps(e0, o0);
+        let s1 = _mm256_add_ps(e1, o1);
         // SAFETY: `out` holds 16 floats; unaligned stores.
         unsafe {
             _mm256_storeu_ps(out.as_mut_ptr(), s0);
@@ -543,42 +555,57 @@ mod x86 {
     ) -> bool {
         let zero = _mm512_setzero_ps();
         let limit = _mm512_set1_ps(bound);
-        let mut acc = [zero; 2];
         let n = active.dims.len();
-        for k in 0..n {
-            // SAFETY: `k < n`, the length of all three vectors.
-            let (d, q, m) = unsafe {
-                (
-                    *active.dims.get_unchecked(k) as usize,
-                    *active.query.get_unchecked(k),
-                    *active.multiplier.get_unchecked(k),
-                )
-            };
-            let at = base + d * dim_stride;
-            let qv = _mm512_set1_ps(q);
-            // SAFETY: `at + 16 ≤ base + max_dim·dim_stride + 16`, inside the data (the
-            // caller's contract); unaligned loads.
-            let g = unsafe {
-                if BOXES {
-                    let l = _mm512_cvtph_ps(_mm256_loadu_si256(data.lo.as_ptr().add(at).cast()));
-                    let u = _mm512_cvtph_ps(_mm256_loadu_si256(data.hi.as_ptr().add(at).cast()));
-                    _mm512_max_ps(
-                        _mm512_max_ps(_mm512_sub_ps(l, qv), _mm512_sub_ps(qv, u)),
-                        zero,
+        // Adds active dimension `k`'s weighted squared distance to `acc`.
+        macro_rules! accumulate {
+            ($k:expr, $acc:ident) => {{
+                let k = $k;
+                // SAFETY: `k < n`, the length of all three vectors.
+                let (d, q, m) = unsafe {
+                    (
+                        *active.dims.get_unchecked(k) as usize,
+                        *active.query.get_unchecked(k),
+                        *active.multiplier.get_unchecked(k),
                     )
-                } else {
-                    _mm512_sub_ps(_mm512_loadu_ps(data.points.as_ptr().add(at)), qv)
-                }
-            };
-            let parity = k & 1;
-            acc[parity] = _mm512_fmadd_ps(_mm512_set1_ps(m), _mm512_mul_ps(g, g), acc[parity]);
-            if k % EXIT_EVERY == EXIT_EVERY - 1
-                && _mm512_cmp_ps_mask::<_CMP_LE_OQ>(_mm512_add_ps(acc[0], acc[1]), limit) == 0
+                };
+                let at = base + d * dim_stride;
+                let qv = _mm512_set1_ps(q);
+                // SAFETY: `at + 16 ≤ base + max_dim·dim_stride + 16`, inside the data (the
+                // caller's contract); unaligned loads.
+                let g = unsafe {
+                    if BOXES {
+                        let l =
+                            _mm512_cvtph_ps(_mm256_loadu_si256(data.lo.as_ptr().add(at).cast()));
+                        let u =
+                            _mm512_cvtph_ps(_mm256_loadu_si256(data.hi.as_ptr().add(at).cast()));
+                        _mm512_max_ps(
+                            _mm512_max_ps(_mm512_sub_ps(l, qv), _mm512_sub_ps(qv, u)),
+                            zero,
+                        )
+                    } else {
+                        _mm512_sub_ps(_mm512_loadu_ps(data.points.as_ptr().add(at)), qv)
+                    }
+                };
+                $acc = _mm512_fmadd_ps(_mm512_set1_ps(m), _mm512_mul_ps(g, g), $acc);
+            }};
+        }
+        // Even dimensions into `a0`, odd into `a1`, in registers.
+        let (mut a0, mut a1) = (zero, zero);
+        let mut k = 0;
+        while k + 2 <= n {
+            accumulate!(k, a0);
+            accumulate!(k + 1, a1);
+            k += 2;
+            if k % EXIT_EVERY == 0
+                && _mm512_cmp_ps_mask::<_CMP_LE_OQ>(_mm512_add_ps(a0, a1), limit) == 0
             {
                 return false;
             }
         }
-        let sum = _mm512_add_ps(acc[0], acc[1]);
+        if k < n {
+            accumulate!(k, a0);
+        }
+        let sum = _mm512_add_ps(a0, a1);
         // SAFETY: `out` holds 16 floats; unaligned store.
         unsafe { _mm512_storeu_ps(out.as_mut_ptr(), sum) };
         _mm512_cmp_ps_mask::<_CMP_LE_OQ>(sum, limit) != 0

@@ -14,6 +14,24 @@ const PRUNE_MARGIN: f32 = 1e-4;
 /// Leading dimensions of a block prefetched before it is scored.
 const PREFETCH_DIMS: usize = 8;
 
+/// Asks the CPU to start loading the cache lines of `v[range]` (clamped to `v`).
+#[inline]
+fn prefetch<T>(v: &[T], range: std::ops::Range<usize>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let per_line = (64 / std::mem::size_of::<T>().max(1)).max(1);
+        let end = range.end.min(v.len());
+        for at in (range.start..end).step_by(per_line) {
+            // SAFETY: SSE is part of every x86-64 CPU; a prefetch only hints the cache and
+            // never faults (the address is inside `v` anyway).
+            unsafe { _mm_prefetch::<_MM_HINT_T0>((&v[at] as *const T).cast()) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (v, range);
+}
+
 /// Per-thread working memory of a search (allocated once, reused by every query).
 #[derive(Debug, Clone, Default)]
 pub struct Scratch {
@@ -185,21 +203,11 @@ impl<'a> Ctx<'a> {
     /// before the early exit usually stops), so the load overlaps the current block's work.
     #[inline]
     fn prefetch_block(&self, block: usize) {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-            let start = block * self.strides.block;
-            let lines = self.strides.block.min(PREFETCH_DIMS * BLOCK);
-            for at in (start..start + lines).step_by(BLOCK) {
-                if let Some(v) = self.features.get(at) {
-                    // SAFETY: SSE is part of every x86-64 CPU; a prefetch only hints the
-                    // cache and never faults (the address is inside `features` anyway).
-                    unsafe { _mm_prefetch::<_MM_HINT_T0>((v as *const f32).cast()) };
-                }
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = block;
+        let start = block * self.strides.block;
+        prefetch(
+            self.features,
+            start..start + self.strides.block.min(PREFETCH_DIMS * BLOCK),
+        );
     }
 
     /// Scores one block and offers its frames.
@@ -486,6 +494,14 @@ fn descend(
             }
             ctx.scan_block(node, best, scratch);
         } else {
+            if let Some(&next) = order.get(j + 1) {
+                // The next candidate's children: the start of their boxes' streams.
+                let bx = &bounds.levels[level - 1];
+                let at = (range.start + child(next)) * bounds.dims * FANOUT;
+                let lead = PREFETCH_DIMS * FANOUT;
+                prefetch(&bx.lo, at..at + lead);
+                prefetch(&bx.hi, at..at + lead);
+            }
             let below = index.levels[level - 1].nodes;
             let kids = node * FANOUT..((node + 1) * FANOUT).min(below);
             if !descend(
