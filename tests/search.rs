@@ -368,6 +368,54 @@ proptest! {
     }
 }
 
+/// Queries that are exactly a frame, with a transition cost far above the costs: many
+/// frames then tie once the bias is added (`cost + bias` rounds to the same value), and the
+/// lowest such frame must win in the pruned search as in brute force.
+#[test]
+fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
+    let (db, kd, temporal) = db();
+    let m = db.schema().default_multipliers();
+    let filter = Filter::default();
+    let mut s = Scratch::new(db.dims());
+    let mut ties = 0;
+    for (f, nudge) in (0..db.frames())
+        .step_by(97)
+        .flat_map(|f| [(f, 0.0), (f, 1e-6)])
+    {
+        // The frame itself, and a near-duplicate (rounding in the rotated bounds matters
+        // most when the best cost is tiny).
+        let q: Vec<f32> = (0..db.dims())
+            .map(|d| db.feature_column(d)[f] + nudge * ((d % 3) as f32 - 1.0))
+            .collect();
+        for transition_cost in [0.0, 1.0, 1e3, 1e6] {
+            let query = Query {
+                features: &q,
+                multipliers: &m,
+                filter: &filter,
+                current: None,
+                transition_cost,
+            };
+            for k in Kernel::available() {
+                let reference = brute_force(db, k, &query, &mut s);
+                if nudge == 0.0 && reference.best().is_some_and(|b| (b.frame as usize) < f) {
+                    ties += 1;
+                }
+                for index in [kd, temporal] {
+                    let pruned = search(db, index, k, &query, &mut s, &mut Unlimited);
+                    assert_eq!(
+                        pruned,
+                        reference,
+                        "{} frame {f} bias {transition_cost}",
+                        k.name()
+                    );
+                }
+            }
+        }
+    }
+    // Some queries did tie with a lower frame (else the test tests nothing).
+    assert!(ties > 0);
+}
+
 #[test]
 fn bad_queries_and_empty_filters_have_defined_results() {
     let (db, kd, _) = db();

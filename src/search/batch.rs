@@ -4,7 +4,8 @@
 //! one [`Scratch`] per worker, allocated up front: a batch allocates nothing. Requests are
 //! served in priority order, forced ones first, then the longest waiting; tiles of
 //! consecutive requests go to the workers, which share the index's upper levels in cache.
-//! The budget is either work (blocks scored, deterministic) or time; a request the budget
+//! The budget is either work (blocks scored: deterministic on one thread; with several, which
+//! search gets the last blocks depends on timing) or time; a request the budget
 //! cuts short returns its best so far, marked not exact, and requests not reached are
 //! `Deferred` to the next frame.
 
@@ -69,7 +70,8 @@ impl Requests for Vec<Request<'_>> {
 pub enum Budget {
     /// Everything, exactly.
     Unlimited,
-    /// At most this many 16-frame blocks scored in all (deterministic).
+    /// At most this many 16-frame blocks scored in all (the same results every run on one
+    /// thread; with more, which searches get the last blocks depends on timing).
     Blocks(u64),
     /// Until this much time has passed.
     Time(Duration),

@@ -199,12 +199,32 @@ pub struct Pca {
     /// The same boxes over only the frames that meet a flag condition (see
     /// [`Pca::levels_for`]).
     pub conditioned: Vec<BoxSet>,
+    /// The largest Euclidean norm of a frame's enabled dimensions (for
+    /// [`Pca::rounding_slack`]).
+    pub max_norm: f32,
 }
 
 impl Pca {
     /// Number of rotated dimensions.
     pub fn k(&self) -> usize {
         self.dims.len()
+    }
+
+    /// How far, at most, rounding moves a query and the frames in rotated coordinates
+    /// (Euclidean): [`rotate`] sums `k` products in order, so each coordinate is off by at
+    /// most `k·ε·Σ|r·x| ≤ k·ε·|x|` (the rows have unit norm), `√k` times that over all
+    /// axes, for the query and for the farthest frame. A box bound `b` then still bounds
+    /// every frame in the box below by `(√b − slack)²`.
+    pub fn rounding_slack(&self, query: &[f32]) -> f32 {
+        let k = self.k() as f32;
+        let norm = self
+            .dims
+            .iter()
+            .map(|&d| query.get(d as usize).map_or(0.0, |v| v * v))
+            .sum::<f32>()
+            .sqrt();
+        // 1.01: the rows' norms and the sums' own rounding, with room to spare.
+        k.sqrt() * k * f32::EPSILON * 1.01 * (norm * 1.01 + self.max_norm)
     }
 
     /// The tightest boxes valid for a filter: those of the most specific condition every
@@ -264,7 +284,7 @@ fn conditions(db: &Database) -> Vec<FlagCondition> {
         require: TRANSITION_ALLOWED,
         forbid: END_ZONE,
     };
-    let flags = db.frame_flags();
+    let flags = &db.frame_flags()[..db.frames()];
     let legs = flags
         .iter()
         .fold(0u32, |a, &f| a | (f >> PLANTED_SHIFT) & 0xff);
@@ -758,9 +778,20 @@ impl SearchIndex {
                     ),
                 })
                 .collect();
+            let max_norm = (0..frames)
+                .map(|f| {
+                    dims_a
+                        .iter()
+                        .map(|&d| (db.feature_column(d as usize)[f] as f64).powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .fold(0.0f64, f64::max) as f32
+                * 1.0001;
             Pca {
                 levels: boxes(&levels, k, real, rotated_at),
                 conditioned,
+                max_norm,
                 dims: dims_a,
                 rotation,
                 multipliers,

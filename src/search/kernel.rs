@@ -31,9 +31,10 @@ pub struct ActiveDims {
     multiplier: Vec<f32>,
     /// The largest entry of `dims` (so a kernel checks its reads once per block).
     max_dim: u32,
-    /// The multipliers and spreads `dims` was ordered for by [`ActiveDims::set`] (empty
-    /// after any other way of filling).
+    /// The multipliers and spreads `dims` was ordered for by [`ActiveDims::set`], valid
+    /// while `ordered` (any other way of filling clears it).
     ordered_for: (Vec<f32>, Vec<f32>),
+    ordered: bool,
 }
 
 impl ActiveDims {
@@ -45,6 +46,7 @@ impl ActiveDims {
             multiplier: Vec::with_capacity(dims),
             max_dim: 0,
             ordered_for: (Vec::with_capacity(dims), Vec::with_capacity(dims)),
+            ordered: false,
         }
     }
 
@@ -55,7 +57,8 @@ impl ActiveDims {
     pub fn set(&mut self, query: &[f32], multipliers: &[f32], spread: &[f32]) {
         // The order depends only on the multipliers and spreads: kept from the last call
         // when they are the same (a frame loop's queries mostly share them).
-        if self.ordered_for.0 != multipliers || self.ordered_for.1 != spread {
+        if !self.ordered || self.ordered_for.0 != multipliers || self.ordered_for.1 != spread {
+            self.ordered = true;
             self.ordered_for.0.clear();
             self.ordered_for.0.extend_from_slice(multipliers);
             self.ordered_for.1.clear();
@@ -86,8 +89,7 @@ impl ActiveDims {
     /// The same dimensions, values and order as `from`, with dimension `d` renamed
     /// `position[d]` (for data stored in another dimension order).
     pub fn remap(&mut self, from: &ActiveDims, position: &[u32]) {
-        self.ordered_for.0.clear();
-        self.ordered_for.1.clear();
+        self.ordered = false;
         self.dims.clear();
         self.dims
             .extend(from.dims.iter().map(|&d| position[d as usize]));
@@ -99,8 +101,7 @@ impl ActiveDims {
     /// Dimensions `0..values.len()` with these values and multiplier 1 (a query in
     /// principal-axis coordinates).
     pub fn set_unit(&mut self, values: &[f32]) {
-        self.ordered_for.0.clear();
-        self.ordered_for.1.clear();
+        self.ordered = false;
         self.dims.clear();
         self.dims.extend(0..values.len() as u32);
         self.query.clear();
@@ -148,7 +149,7 @@ pub enum Kernel {
     Scalar,
     /// `wide::f32x8` on SSE2.
     Sse2,
-    /// AVX2 with fused multiply-add.
+    /// AVX2 with fused multiply-add (and F16C for half-precision boxes).
     Avx2,
     /// AVX-512F with fused multiply-add.
     Avx512,
@@ -230,7 +231,10 @@ impl Kernel {
             lo: &[],
             hi: &[],
         };
-        self.lanes::<false>(data, block * strides.block, strides.dim, active, bound, out)
+        let base = block
+            .checked_mul(strides.block)
+            .expect("the block's start fits in memory");
+        self.lanes::<false>(data, base, strides.dim, active, bound, out)
     }
 
     /// Lower bounds of the distance to 16 boxes into `out`: per dimension, the gap between
@@ -276,8 +280,14 @@ impl Kernel {
             return 0.0 <= bound;
         }
         // Every read lies below the last one of the largest dimension: one check here lets
-        // the vector kernels read without further checks.
-        let end = base + active.max_dim() * dim_stride + BLOCK;
+        // the vector kernels read without further checks (checked arithmetic, so a huge
+        // stride cannot wrap around past it).
+        let end = active
+            .max_dim()
+            .checked_mul(dim_stride)
+            .and_then(|x| x.checked_add(base))
+            .and_then(|x| x.checked_add(BLOCK))
+            .expect("the lanes' offsets fit in memory");
         let len = if BOXES {
             data.lo.len().min(data.hi.len())
         } else {

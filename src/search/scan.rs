@@ -214,11 +214,9 @@ impl<'a> Ctx<'a> {
     #[inline]
     fn scan_block(&self, block: usize, best: &mut Best, scratch: &mut Scratch) {
         scratch.blocks_scored += 1;
-        let bias = self.query.transition_cost;
-        // A frame is offered when `cost + bias` may tie or beat the best; `best - bias` can
-        // round below such a cost, so the kernel's bound gets a little slack (the exact
+        // A frame is offered when `cost + bias` may tie or beat the best (the exact
         // comparison happens in `offer`).
-        let bound = (best.cost - bias) * (1.0 + 1e-6) + f32::MIN_POSITIVE;
+        let bound = room(best.cost, self.query.transition_cost) * (1.0 + 1e-6) + f32::MIN_POSITIVE;
         let active = if self.indexed {
             &scratch.indexed
         } else {
@@ -245,7 +243,7 @@ impl<'a> Ctx<'a> {
                 continue;
             }
             if self.accepts(slot, f) {
-                best.offer(c + bias, f);
+                best.offer(c + self.query.transition_cost, f);
             }
         }
     }
@@ -390,11 +388,13 @@ pub fn search(
             levels: p.levels_for(query.filter),
             dims: p.k(),
             rotated: true,
+            slack: p.rounding_slack(query.features),
         },
         None => Bounds {
             levels: &index.levels,
             dims: index.dims,
             rotated: false,
+            slack: 0.0,
         },
     };
     let exact = descend(
@@ -410,14 +410,48 @@ pub fn search(
     ctx.result(best, exact)
 }
 
-/// Visits nodes `range` of `level` best-first (nearest box first, depth first). Returns false when the allowance ran out.
+/// How large a frame's cost may be for `cost + bias` to tie or beat `best` once rounded:
+/// `best − bias`, plus the rounding of the sum (a cost far below the bias can still tie).
+#[inline]
+fn room(best: f32, bias: f32) -> f32 {
+    best - bias + 2.0 * best.abs() * f32::EPSILON
+}
+
 /// Which boxes bound the nodes: the original ones, or the principal-axis ones.
 struct Bounds<'a> {
     levels: &'a [Level],
     dims: usize,
     rotated: bool,
+    /// How far rounding may have moved the query and the frames in the boxes' coordinates
+    /// (Euclidean, a bound): 0 for the original coordinates, where a box's bound and its
+    /// frames' costs come from the same values and arithmetic.
+    slack: f32,
 }
 
+impl Bounds<'_> {
+    /// The largest box bound that may hold a frame tying or beating `best`: the room left
+    /// by the bias, the relative margin, and the rounding slack (a bound `b` holds frames
+    /// at distance at least `(√b − slack)²`).
+    #[inline]
+    fn limit(&self, best: f32, bias: f32) -> f32 {
+        let room = room(best, bias);
+        if room < 0.0 {
+            return -1.0;
+        }
+        let r = room / (1.0 - PRUNE_MARGIN);
+        let l = if self.slack > 0.0 {
+            let s = r.sqrt() + self.slack;
+            s * s
+        } else {
+            r
+        };
+        l * (1.0 + 1e-6)
+    }
+}
+
+/// Visits nodes `range` of `level` best-first (nearest box first, depth first), skipping
+/// every node whose bound exceeds [`Bounds::limit`] or whose frames the filter rules out.
+/// Returns false when the allowance ran out.
 #[allow(clippy::too_many_arguments)]
 fn descend(
     bounds: &Bounds,
@@ -440,9 +474,8 @@ fn descend(
         &scratch.indexed
     };
     let bias = ctx.query.transition_cost;
-    // Nodes with a bound above this cannot hold a better frame (the exact test is below;
-    // the slack keeps the kernel's early exit from ever pruning a node the test keeps).
-    let limit = (best.cost - bias) / (1.0 - PRUNE_MARGIN) * (1.0 + 1e-6);
+    // Nodes with a bound above this cannot hold a frame that ties or beats the best.
+    let limit = bounds.limit(best.cost, bias);
     bound_nodes(
         ctx.kernel,
         bx,
@@ -460,7 +493,7 @@ fn descend(
     let mut order = [0u64; MAX];
     let mut n = 0;
     for (i, &bound) in lb.iter().enumerate().take(range.len()) {
-        if bound * (1.0 - PRUNE_MARGIN) + bias <= best.cost
+        if bound <= limit
             && if ctx.trivial_filter {
                 // Only nodes without frames (empty boxes) are infinitely far, unless the
                 // query's values overflow the bound; then the summary decides.
@@ -481,7 +514,7 @@ fn descend(
     }
     for (j, &key) in order.iter().enumerate() {
         let i = child(key);
-        if lb[i] * (1.0 - PRUNE_MARGIN) + bias > best.cost {
+        if lb[i] > bounds.limit(best.cost, bias) {
             break;
         }
         let node = range.start + i;
