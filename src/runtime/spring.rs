@@ -50,17 +50,56 @@ where
     ((j0 + j1 * dt) * e + goal, (v - j1 * (y * dt)) * e)
 }
 
-impl<T> Spring<T>
-where
-    T: Copy + Add<Output = T> + Sub<Output = T> + Mul<f32, Output = T>,
-{
-    /// Advances toward `goal`.
+/// Values a spring moves: they can tell when they are too small to matter, so a settling
+/// spring lands exactly on its goal instead of creeping through subnormal floats (which cost
+/// a hundred cycles an operation on x86).
+pub trait Settle: Copy + Add<Output = Self> + Sub<Output = Self> + Mul<f32, Output = Self> {
+    /// Zero.
+    const ZERO: Self;
+    /// Squared magnitude.
+    fn norm2(self) -> f32;
+    /// Whether the squared magnitude is below `eps2`.
+    #[inline]
+    fn below(self, eps2: f32) -> bool {
+        self.norm2() < eps2
+    }
+}
+
+impl Settle for f32 {
+    const ZERO: f32 = 0.0;
+    #[inline]
+    fn norm2(self) -> f32 {
+        self * self
+    }
+}
+
+impl Settle for Vec3 {
+    const ZERO: Vec3 = Vec3::ZERO;
+    #[inline]
+    fn norm2(self) -> f32 {
+        self.length_squared()
+    }
+}
+
+/// Squared distance to the goal below which a spring has settled (0.1 µm).
+const SETTLED_VALUE: f32 = 1e-14;
+/// Squared velocity below which it has settled (1 µm/s).
+const SETTLED_VELOCITY: f32 = 1e-12;
+
+impl<T: Settle> Spring<T> {
+    /// Advances toward `goal`; once within a tenth of a micrometre (or a few units in the
+    /// last place of a larger goal) and at rest, it sits exactly on the goal.
     pub fn update(&mut self, goal: T, halflife: f32, dt: f32) {
         if !advances(dt) {
             return;
         }
         let y = damping(halflife);
         (self.value, self.velocity) = step(self.value, self.velocity, goal, y, decay(y, dt), dt);
+        let near = SETTLED_VALUE.max(goal.norm2() * (8.0 * f32::EPSILON).powi(2));
+        if (self.value - goal).below(near) && self.velocity.below(SETTLED_VELOCITY) {
+            self.value = goal;
+            self.velocity = T::ZERO;
+        }
     }
 }
 
@@ -98,7 +137,7 @@ impl Spring<Vec3> {
             return;
         }
         (self.value, self.velocity) = step(self.value, self.velocity, Vec3::ZERO, d.y, d.e, d.dt);
-        if self.value.length_squared() < 1e-14 && self.velocity.length_squared() < 1e-12 {
+        if self.value.below(SETTLED_VALUE) && self.velocity.below(SETTLED_VELOCITY) {
             self.value = Vec3::ZERO;
             self.velocity = Vec3::ZERO;
         }
@@ -142,7 +181,7 @@ impl Inertializer {
 
     /// Decays the offsets by `dt`.
     pub fn update(&mut self, halflife: f32, dt: f32) {
-        if !advances(dt) {
+        if !advances(dt) || *self == Inertializer::default() {
             return;
         }
         let y = damping(halflife);
@@ -150,6 +189,15 @@ impl Inertializer {
         (self.offset, self.velocity) = step(self.offset, self.velocity, Vec3::ZERO, y, e, dt);
         (self.rotation, self.angular_velocity) =
             step(self.rotation, self.angular_velocity, Vec3::ZERO, y, e, dt);
+        // Settled offsets become exactly zero (no creeping through subnormal floats).
+        if self.offset.below(SETTLED_VALUE) && self.velocity.below(SETTLED_VELOCITY) {
+            self.offset = Vec3::ZERO;
+            self.velocity = Vec3::ZERO;
+        }
+        if self.rotation.below(SETTLED_VALUE) && self.angular_velocity.below(SETTLED_VELOCITY) {
+            self.rotation = Vec3::ZERO;
+            self.angular_velocity = Vec3::ZERO;
+        }
     }
 
     /// A position with the offset applied.
@@ -210,5 +258,49 @@ mod tests {
         let mut r = Inertializer::default();
         r.transition_rotation(q, Quat::IDENTITY);
         assert!(r.apply_rotation(Quat::IDENTITY).dot(q).abs() > 1.0 - 1e-5);
+    }
+
+    /// Settling springs and offsets end exactly on their goal, and never pass through
+    /// subnormal floats on the way (each operation on those costs ~100 cycles on x86).
+    #[test]
+    fn springs_settle_exactly_without_subnormals() {
+        let normal = |v: f32| v == 0.0 || v.is_normal();
+        let all_normal = |v: Vec3| normal(v.x) && normal(v.y) && normal(v.z);
+        let mut s = Spring::<f32> {
+            value: 1.0,
+            velocity: 0.0,
+        };
+        let mut v = Spring::<Vec3>::default();
+        let mut i = Inertializer::default();
+        i.transition(Vec3::new(0.3, -0.2, 1.0), Vec3::X, Vec3::ZERO, Vec3::ZERO);
+        i.transition_rotation(Quat::from_rotation_y(0.5), Quat::IDENTITY);
+        let mut o = Spring {
+            value: Vec3::new(0.01, 0.0, -0.02),
+            velocity: Vec3::ZERO,
+        };
+        let decay = Decay::new(0.1, 1.0 / 60.0);
+        for _ in 0..60 * 60 {
+            s.update(0.0, 0.1, 1.0 / 60.0);
+            v.update(Vec3::new(0.0, 1.0, 0.0), 0.1, 1.0 / 60.0);
+            i.update(0.1, 1.0 / 60.0);
+            o.decay(&decay);
+            assert!(normal(s.value) && normal(s.velocity));
+            assert!(all_normal(v.value) && all_normal(v.velocity));
+            assert!(all_normal(i.offset) && all_normal(i.velocity));
+            assert!(all_normal(i.rotation) && all_normal(i.angular_velocity));
+            assert!(all_normal(o.value) && all_normal(o.velocity));
+            let settled_v = v.value == Vec3::Y && v.velocity == Vec3::ZERO;
+            if s == Spring::default()
+                && settled_v
+                && i == Inertializer::default()
+                && o == Spring::default()
+            {
+                break;
+            }
+        }
+        assert_eq!(s, Spring::default());
+        assert_eq!(v.value, Vec3::Y);
+        assert_eq!(i, Inertializer::default());
+        assert_eq!(o, Spring::default());
     }
 }
