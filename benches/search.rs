@@ -113,6 +113,7 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
         filter: &filter,
         current: None,
         transition_cost: 0.0,
+        max_cost: f32::INFINITY,
     };
     let mut i = 0;
     if with_scalar {
@@ -216,6 +217,7 @@ fn batches(c: &mut Criterion, db: &Database) {
                         filter: &filter,
                         current: None,
                         transition_cost: 0.0,
+                        max_cost: f32::INFINITY,
                     },
                     forced: false,
                     waited: 0,
@@ -248,6 +250,7 @@ fn batches(c: &mut Criterion, db: &Database) {
                 filter: &filter,
                 current: None,
                 transition_cost: 0.0,
+                max_cost: f32::INFINITY,
             },
             forced: i % 10 == 0,
             waited: 0,
@@ -305,6 +308,7 @@ fn growth(c: &mut Criterion) {
                         filter: &filter,
                         current: None,
                         transition_cost: 0.0,
+                        max_cost: f32::INFINITY,
                     };
                     black_box(brute_force(&db, k, &q, &mut s))
                 })
@@ -319,6 +323,7 @@ fn growth(c: &mut Criterion) {
                     filter: &filter,
                     current: None,
                     transition_cost: 0.0,
+                    max_cost: f32::INFINITY,
                 };
                 black_box(search(&db, &index, k, &q, &mut s, &mut Unlimited))
             })

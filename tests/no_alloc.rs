@@ -64,6 +64,7 @@ fn searches_and_batches_do_not_allocate_per_query() {
         filter: &filter,
         current: Some((i % db.frames()) as u32),
         transition_cost: 0.1,
+        max_cost: f32::INFINITY,
     };
     let mut s = Scratch::new(dims);
     // Warm up, then count.

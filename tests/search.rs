@@ -299,12 +299,19 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         let filter = random_filter(&mut rng, frames, db.schema().tags.len());
         let current = (rng.f() < 0.5).then(|| rng.below(frames) as u32);
         let transition_cost = if rng.f() < 0.5 { rng.f() * 0.5 } else { 0.0 };
+        // A third of the queries only take frames up to a cost (often none: NoMatch).
+        let max_cost = if rng.f() < 0.33 {
+            rng.f() * 3.0
+        } else {
+            f32::INFINITY
+        };
         let query = Query {
             features: &q,
             multipliers: &m,
             filter: &filter,
             current,
             transition_cost,
+            max_cost,
         };
         for k in Kernel::available() {
             let reference = brute_force(db, k, &query, &mut s);
@@ -394,6 +401,7 @@ fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
                 filter: &filter,
                 current: None,
                 transition_cost,
+                max_cost: f32::INFINITY,
             };
             for k in Kernel::available() {
                 let reference = brute_force(db, k, &query, &mut s);
@@ -436,6 +444,7 @@ fn bad_queries_and_empty_filters_have_defined_results() {
         filter: &all,
         current: None,
         transition_cost: 0.0,
+        max_cost: f32::INFINITY,
     };
     assert!(matches!(
         run(&base, &mut s),
@@ -486,6 +495,36 @@ fn bad_queries_and_empty_filters_have_defined_results() {
         ),
         SearchResult::InvalidQuery
     );
+    assert_eq!(
+        run(
+            &Query {
+                max_cost: f32::NAN,
+                ..base
+            },
+            &mut s
+        ),
+        SearchResult::InvalidQuery
+    );
+    // A bound no frame meets: no match, exactly; a bound at the best cost keeps it.
+    for max_cost in [f32::NEG_INFINITY, -1.0, 0.0] {
+        let r = run(&Query { max_cost, ..base }, &mut s);
+        assert!(
+            r == SearchResult::NoMatch { exact: true } || r.best().is_some_and(|b| b.cost <= 0.0),
+            "{max_cost}: {r:?}"
+        );
+    }
+    let best = run(&base, &mut s).best().unwrap();
+    assert_eq!(
+        run(
+            &Query {
+                max_cost: best.cost,
+                ..base
+            },
+            &mut s
+        )
+        .best(),
+        Some(best)
+    );
     // A filter nothing passes: no match, exactly.
     let none = Filter {
         require_tags: u64::MAX,
@@ -516,6 +555,7 @@ fn bad_queries_and_empty_filters_have_defined_results() {
         &Query {
             current: Some(1234),
             transition_cost: 1e6,
+            max_cost: f32::INFINITY,
             ..base
         },
         &mut s,
@@ -549,6 +589,7 @@ fn requests<'a>(queries: &'a [Vec<f32>], m: &'a [f32], filter: &'a Filter) -> Ve
                 filter,
                 current: None,
                 transition_cost: 0.0,
+                max_cost: f32::INFINITY,
             },
             forced: i % 5 == 0,
             waited: (i % 3) as u32,

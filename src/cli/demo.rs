@@ -194,6 +194,7 @@ pub fn run(data: &Path) -> Result<()> {
             filter: &filter,
             current: None,
             transition_cost: 0.0,
+            max_cost: f32::INFINITY,
         };
         let t = Instant::now();
         let a = brute_force(&db, kernel, &query, &mut scratch);

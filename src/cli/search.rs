@@ -118,6 +118,7 @@ pub fn search_file(
             filter: &filter,
             current: None,
             transition_cost: 0.0,
+            max_cost: f32::INFINITY,
         };
         let r = match &index {
             Some(ix) => search(&db, ix, kernel, &query, &mut scratch, &mut Unlimited),
@@ -216,6 +217,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
         filter: &filter,
         current: None,
         transition_cost: 0.0,
+        max_cost: f32::INFINITY,
     };
     let kernel = Kernel::best();
     say!(

@@ -86,6 +86,11 @@ pub struct Query<'a> {
     /// Added to the cost of every frame but the current one: the price of a transition
     /// (0: none).
     pub transition_cost: f32,
+    /// Only frames whose cost (transition cost included) is at most this are candidates;
+    /// if none is, the result is `NoMatch`. `f32::INFINITY` for no limit. A motion matcher
+    /// passes the cost of continuing the clip it plays: a frame that does not beat that
+    /// would not be played anyway, and the bound lets the search skip far more.
+    pub max_cost: f32,
 }
 
 /// The chosen frame.

@@ -71,9 +71,10 @@ struct Best {
 }
 
 impl Best {
-    fn none() -> Best {
+    /// Nothing found yet; only costs up to `max_cost` will be taken.
+    fn within(max_cost: f32) -> Best {
         Best {
-            cost: f32::INFINITY,
+            cost: max_cost,
             frame: u32::MAX,
         }
     }
@@ -114,6 +115,7 @@ fn valid(db: &Database, q: &Query) -> bool {
         && q.multipliers.iter().all(|m| m.is_finite() && *m >= 0.0)
         && q.transition_cost.is_finite()
         && q.transition_cost >= 0.0
+        && !q.max_cost.is_nan()
         && q.current.is_none_or(|c| (c as usize) < db.frames())
 }
 
@@ -170,7 +172,7 @@ impl<'a> Ctx<'a> {
     /// Seeds the best with the current frame, if the filter accepts it (always scored in
     /// the database's own order, with the same kernel, so its cost is bit-identical).
     fn seed(&self, scratch: &mut Scratch) -> Best {
-        let mut best = Best::none();
+        let mut best = Best::within(self.query.max_cost);
         let db = self.db;
         if let Some(c) = self.query.current {
             let i = c as usize;
@@ -414,6 +416,9 @@ pub fn search(
 /// `best − bias`, plus the rounding of the sum (a cost far below the bias can still tie).
 #[inline]
 fn room(best: f32, bias: f32) -> f32 {
+    if best.is_infinite() {
+        return best;
+    }
     best - bias + 2.0 * best.abs() * f32::EPSILON
 }
 

@@ -7,12 +7,11 @@ use rayon::prelude::*;
 
 use super::feet::update_feet_and_pose;
 use super::library::Library;
-use super::matching::{build_query, current_cost, decide, trajectory_error};
+use super::matching::{build_query, continue_bound, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
 use super::{Goal, SearchStrategy, Settings};
 use crate::anim::stride::Footstep;
-use crate::db::format::frame_flags;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Inertializer, Spring};
@@ -148,6 +147,7 @@ impl Requests for PendingView<'_> {
                 filter: &self.filters[c],
                 current: Some(self.playback[c].frame),
                 transition_cost: self.transition_cost,
+                max_cost: self.search[c].bound,
             },
             forced: self.search[c].forced,
             waited: self.search[c].waited,
@@ -270,6 +270,7 @@ impl<'db> Crowd<'db> {
             // Staggered (golden-ratio sequence), so characters spawned together do not all
             // search in the same frames.
             stagger: -(id.0 as f32 * 0.618_034).fract() * self.settings.search_interval,
+            bound: f32::INFINITY,
             ..SearchSlot::default()
         });
         self.feet
@@ -498,6 +499,7 @@ impl<'db> Crowd<'db> {
                 decide(lib, settings, dt, pb, body, ss);
                 if ss.wants {
                     build_query(lib, settings, goal, pb, body, ss, q, filter);
+                    ss.bound = continue_bound(lib, settings, goal, pb, body, q);
                 }
             };
             if n < PARALLEL_FROM {
@@ -622,19 +624,8 @@ impl<'db> Crowd<'db> {
                     let pb = &mut self.playback[c];
                     let body = &mut self.bodies[c];
                     let far = best.frame.abs_diff(pb.frame) > 1;
-                    // Continuing is allowed whatever the filter says of the frame playing
-                    // now (a speed range must not cut a clip off mid-stride), unless its
-                    // pace is far from the desired one.
-                    let q = &self.queries[c * dims..(c + 1) * dims];
-                    let speed = lib.db.speed()[pb.frame as usize];
-                    let v = self.goals[c].speed;
-                    let pace_ok = v <= 0.0 || (speed >= 0.5 * v && speed <= 2.0 * v + 0.3);
-                    let ending = pb.ended
-                        || lib.db.frame_flags()[pb.frame as usize] & frame_flags::END_ZONE != 0;
-                    let keep = pace_ok
-                        && !ending
-                        && current_cost(lib, q, lib.multipliers(settings.samples), pb.frame)
-                            <= best.cost;
+                    // Continuing wins ties (the search only returns frames up to its cost).
+                    let keep = ss.bound <= best.cost;
                     if (body.fresh || (far && !keep))
                         && let Some((clip, local)) = lib.db.clip_of_frame(best.frame as usize)
                     {
@@ -645,6 +636,19 @@ impl<'db> Crowd<'db> {
                         body.transitioned = !body.fresh;
                         stats.transitions += usize::from(!body.fresh);
                     }
+                }
+                SearchResult::NoMatch { exact } if ss.bound.is_finite() => {
+                    // Nothing beats continuing: the character keeps playing its clip.
+                    if exact {
+                        stats.searched += 1;
+                    } else {
+                        stats.approximate += 1;
+                    }
+                    ss.searches += 1;
+                    let pb = &self.playback[c];
+                    ss.trajectory_error +=
+                        trajectory_error(lib, &self.queries[c * dims..(c + 1) * dims], pb.frame)
+                            as f64;
                 }
                 SearchResult::NoMatch { exact } => {
                     if exact {

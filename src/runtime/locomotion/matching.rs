@@ -119,6 +119,30 @@ pub(super) fn build_query(
     }
 }
 
+/// The cost of continuing the playing frame with this query, when continuing is allowed,
+/// else +∞. Continuing is allowed whatever the filter says of the frame playing now (a
+/// speed range must not cut a clip off mid-stride), unless its pace is far from the desired
+/// one, its clip is ending, or the character has just been placed. Only a frame that beats
+/// it is worth a transition, so it bounds the search.
+pub(super) fn continue_bound(
+    lib: &Library,
+    settings: &Settings,
+    goal: &Goal,
+    pb: &Playback,
+    body: &Body,
+    query: &[f32],
+) -> f32 {
+    let f = pb.frame as usize;
+    let speed = lib.db.speed()[f];
+    let v = goal.speed;
+    let pace_ok = v <= 0.0 || (speed >= 0.5 * v && speed <= 2.0 * v + 0.3);
+    let ending = pb.ended || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0;
+    if !pace_ok || ending || body.fresh {
+        return f32::INFINITY;
+    }
+    current_cost(lib, query, lib.multipliers(settings.samples), pb.frame)
+}
+
 /// The cost of continuing with `frame` (no transition cost).
 pub(super) fn current_cost(lib: &Library, query: &[f32], multipliers: &[f32], frame: u32) -> f32 {
     let features = lib.db.features();

@@ -71,6 +71,9 @@ pub(super) struct SearchSlot {
     pub(super) trajectory_error: f64,
     /// Searches that chose a frame.
     pub(super) searches: u32,
+    /// The cost of continuing the playing frame, when continuing is allowed, else +∞: the
+    /// search's `max_cost` (set with the query).
+    pub(super) bound: f32,
 }
 
 /// One foot: its footsteps, prediction and output.
