@@ -264,6 +264,38 @@ fn the_viewer_draws_in_a_headless_browser() {
 }
 
 #[test]
+fn bounding_searches_by_the_cost_of_continuing_changes_no_output() {
+    // The bound only skips frames that would not have been played: every output is the
+    // same to the bit, with about half the blocks scored.
+    let ground = terrain();
+    let mut outs = Vec::new();
+    let mut blocks = Vec::new();
+    for bound_searches in [true, false] {
+        let mut c = crowd(
+            2,
+            60,
+            Settings {
+                bound_searches,
+                ..Settings::default()
+            },
+        );
+        let (mut bytes, mut scored) = (Vec::new(), 0u64);
+        for _ in 0..400 {
+            scored += c.update(1.0 / 60.0, &ground, Budget::Unlimited).blocks;
+            snapshot(&c, &mut bytes);
+        }
+        outs.push(bytes);
+        blocks.push(scored);
+    }
+    println!(
+        "blocks scored: bounded {} unbounded {}",
+        blocks[0], blocks[1]
+    );
+    assert!(outs[0] == outs[1], "the bound changed an output");
+    assert!(blocks[0] * 4 < blocks[1] * 3, "{blocks:?}");
+}
+
+#[test]
 fn world_joints_do_not_change_the_feet() {
     // Posing only the legs (no world joint positions) gives the same feet to the bit.
     let ground = terrain();

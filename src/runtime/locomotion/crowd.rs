@@ -7,7 +7,7 @@ use rayon::prelude::*;
 
 use super::feet::update_feet_and_pose;
 use super::library::Library;
-use super::matching::{build_query, continue_bound, decide, trajectory_error};
+use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
 use super::{Goal, SearchStrategy, Settings};
@@ -147,7 +147,11 @@ impl Requests for PendingView<'_> {
                 filter: &self.filters[c],
                 current: Some(self.playback[c].frame),
                 transition_cost: self.transition_cost,
-                max_cost: self.search[c].bound,
+                max_cost: if self.search[c].bounded {
+                    self.search[c].continue_cost
+                } else {
+                    f32::INFINITY
+                },
             },
             forced: self.search[c].forced,
             waited: self.search[c].waited,
@@ -270,7 +274,7 @@ impl<'db> Crowd<'db> {
             // Staggered (golden-ratio sequence), so characters spawned together do not all
             // search in the same frames.
             stagger: -(id.0 as f32 * 0.618_034).fract() * self.settings.search_interval,
-            bound: f32::INFINITY,
+            continue_cost: f32::INFINITY,
             ..SearchSlot::default()
         });
         self.feet
@@ -499,7 +503,8 @@ impl<'db> Crowd<'db> {
                 decide(lib, settings, dt, pb, body, ss);
                 if ss.wants {
                     build_query(lib, settings, goal, pb, body, ss, q, filter);
-                    ss.bound = continue_bound(lib, settings, goal, pb, body, q);
+                    (ss.continue_cost, ss.bounded) =
+                        continuing(lib, settings, goal, pb, body, ss, q);
                 }
             };
             if n < PARALLEL_FROM {
@@ -624,8 +629,8 @@ impl<'db> Crowd<'db> {
                     let pb = &mut self.playback[c];
                     let body = &mut self.bodies[c];
                     let far = best.frame.abs_diff(pb.frame) > 1;
-                    // Continuing wins ties (the search only returns frames up to its cost).
-                    let keep = ss.bound <= best.cost;
+                    // Continuing wins ties.
+                    let keep = ss.continue_cost <= best.cost;
                     if (body.fresh || (far && !keep))
                         && let Some((clip, local)) = lib.db.clip_of_frame(best.frame as usize)
                     {
@@ -637,13 +642,15 @@ impl<'db> Crowd<'db> {
                         stats.transitions += usize::from(!body.fresh);
                     }
                 }
-                SearchResult::NoMatch { exact } if ss.bound.is_finite() => {
-                    // Nothing beats continuing: the character keeps playing its clip.
+                SearchResult::NoMatch { exact } if ss.bounded => {
+                    // Nothing beats continuing: the character keeps playing its clip (as
+                    // after a match that does not beat it; no filter needs relaxing).
                     if exact {
                         stats.searched += 1;
                     } else {
                         stats.approximate += 1;
                     }
+                    ss.relax = 0;
                     ss.searches += 1;
                     let pb = &self.playback[c];
                     ss.trajectory_error +=

@@ -119,28 +119,38 @@ pub(super) fn build_query(
     }
 }
 
-/// The cost of continuing the playing frame with this query, when continuing is allowed,
-/// else +∞. Continuing is allowed whatever the filter says of the frame playing now (a
-/// speed range must not cut a clip off mid-stride), unless its pace is far from the desired
-/// one, its clip is ending, or the character has just been placed. Only a frame that beats
-/// it is worth a transition, so it bounds the search.
-pub(super) fn continue_bound(
+/// What continuing the playing frame is worth to a search: its cost with this query when
+/// continuing is allowed (else +∞), and whether that cost may bound the search.
+///
+/// Continuing is allowed whatever the filter says of the frame playing now (a speed range
+/// must not cut a clip off mid-stride), unless its pace is far from the desired one, its
+/// clip is ending, or the character has just been placed. Only a frame that beats it is
+/// worth a transition, so it bounds the search (`max_cost`), and a bounded search that finds
+/// nothing means "keep playing". Where an empty filter must be told apart from that, so the
+/// filter is relaxed step by step, the search stays unbounded: near a stop (the clip must
+/// stop on the goal), standing, and once the filter has been relaxed.
+pub(super) fn continuing(
     lib: &Library,
     settings: &Settings,
     goal: &Goal,
     pb: &Playback,
     body: &Body,
+    ss: &SearchSlot,
     query: &[f32],
-) -> f32 {
+) -> (f32, bool) {
     let f = pb.frame as usize;
     let speed = lib.db.speed()[f];
     let v = goal.speed;
     let pace_ok = v <= 0.0 || (speed >= 0.5 * v && speed <= 2.0 * v + 0.3);
     let ending = pb.ended || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0;
-    if !pace_ok || ending || body.fresh {
-        return f32::INFINITY;
+    if !pace_ok || ending {
+        return (f32::INFINITY, false);
     }
-    current_cost(lib, query, lib.multipliers(settings.samples), pb.frame)
+    let cost = current_cost(lib, query, lib.multipliers(settings.samples), pb.frame);
+    let stopping = goal.stop_at_end && goal.path.remaining(body.s) <= settings.stop_radius;
+    let standing = v <= 0.0 || goal.path.length() < 1e-3;
+    let bounded = settings.bound_searches && !(body.fresh || stopping || standing || ss.relax > 0);
+    (cost, bounded)
 }
 
 /// The cost of continuing with `frame` (no transition cost).

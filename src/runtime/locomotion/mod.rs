@@ -165,6 +165,9 @@ pub struct Settings {
     pub prediction_follow_speed_after_transition: f32,
     /// Frames a deferred request may wait before it is forced.
     pub max_wait: u32,
+    /// Bound searches by the cost of continuing the playing clip (`Query::max_cost`) where
+    /// that cannot change a decision: about half the work per search, the same choices.
+    pub bound_searches: bool,
     /// Compute world joint positions (for viewers and `joints.csv`).
     pub joints: bool,
 }
@@ -195,6 +198,7 @@ impl Default for Settings {
             prediction_follow_speed: 0.5,
             prediction_follow_speed_after_transition: 0.0,
             max_wait: 4,
+            bound_searches: true,
             joints: true,
         }
     }

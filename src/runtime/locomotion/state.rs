@@ -71,9 +71,11 @@ pub(super) struct SearchSlot {
     pub(super) trajectory_error: f64,
     /// Searches that chose a frame.
     pub(super) searches: u32,
-    /// The cost of continuing the playing frame, when continuing is allowed, else +∞: the
-    /// search's `max_cost` (set with the query).
-    pub(super) bound: f32,
+    /// The cost of continuing the playing frame, when continuing is allowed, else +∞ (set
+    /// with the query).
+    pub(super) continue_cost: f32,
+    /// Whether it bounds the search (its `max_cost`; else +∞).
+    pub(super) bounded: bool,
 }
 
 /// One foot: its footsteps, prediction and output.
