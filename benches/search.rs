@@ -191,15 +191,7 @@ fn batches(c: &mut Criterion, db: &Database) {
     let qs = queries(db, 1000);
     // Queries from frames the filter admits, as a character's are (it searches while a
     // foot is planted): the others look for their nearest admitted frame farther away.
-    let admitted = queries_where(db, 1000, |f| {
-        filter.accepts(
-            f as u32,
-            db.frame_flags()[f],
-            db.frame_tags()[f],
-            db.stop_distance()[f],
-            db.speed()[f],
-        )
-    });
+    let admitted = queries_where(db, 1000, |f| filter.admits(db, f));
     let mut g = c.benchmark_group("batch/corpus");
     g.sample_size(10)
         .measurement_time(Duration::from_secs(3))

@@ -303,15 +303,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
     // The same from frames the filter admits: a character searches while a foot is
     // planted, so its own pose passes; queries from other frames look for their nearest
     // admitted frame farther away and visit several times more blocks.
-    let admitted = real_queries_from(&db, 1000, 0.05, 7, |f| {
-        filter.accepts(
-            f as u32,
-            db.frame_flags()[f],
-            db.frame_tags()[f],
-            db.stop_distance()[f],
-            db.speed()[f],
-        )
-    });
+    let admitted = real_queries_from(&db, 1000, 0.05, 7, |f| filter.admits(&db, f));
     if admitted.len() == 1000 {
         let requests: Vec<Request> = admitted
             .iter()

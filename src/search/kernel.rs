@@ -264,7 +264,7 @@ impl Kernel {
         self.lanes::<true>(data, base, BLOCK, active, bound, out)
     }
 
-    /// Checks the reads, then runs the implementation.
+    /// Checks the reads once, then runs the implementation.
     #[inline]
     fn lanes<const BOXES: bool>(
         self,
@@ -294,33 +294,19 @@ impl Kernel {
             data.points.len()
         };
         assert!(end <= len, "the data holds every lane read");
-        self.run::<BOXES>(data, base, dim_stride, active, bound, out)
-    }
-
-    /// The implementation, reads already checked.
-    #[inline]
-    fn run<const BOXES: bool>(
-        self,
-        data: Data,
-        base: usize,
-        dim_stride: usize,
-        active: &ActiveDims,
-        bound: f32,
-        out: &mut [f32; BLOCK],
-    ) -> bool {
         match self {
             Kernel::Scalar => scalar::<BOXES>(data, base, dim_stride, active, bound, out),
             Kernel::Sse2 => sse2::<BOXES>(data, base, dim_stride, active, bound, out),
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx2 if self.is_available() => {
                 // SAFETY: the CPU supports AVX2, FMA and F16C (checked just above), and
-                // every read lies inside the data (asserted by the caller).
+                // every read lies inside the data (asserted above).
                 unsafe { x86::avx2::<BOXES>(data, base, dim_stride, active, bound, out) }
             }
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 if self.is_available() => {
                 // SAFETY: the CPU supports AVX-512F (checked just above), and every read
-                // lies inside the data (asserted by the caller).
+                // lies inside the data (asserted above).
                 unsafe { x86::avx512::<BOXES>(data, base, dim_stride, active, bound, out) }
             }
             _ => sse2::<BOXES>(data, base, dim_stride, active, bound, out),

@@ -51,6 +51,17 @@ impl Filter {
         }
     }
 
+    /// Whether frame `frame` of `db` passes.
+    pub fn admits(&self, db: &crate::db::Database, frame: usize) -> bool {
+        self.accepts(
+            frame as u32,
+            db.frame_flags()[frame],
+            db.frame_tags()[frame],
+            db.stop_distance()[frame],
+            db.speed()[frame],
+        )
+    }
+
     /// Whether a frame with these channel values passes.
     #[inline]
     pub fn accepts(&self, frame: u32, flags: u32, tags: u64, stop: f32, speed: f32) -> bool {

@@ -176,13 +176,7 @@ impl<'a> Ctx<'a> {
         let db = self.db;
         if let Some(c) = self.query.current {
             let i = c as usize;
-            let ok = self.query.filter.accepts(
-                c,
-                db.frame_flags()[i],
-                db.frame_tags()[i],
-                db.stop_distance()[i],
-                db.speed()[i],
-            );
+            let ok = self.query.filter.admits(db, i);
             if ok {
                 self.kernel.block_costs(
                     db.features(),
