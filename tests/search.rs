@@ -76,6 +76,15 @@ impl Rng {
     }
 }
 
+/// A random query and multipliers (a fifth of them 0) for the kernel tests.
+fn random_query(rng: &mut Rng, dims: usize) -> (Vec<f32>, Vec<f32>) {
+    let q = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
+    let m = (0..dims)
+        .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
+        .collect();
+    (q, m)
+}
+
 #[test]
 fn every_kernel_matches_a_plain_f64_sum() {
     let (db, _, _) = db();
@@ -94,10 +103,7 @@ fn every_kernel_matches_a_plain_f64_sum() {
         kernels.iter().map(|k| k.name()).collect::<Vec<_>>()
     );
     for _ in 0..300 {
-        let q: Vec<f32> = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
-        let m: Vec<f32> = (0..dims)
-            .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
-            .collect();
+        let (q, m) = random_query(&mut rng, dims);
         active.set(&q, &m, db.dim_spread());
         let block = rng.below(db.padded_frames() / 16);
         let reference: Vec<f64> = (0..16)
@@ -166,10 +172,7 @@ fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
     let mut active = ActiveDims::default();
     let mut out = [0.0f32; 16];
     for _ in 0..300 {
-        let q: Vec<f32> = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
-        let m: Vec<f32> = (0..dims)
-            .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
-            .collect();
+        let (q, m) = random_query(&mut rng, dims);
         // Positions in the index's dimension order hold these multipliers.
         active.set(&q, &m, db.dim_spread());
         let g = rng.below(groups);
