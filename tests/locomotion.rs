@@ -65,7 +65,7 @@ fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summ
 fn planted_skate(s: &Summary) -> f64 {
     s.characters
         .iter()
-        .map(|c| c.skate_planted_mm_per_frame)
+        .map(|c| c.skate_weighted_planted_mm_per_frame)
         .fold(0.0, f64::max)
 }
 
@@ -101,7 +101,7 @@ fn every_scenario_retargeted_against_baseline() {
             assert!(planted_skate(&r) < 0.2, "{name}: {}", planted_skate(&r));
             assert!(planted_skate(&r) < planted_skate(&b), "{name}");
             assert!(
-                r.skate_mm_per_frame <= b.skate_mm_per_frame * 1.05,
+                r.skate_weighted_mm_per_frame <= b.skate_weighted_mm_per_frame * 1.05,
                 "{name}"
             );
             // Characters told to stop reach the end exactly.
@@ -116,8 +116,8 @@ fn every_scenario_retargeted_against_baseline() {
             rows.push(format!(
                 "{:14} skate {:5.2} vs {:5.2} mm/frame (planted {:5.3} vs {:5.2})  prediction {:5.1} mm ({:5.1} uninterrupted, {}/{})  path {:4.1}/{:4.1} mm  stop root {:5.1} feet {:5.1} vs {:5.1} mm  transitions {}",
                 name,
-                r.skate_mm_per_frame,
-                b.skate_mm_per_frame,
+                r.skate_weighted_mm_per_frame,
+                b.skate_weighted_mm_per_frame,
                 planted_skate(&r),
                 planted_skate(&b),
                 r.prediction_mean_m * 1e3,
@@ -141,8 +141,8 @@ fn every_scenario_retargeted_against_baseline() {
         |f: &dyn Fn(&(Summary, Summary)) -> f64| all.iter().map(f).sum::<f64>() / all.len() as f64;
     println!(
         "mean skate {:.2} vs {:.2} mm/frame; planted {:.3} vs {:.2}; prediction {:.1} mm ({:.1} uninterrupted)",
-        mean(&|x| x.0.skate_mm_per_frame),
-        mean(&|x| x.1.skate_mm_per_frame),
+        mean(&|x| x.0.skate_weighted_mm_per_frame),
+        mean(&|x| x.1.skate_weighted_mm_per_frame),
         mean(&|x| planted_skate(&x.0)),
         mean(&|x| planted_skate(&x.1)),
         mean(&|x| x.0.prediction_mean_m * 1e3),
@@ -169,8 +169,8 @@ fn distance_samples_choose_closer_trajectories_than_time_samples() {
             "{name:14} trajectory error: distance {:6.1} mm, time {:6.1} mm; skate {:.2} vs {:.2}",
             d.trajectory_error_m * 1e3,
             t.trajectory_error_m * 1e3,
-            d.skate_mm_per_frame,
-            t.skate_mm_per_frame
+            d.skate_weighted_mm_per_frame,
+            t.skate_weighted_mm_per_frame
         );
         d_sum += d.trajectory_error_m;
         t_sum += t.trajectory_error_m;

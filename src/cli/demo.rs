@@ -272,19 +272,9 @@ fn crowd(
     );
     say!("  {:28} {:>12} {:>12}", "", "retargeted", "baseline");
     let row = |name: &str, x: f64, y: f64| say!("  {name:28} {x:>12.3} {y:>12.3}");
-    row(
-        "foot skate, mm/frame",
-        a.skate_mm_per_frame,
-        b.skate_mm_per_frame,
-    );
-    let planted = |s: &sim::Summary| {
-        s.characters
-            .iter()
-            .map(|c| c.skate_planted_mm_per_frame)
-            .sum::<f64>()
-            / s.characters.len().max(1) as f64
-    };
-    row("planted-foot skate, mm/frame", planted(&a), planted(&b));
+    for (name, x, y) in sim::posed_rows(&a, &b) {
+        row(name, x, y);
+    }
     row(
         "path deviation RMS, mm",
         a.path_rms_m * 1e3,

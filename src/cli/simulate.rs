@@ -107,8 +107,18 @@ pub fn run(o: &Options) -> Result<()> {
         summary.samples
     );
     say!(
-        "  skate {:.3} mm/frame   prediction {:.1} mm mean, {:.1} mm max   path {:.1} mm RMS, {:.1} mm max",
-        summary.skate_mm_per_frame,
+        "  contact p99 {:.1} mm ({:.1} % over 1 cm)   planted slide {:.3} mean, {:.2} p99 mm/frame   penetration {:.2} %   bones within {:.2} mm   {:.2} transitions/s",
+        summary.contact_p99_m * 1e3,
+        summary.contact_over_1cm * 100.0,
+        summary.slide_mean_mm,
+        summary.slide_p99_mm,
+        summary.penetration * 100.0,
+        summary.bone_error_max_m * 1e3,
+        summary.transitions_per_second
+    );
+    say!(
+        "  weighted skate {:.3} mm/frame   prediction {:.1} mm mean, {:.1} mm max   path {:.1} mm RMS, {:.1} mm max",
+        summary.skate_weighted_mm_per_frame,
         summary.prediction_mean_m * 1000.0,
         summary.prediction_max_m * 1000.0,
         summary.path_rms_m * 1000.0,

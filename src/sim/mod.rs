@@ -16,6 +16,7 @@
 //!   distance-sampled and time-sampled queries.
 
 pub mod plots;
+pub mod posed;
 pub mod scenario;
 pub mod viewer;
 
@@ -56,10 +57,28 @@ pub struct Recording {
     /// Footsteps: character, foot, frame, landed x y z, predicted x y z (NaN: none), and
     /// whether a transition interrupted the swing.
     pub footsteps: Vec<(usize, usize, usize, Vec3, Vec3, bool)>,
-    /// Per frame and character: skeleton index and joint positions (when recorded).
+    /// Per frame and character: the database frame played.
+    pub played: Vec<u32>,
+    /// Clip names, indexed by the database's clip index, and each clip's first frame.
+    pub clips: Vec<(String, u32)>,
+    /// Per frame, character and foot: the heel and toe sole points of the posed foot.
+    pub soles: Vec<[Vec3; 2]>,
+    /// Per frame and character: skeleton index and world joint positions after IK.
     pub joints: Vec<(usize, Vec<Vec3>)>,
+    /// Whether `joints.csv` is wanted.
+    pub write_joints: bool,
     /// Skeleton parents (for drawing), per skeleton.
     pub parents: Vec<Vec<i32>>,
+    /// Per skeleton: the rest length of every joint's bone (to its parent), or NaN where
+    /// the bone's translation is animated (its length is the clip's).
+    pub rest_lengths: Vec<Vec<f32>>,
+    /// Per skeleton and leg: the ankle and toe joints (the ankle twice without a toe).
+    pub foot_joints: Vec<Vec<[usize; 2]>>,
+    /// Per character: the frames in which it started a transition.
+    pub transition_frames: Vec<Vec<usize>>,
+    /// Acceleration spikes ("pops", see [`POP_ACCELERATION`]) per second of the database's
+    /// own clips, over all joints.
+    pub source_pops_per_second: f64,
     /// Seconds per update.
     pub frame_seconds: Vec<f64>,
     /// Searches deferred per frame.
@@ -82,7 +101,73 @@ pub struct Recording {
     pub frames: usize,
 }
 
-/// Runs `scenario` on `db` and records it; `joints` records world joint positions too.
+/// Joint acceleration that counts as a pop, m/s²: a second difference of 3 cm at 60 Hz.
+pub const POP_ACCELERATION: f32 = 0.03 * 3600.0;
+
+/// How far a point may be from the ground and still count as on it (contact) or above it
+/// (penetration), metres.
+pub const CONTACT_TOLERANCE: f32 = 0.01;
+
+/// Pops per second of the database's own clips: joint-frames (world positions, every joint)
+/// whose acceleration by second differences at the clip's own rate exceeds
+/// [`POP_ACCELERATION`].
+pub fn source_pops_per_second(db: &Database) -> f64 {
+    let schema = db.schema();
+    let (mut pops, mut seconds) = (0u64, 0.0f64);
+    let max = schema
+        .skeletons
+        .iter()
+        .map(|s| s.joints.len())
+        .max()
+        .unwrap_or(0);
+    let (mut rot, mut pos) = (vec![glam::Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
+    let mut grot = vec![glam::Quat::IDENTITY; max];
+    for (clip, c) in db.clips().iter().enumerate() {
+        let skel = &schema.skeletons[c.skeleton.get() as usize];
+        let joints = skel.joints.len();
+        let frames = c.frames.get() as usize;
+        let fps = c.fps.get();
+        if frames < 3 || !(fps > 0.0) {
+            continue;
+        }
+        let mut world = vec![Vec3::ZERO; joints * frames];
+        for f in 0..frames {
+            if db.pose(clip, f, &mut rot, &mut pos).is_err() {
+                continue;
+            }
+            let w = &mut world[f * joints..(f + 1) * joints];
+            for (j, joint) in skel.joints.iter().enumerate() {
+                match joint.parent {
+                    Some(p) => {
+                        grot[j] = grot[p] * rot[j];
+                        w[j] = w[p] + grot[p] * pos[j];
+                    }
+                    None => {
+                        grot[j] = rot[j];
+                        w[j] = pos[j];
+                    }
+                }
+            }
+        }
+        let limit = POP_ACCELERATION / (fps * fps);
+        for f in 1..frames - 1 {
+            for j in 0..joints {
+                let a = world[(f + 1) * joints + j] - 2.0 * world[f * joints + j]
+                    + world[(f - 1) * joints + j];
+                pops += u64::from(a.length() > limit);
+            }
+        }
+        seconds += (frames - 2) as f64 / fps as f64;
+    }
+    if seconds > 0.0 {
+        pops as f64 / seconds
+    } else {
+        0.0
+    }
+}
+
+/// Runs `scenario` on `db` and records it (world joint positions included, for the pose
+/// metrics); `joints` asks for `joints.csv` too.
 pub fn run(
     db: &Database,
     index: &SearchIndex,
@@ -97,7 +182,7 @@ pub fn run(
     let lib = Library::new(db, index)?;
     let legs = lib.legs();
     let mut settings = settings.clone();
-    settings.joints = joints;
+    settings.joints = true;
     let goals = scenario.goals()?;
     let mut crowd = Crowd::new(lib, settings, threads, goals.len())?;
     let mut rec = Recording {
@@ -127,6 +212,51 @@ pub fn run(
                     .collect()
             })
             .collect(),
+        rest_lengths: db
+            .schema()
+            .skeletons
+            .iter()
+            .map(|s| {
+                s.joints
+                    .iter()
+                    .map(|j| {
+                        if j.parent.is_none() || j.translated {
+                            f32::NAN
+                        } else {
+                            Vec3::from_array(j.offset).length()
+                        }
+                    })
+                    .collect()
+            })
+            .collect(),
+        foot_joints: db
+            .schema()
+            .skeletons
+            .iter()
+            .map(|s| {
+                s.legs
+                    .iter()
+                    .map(|l| [l.chain[2], l.toe.unwrap_or(l.chain[2])])
+                    .collect()
+            })
+            .collect(),
+        transition_frames: vec![Vec::new(); goals.len()],
+        clips: db
+            .clips()
+            .iter()
+            .map(|c| {
+                (
+                    db.schema()
+                        .clip_names
+                        .get(c.name.get() as usize)
+                        .cloned()
+                        .unwrap_or_default(),
+                    c.first_frame.get(),
+                )
+            })
+            .collect(),
+        source_pops_per_second: source_pops_per_second(db),
+        write_joints: joints,
         ..Recording::default()
     };
     for g in goals {
@@ -145,6 +275,7 @@ pub fn run(
         for i in 0..crowd.len() {
             let p = crowd.position(i);
             rec.root.push([p.x, p.y, p.z, crowd.yaw(i)]);
+            rec.played.push(crowd.frame(i));
             for f in crowd.feet(i) {
                 let fb = f.footbase;
                 let g = ground
@@ -160,10 +291,14 @@ pub fn run(
                 ]);
                 let (t, n) = (f.target.position, f.next.position);
                 rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
+                rec.soles.push(f.soles);
             }
-            if joints {
-                rec.joints
-                    .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            rec.joints
+                .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            let t = crowd.transitions(i) as usize;
+            let list = &mut rec.transition_frames[i];
+            while list.len() < t {
+                list.push(frame);
             }
         }
         for e in crowd.events() {
@@ -191,8 +326,40 @@ pub fn run(
 pub struct CharacterMetrics {
     /// Name.
     pub name: String,
-    /// Foot skate, mm per frame.
-    pub skate_mm_per_frame: f64,
+    /// Height-weighted foot skate of the footbases, mm per frame (every foot-frame).
+    pub skate_weighted_mm_per_frame: f64,
+    /// The same over planted foot-frames only.
+    pub skate_weighted_planted_mm_per_frame: f64,
+    /// Planted foot-frames.
+    pub planted_foot_frames: usize,
+    /// Contact: mean distance of a planted foot's lowest sole point from the ground, metres.
+    pub contact_mean_m: f64,
+    /// 99th percentile of it, metres.
+    pub contact_p99_m: f64,
+    /// Share of planted foot-frames with it over 1 cm.
+    pub contact_over_1cm: f64,
+    /// Planted slide: mean horizontal motion of the sole point in contact between
+    /// consecutive planted frames, unweighted, mm per frame.
+    pub slide_mean_mm: f64,
+    /// 99th percentile of it, mm per frame.
+    pub slide_p99_mm: f64,
+    /// Largest, mm per frame.
+    pub slide_max_mm: f64,
+    /// Share of foot-frames with a sole point or a foot or toe joint over 1 cm below the
+    /// ground.
+    pub penetration: f64,
+    /// Largest deviation of any bone from its rest length, metres.
+    pub bone_error_max_m: f64,
+    /// Joint-frames with an acceleration spike, per second.
+    pub pops_per_second: f64,
+    /// Transitions.
+    pub transitions: usize,
+    /// Transitions per second.
+    pub transitions_per_second: f64,
+    /// Median time between transitions, seconds (the whole run with fewer than two).
+    pub transition_interval_median_s: f64,
+    /// Largest distance of a landed footstep from the ground under it, metres.
+    pub landing_height_max_m: f64,
     /// Footsteps landed.
     pub footsteps: usize,
     /// Footsteps with a prediction at lift-off.
@@ -209,8 +376,6 @@ pub struct CharacterMetrics {
     pub prediction_uninterrupted_mean_m: f64,
     /// Largest prediction error of those, metres.
     pub prediction_uninterrupted_max_m: f64,
-    /// Skate of planted feet only, mm per planted foot-frame.
-    pub skate_planted_mm_per_frame: f64,
     /// RMS lateral deviation of the root from the path, metres.
     pub path_rms_m: f64,
     /// Largest lateral deviation, metres.
@@ -242,8 +407,41 @@ pub struct Summary {
     pub frames: usize,
     /// Time step.
     pub dt: f32,
-    /// Over every character: skate (mm/frame, every foot-frame weighted equally).
-    pub skate_mm_per_frame: f64,
+    /// Over every character: height-weighted skate of the footbases (mm/frame, every
+    /// foot-frame weighted equally).
+    pub skate_weighted_mm_per_frame: f64,
+    /// The same over planted foot-frames.
+    pub skate_weighted_planted_mm_per_frame: f64,
+    /// Contact of planted feet (the lowest sole point against the ground): mean, metres.
+    pub contact_mean_m: f64,
+    /// Its 99th percentile, metres.
+    pub contact_p99_m: f64,
+    /// Share of planted foot-frames beyond 1 cm.
+    pub contact_over_1cm: f64,
+    /// Planted slide of the sole point in contact, unweighted: mean, mm per frame.
+    pub slide_mean_mm: f64,
+    /// Its 99th percentile, mm per frame.
+    pub slide_p99_mm: f64,
+    /// Its largest, mm per frame.
+    pub slide_max_mm: f64,
+    /// Share of foot-frames with a sole point or foot/toe joint over 1 cm below the ground.
+    pub penetration: f64,
+    /// Largest deviation of any bone from its rest length, metres.
+    pub bone_error_max_m: f64,
+    /// Joint-frames with an acceleration spike per character-second.
+    pub pops_per_second: f64,
+    /// The same for the database's own clips.
+    pub source_pops_per_second: f64,
+    /// Transitions per character-second.
+    pub transitions_per_second: f64,
+    /// Median time between a character's transitions, seconds.
+    pub transition_interval_median_s: f64,
+    /// Landed footsteps' distance from the ground under them: 99th percentile, metres.
+    pub landing_height_p99_m: f64,
+    /// Its largest, metres.
+    pub landing_height_max_m: f64,
+    /// Over every footstep: 95th percentile prediction error, metres.
+    pub prediction_p95_m: f64,
     /// Over every footstep: mean prediction error, metres.
     pub prediction_mean_m: f64,
     /// Over every footstep: largest prediction error, metres.
@@ -277,11 +475,16 @@ pub struct Summary {
 }
 
 fn percentile(v: &mut [f64], q: f64) -> f64 {
+    posed::quantile(v, q)
+}
+
+/// The share of `v` above `limit`.
+fn share(v: &[f64], limit: f64) -> f64 {
     if v.is_empty() {
-        return 0.0;
+        0.0
+    } else {
+        v.iter().filter(|&&x| x > limit).count() as f64 / v.len() as f64
     }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
 /// Measures a recording.
@@ -292,9 +495,14 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
     let frames = rec.frames;
     let mut chars = Vec::with_capacity(n);
     let (mut skate_sum, mut skate_count) = (0.0f64, 0usize);
+    let (mut skate_planted_sum, mut skate_planted_count) = (0.0f64, 0usize);
     let (mut path_sq, mut path_count, mut path_max) = (0.0f64, 0usize, 0.0f64);
     let mut all_pred: Vec<f64> = Vec::new();
     let mut all_clean: Vec<f64> = Vec::new();
+    let ground = scenario.build_ground();
+    let (mut contact, mut slide, mut landing) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut foot_frames, mut penetrating, mut pops, mut seconds) = (0usize, 0usize, 0usize, 0.0);
+    let (mut bone_max, mut transitions, mut intervals) = (0.0f64, 0usize, Vec::new());
     #[allow(clippy::needless_range_loop)]
     for c in 0..n {
         let mut m = CharacterMetrics {
@@ -323,14 +531,69 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
                 }
             }
         }
-        m.skate_planted_mm_per_frame = if cp > 0 { sp / cp as f64 * 1000.0 } else { 0.0 };
-        m.skate_mm_per_frame = if cnt > 0 {
+        m.skate_weighted_planted_mm_per_frame = if cp > 0 { sp / cp as f64 * 1000.0 } else { 0.0 };
+        m.skate_weighted_mm_per_frame = if cnt > 0 {
             s / cnt as f64 * 1000.0
         } else {
             0.0
         };
         skate_sum += s;
         skate_count += cnt;
+        skate_planted_sum += sp;
+        skate_planted_count += cp;
+
+        // The posed skeleton against the ground.
+        let mut p = posed::measure_character(rec, ground.as_ref(), c);
+        m.planted_foot_frames = p.contact.len();
+        m.contact_mean_m = posed::mean(&p.contact);
+        m.contact_over_1cm = share(&p.contact, CONTACT_TOLERANCE as f64);
+        m.contact_p99_m = posed::quantile(&mut p.contact, 0.99);
+        m.slide_mean_mm = posed::mean(&p.slide) * 1e3;
+        m.slide_max_mm = p.slide.iter().copied().fold(0.0, f64::max) * 1e3;
+        m.slide_p99_mm = posed::quantile(&mut p.slide, 0.99) * 1e3;
+        m.penetration = if p.foot_frames > 0 {
+            p.penetrating as f64 / p.foot_frames as f64
+        } else {
+            0.0
+        };
+        m.bone_error_max_m = p.bone_error_max;
+        m.pops_per_second = if p.seconds > 0.0 {
+            p.pops as f64 / p.seconds
+        } else {
+            0.0
+        };
+        contact.append(&mut p.contact);
+        slide.append(&mut p.slide);
+        foot_frames += p.foot_frames;
+        penetrating += p.penetrating;
+        pops += p.pops;
+        seconds += p.seconds;
+        bone_max = bone_max.max(p.bone_error_max);
+        let tf = rec.transition_frames.get(c).map_or(&[][..], |v| &v[..]);
+        m.transitions = tf.len();
+        transitions += tf.len();
+        m.transitions_per_second = if p.seconds > 0.0 {
+            tf.len() as f64 / p.seconds
+        } else {
+            0.0
+        };
+        let mut gaps: Vec<f64> = tf
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f64 * rec.dt as f64)
+            .collect();
+        intervals.extend(&gaps);
+        m.transition_interval_median_s = if gaps.is_empty() {
+            p.seconds
+        } else {
+            posed::quantile(&mut gaps, 0.5)
+        };
+        for e in rec.footsteps.iter().filter(|e| e.0 == c) {
+            let h = ground
+                .raycast_down(e.3.x, e.3.z, e.3.y + 50.0)
+                .map_or(0.0, |g| (e.3.y - g.height).abs() as f64);
+            m.landing_height_max_m = m.landing_height_max_m.max(h);
+            landing.push(h);
+        }
         let mut errs: Vec<f64> = rec
             .footsteps
             .iter()
@@ -414,11 +677,47 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         samples: format!("{:?}", settings.samples).to_lowercase(),
         frames,
         dt: rec.dt,
-        skate_mm_per_frame: if skate_count > 0 {
+        skate_weighted_mm_per_frame: if skate_count > 0 {
             skate_sum / skate_count as f64 * 1000.0
         } else {
             0.0
         },
+        skate_weighted_planted_mm_per_frame: if skate_planted_count > 0 {
+            skate_planted_sum / skate_planted_count as f64 * 1000.0
+        } else {
+            0.0
+        },
+        contact_mean_m: posed::mean(&contact),
+        contact_over_1cm: share(&contact, CONTACT_TOLERANCE as f64),
+        contact_p99_m: posed::quantile(&mut contact, 0.99),
+        slide_mean_mm: posed::mean(&slide) * 1e3,
+        slide_max_mm: slide.iter().copied().fold(0.0, f64::max) * 1e3,
+        slide_p99_mm: posed::quantile(&mut slide, 0.99) * 1e3,
+        penetration: if foot_frames > 0 {
+            penetrating as f64 / foot_frames as f64
+        } else {
+            0.0
+        },
+        bone_error_max_m: bone_max,
+        pops_per_second: if seconds > 0.0 {
+            pops as f64 / seconds
+        } else {
+            0.0
+        },
+        source_pops_per_second: rec.source_pops_per_second,
+        transitions_per_second: if seconds > 0.0 {
+            transitions as f64 / seconds
+        } else {
+            0.0
+        },
+        transition_interval_median_s: if intervals.is_empty() {
+            seconds / n.max(1) as f64
+        } else {
+            posed::quantile(&mut intervals, 0.5)
+        },
+        landing_height_max_m: landing.iter().copied().fold(0.0, f64::max),
+        landing_height_p99_m: posed::quantile(&mut landing, 0.99),
+        prediction_p95_m: posed::quantile(&mut all_pred.clone(), 0.95),
         prediction_mean_m: if all_pred.is_empty() {
             0.0
         } else {
@@ -457,6 +756,48 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
     })
 }
 
+/// The posed-skeleton figures of two runs side by side (name, first, second), as the demo
+/// and the README print them.
+pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
+    let both = |f: &dyn Fn(&Summary) -> f64| (f(a), f(b));
+    let rows: [(&'static str, (f64, f64)); 12] = [
+        ("contact p99, mm", both(&|s| s.contact_p99_m * 1e3)),
+        (
+            "contact over 1 cm, %",
+            both(&|s| s.contact_over_1cm * 100.0),
+        ),
+        ("planted slide mean, mm/frame", both(&|s| s.slide_mean_mm)),
+        ("planted slide p99, mm/frame", both(&|s| s.slide_p99_mm)),
+        (
+            "penetration, % foot-frames",
+            both(&|s| s.penetration * 100.0),
+        ),
+        (
+            "bone length error max, mm",
+            both(&|s| s.bone_error_max_m * 1e3),
+        ),
+        ("pops per second", both(&|s| s.pops_per_second)),
+        (
+            "transitions per second",
+            both(&|s| s.transitions_per_second),
+        ),
+        (
+            "landing height p99, mm",
+            both(&|s| s.landing_height_p99_m * 1e3),
+        ),
+        ("prediction p95, mm", both(&|s| s.prediction_p95_m * 1e3)),
+        (
+            "weighted skate, mm/frame",
+            both(&|s| s.skate_weighted_mm_per_frame),
+        ),
+        (
+            "weighted planted skate, mm/frame",
+            both(&|s| s.skate_weighted_planted_mm_per_frame),
+        ),
+    ];
+    rows.into_iter().map(|(n, (x, y))| (n, x, y)).collect()
+}
+
 fn create(dir: &FsPath, name: &str) -> Result<std::io::BufWriter<std::fs::File>> {
     let p = dir.join(name);
     std::fs::File::create(&p)
@@ -475,40 +816,55 @@ pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result
         move |e: std::io::Error| Error::io(&p, e)
     };
     let mut w = create(dir, "root.csv")?;
-    writeln!(w, "frame,time,character,x,y,z,yaw").map_err(io("root.csv"))?;
+    writeln!(w, "frame,time,character,x,y,z,yaw,clip,clip_frame").map_err(io("root.csv"))?;
     for f in 0..rec.frames {
         for c in 0..n {
             let r = rec.root[f * n + c];
+            let g = rec.played.get(f * n + c).copied().unwrap_or(0);
+            let k = rec.clips.partition_point(|c| c.1 <= g).saturating_sub(1);
+            let (clip, first) = rec.clips.get(k).map_or(("", 0), |c| (c.0.as_str(), c.1));
             writeln!(
                 w,
-                "{f},{:.5},{},{:.5},{:.5},{:.5},{:.5}",
+                "{f},{:.5},{},{:.5},{:.5},{:.5},{:.5},{clip},{}",
                 f as f32 * rec.dt,
                 rec.names[c],
                 r[0],
                 r[1],
                 r[2],
-                r[3]
+                r[3],
+                g - first
             )
             .map_err(io("root.csv"))?;
         }
     }
     w.flush().map_err(io("root.csv"))?;
     let mut w = create(dir, "feet.csv")?;
-    writeln!(w, "frame,time,character,foot,x,y,z,yaw,planted").map_err(io("feet.csv"))?;
+    writeln!(
+        w,
+        "frame,time,character,foot,x,y,z,yaw,planted,heel_x,heel_y,heel_z,toe_x,toe_y,toe_z"
+    )
+    .map_err(io("feet.csv"))?;
     for f in 0..rec.frames {
         for c in 0..n {
             for k in 0..legs {
                 let v = rec.feet[(f * n + c) * legs + k];
+                let [h, t] = rec.soles[(f * n + c) * legs + k];
                 writeln!(
                     w,
-                    "{f},{:.5},{},{k},{:.5},{:.5},{:.5},{:.5},{}",
+                    "{f},{:.5},{},{k},{:.5},{:.5},{:.5},{:.5},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
                     f as f32 * rec.dt,
                     rec.names[c],
                     v[0],
                     v[1],
                     v[2],
                     v[3],
-                    v[4] as u8
+                    v[4] as u8,
+                    h.x,
+                    h.y,
+                    h.z,
+                    t.x,
+                    t.y,
+                    t.z
                 )
                 .map_err(io("feet.csv"))?;
             }
@@ -543,7 +899,7 @@ pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result
         .map_err(io("footsteps.csv"))?;
     }
     w.flush().map_err(io("footsteps.csv"))?;
-    if !rec.joints.is_empty() {
+    if rec.write_joints && !rec.joints.is_empty() {
         let mut w = create(dir, "joints.csv")?;
         writeln!(w, "frame,time,character,joint,x,y,z").map_err(io("joints.csv"))?;
         for (i, (_, js)) in rec.joints.iter().enumerate() {

@@ -429,10 +429,16 @@ fn foot_strides(
             position: clip_track.position[cf],
             yaw: clip_track.yaw[cf],
         };
-        let (p, fl) = if in_plant(a.plant) || (a.plant.is_none() && f <= a.frame) {
+        // The ends of a partial stride are where the foot is at the clip's first or last
+        // frame, not plants: the foot there is free (it may be in the air).
+        let (p, fl) = if in_plant(a.plant) {
             (0.0, flags::PLANTED_PREV)
-        } else if in_plant(b.plant) || (b.plant.is_none() && f >= b.frame) {
+        } else if in_plant(b.plant) {
             (1.0, flags::PLANTED_NEXT)
+        } else if a.plant.is_none() && f <= a.frame {
+            (0.0, 0)
+        } else if b.plant.is_none() && f >= b.frame {
+            (1.0, 0)
         } else if sflags != 0 {
             // Time-based progression from lift-off to strike.
             let off = a.plant.map_or(a.frame, |p| p.end) as f32;

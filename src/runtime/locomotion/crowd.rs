@@ -5,7 +5,7 @@ use std::sync::Arc;
 use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
-use super::feet::update_feet_and_pose;
+use super::character::update_character;
 use super::library::Library;
 use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
@@ -36,6 +36,9 @@ pub struct FootOutput {
     pub next: Footstep,
     /// The damped ground normal under the next footstep.
     pub next_normal: Vec3,
+    /// The heel and toe sole points of the posed foot (world, after IK): the points the
+    /// foot stands on.
+    pub soles: [Vec3; 2],
 }
 
 /// A foot landed this frame.
@@ -279,19 +282,7 @@ impl<'db> Crowd<'db> {
         });
         self.feet
             .extend(std::iter::repeat_n(Foot::default(), self.lib.legs()));
-        let j = self.lib.max_joints();
-        self.poses.push(PoseBuffers {
-            rot: vec![Quat::IDENTITY; j],
-            pos: vec![Vec3::ZERO; j],
-            rot_b: vec![Quat::IDENTITY; j],
-            pos_b: vec![Vec3::ZERO; j],
-            global_rot: vec![Quat::IDENTITY; j],
-            cs: vec![Vec3::ZERO; j],
-            offsets: vec![Spring::default(); j],
-            world: vec![Vec3::ZERO; j],
-            joints: 0,
-            skeleton: None,
-        });
+        self.poses.push(PoseBuffers::new(self.lib.max_joints()));
         self.queries
             .extend(std::iter::repeat_n(0.0, self.lib.dims()));
         self.filters.push(Filter::default());
@@ -384,9 +375,7 @@ impl<'db> Crowd<'db> {
         for f in &mut self.feet[i * legs..(i + 1) * legs] {
             f.initialised = false;
         }
-        for o in &mut self.poses[i].offsets {
-            *o = Spring::default();
-        }
+        self.poses[i].clear_offsets();
         self.search[i].repath = true;
         Ok(())
     }
@@ -431,6 +420,17 @@ impl<'db> Crowd<'db> {
     pub fn joints(&self, i: usize) -> &[Vec3] {
         let p = &self.poses[i];
         &p.world[..p.joints]
+    }
+
+    /// World joint rotations of character `i` after IK (empty unless `Settings::joints`).
+    pub fn joint_rotations(&self, i: usize) -> &[Quat] {
+        let p = &self.poses[i];
+        &p.world_rot[..p.joints]
+    }
+
+    /// Transitions character `i` has made since it was spawned.
+    pub fn transitions(&self, i: usize) -> u32 {
+        self.search[i].transitions
     }
 
     /// The skeleton (index into the schema) character `i` is drawn with now.
@@ -640,6 +640,7 @@ impl<'db> Crowd<'db> {
                         pb.ended = false;
                         body.transitioned = !body.fresh;
                         stats.transitions += usize::from(!body.fresh);
+                        ss.transitions += u32::from(!body.fresh);
                     }
                 }
                 SearchResult::NoMatch { exact } if ss.bounded => {
@@ -689,7 +690,7 @@ impl<'db> Crowd<'db> {
                 &'r Goal,
             );
             let one = |((((pb, body), feet), pose), goal): Row| {
-                update_feet_and_pose(lib, settings, dt, ground, goal, pb, body, feet, pose);
+                update_character(lib, settings, dt, ground, goal, pb, body, feet, pose);
             };
             if n < PARALLEL_FROM {
                 playback

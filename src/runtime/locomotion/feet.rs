@@ -1,18 +1,20 @@
-//! Feet and pose: footstep prediction, stride retargeting, the pose in the world and IK.
+//! The feet phases: each foot's state (its footsteps and stride, re-based on a clip
+//! change), footstep prediction, and stride retargeting (the footbase the IK aims at).
 
 use glam::{Quat, Vec3};
 
-use super::library::{ClipSpan, Library};
+use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
 use super::motion::facing_yaw;
+use super::pose::clip_position;
 use super::state::{Body, Foot, Playback, PoseBuffers};
-use super::{Goal, Mode, Settings};
+use super::{Goal, Settings};
 use crate::anim::rotation::yaw_quat;
 use crate::anim::stride::{Footstep, TrajectorySample, flags as sflags, rebuild_footbase};
 use crate::runtime::ground::Ground;
-use crate::runtime::ik::solve_two_bone;
-use crate::runtime::spring::{Decay, Inertializer, Spring};
+use crate::runtime::spring::{Inertializer, Spring};
 
 /// The trajectory samples of `leg` at the two frames around a fractional time.
+#[derive(Clone, Copy)]
 pub(super) struct Samples {
     pub(super) stride: usize,
     pub(super) sample: TrajectorySample,
@@ -62,383 +64,316 @@ pub(super) fn footstep(v: [zerocopy::little_endian::F32; 4]) -> Footstep {
     }
 }
 
-/// To the world from character space.
-#[inline]
-pub(super) fn to_world(body: &Body, facing: Quat, drop: f32, p: Vec3) -> Vec3 {
-    body.position + Vec3::new(0.0, -drop, 0.0) + facing * p
+/// What every phase of one character's frame reads.
+pub(super) struct FrameCtx<'a, 'db> {
+    pub(super) lib: &'a Library<'db>,
+    pub(super) settings: &'a Settings,
+    pub(super) dt: f32,
+    pub(super) ground: &'a dyn Ground,
+    pub(super) goal: &'a Goal,
+    pub(super) pb: &'a Playback,
+    pub(super) span: ClipSpan,
+    pub(super) rig: &'a SkeletonRig,
+    /// The clip's root at the playing time (clip space).
+    pub(super) root: RootSample,
+    /// The character's facing.
+    pub(super) yaw: f32,
+    /// The same as a rotation.
+    pub(super) facing: Quat,
+    /// A transition started this frame.
+    pub(super) transitioned: bool,
 }
 
-/// Feet (prediction and retargeting), then pose and IK, for one character.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn update_feet_and_pose(
-    lib: &Library,
-    settings: &Settings,
-    dt: f32,
-    ground: &dyn Ground,
-    goal: &Goal,
-    pb: &Playback,
-    body: &mut Body,
-    feet: &mut [Foot],
-    pose: &mut PoseBuffers,
-) {
-    let clip = pb.clip as usize;
-    let span = lib.clip_span(clip);
-    let rig = &lib.skeletons[span.skeleton];
-    let joints = rig.parents.len();
-    // Without world joint positions, only the legs and their ancestors are posed.
-    let order: &[usize] = if settings.joints {
-        &rig.all
-    } else {
-        &rig.ik_joints
-    };
-    pose.joints = if settings.joints { joints } else { 0 };
+impl FrameCtx<'_, '_> {
+    /// To the world from character space (`drop`: how far the pelvis is lowered).
+    #[inline]
+    pub(super) fn to_world(&self, body: &Body, drop: f32, p: Vec3) -> Vec3 {
+        body.position + Vec3::new(0.0, -drop, 0.0) + self.facing * p
+    }
 
-    // Pose in character space.
-    lib.pose_at(
-        clip,
-        &span,
-        pb.time,
-        &mut pose.rot,
-        &mut pose.pos,
-        &mut pose.rot_b,
-        &mut pose.pos_b,
+    /// The ground height under `p` (cast from above it), if there is ground.
+    #[inline]
+    pub(super) fn ground_under(&self, p: Vec3) -> Option<f32> {
+        self.ground
+            .raycast_down(p.x, p.z, p.y + 50.0)
+            .map(|h| h.height)
+    }
+}
+
+/// One leg as the clip has it this frame.
+#[derive(Clone, Copy)]
+pub(super) struct LegFrame {
+    /// The trajectory samples around the playing time.
+    pub(super) samples: Samples,
+    /// The clip's footbase as the character plays it (world, before retargeting).
+    pub(super) anim: Footstep,
+    /// The animated ankle relative to `anim` (world).
+    pub(super) ankle_offset: Vec3,
+    /// The foot rests on its previous footstep.
+    pub(super) planted_prev: bool,
+    /// The foot rests on its next footstep.
+    pub(super) planted_next: bool,
+}
+
+impl LegFrame {
+    /// The foot rests on a footstep.
+    pub(super) fn planted(&self) -> bool {
+        self.planted_prev || self.planted_next
+    }
+}
+
+/// Reads leg `leg` of the clip at the playing time: its samples and its footbase where the
+/// character plays it, moved with the pose's transition offsets.
+pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usize) -> LegFrame {
+    let samples = sample_at(ctx.lib, &ctx.span, leg, ctx.pb.time);
+    let rec = ctx.lib.stride(samples.stride);
+    let rec1 = ctx.lib.stride(samples.stride1);
+    let fb_clip = lerp_footstep(
+        rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
+        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
+        samples.u,
     );
-    let root = lib.root_at(&span, pb.time);
-    let inv = yaw_quat(-root.yaw);
-    // FK into `world` (used as clip-space scratch), then character space into `cs`.
-    for &j in order {
-        match rig.parents[j] {
-            Some(p) => {
-                pose.global_rot[j] = pose.global_rot[p] * pose.rot[j];
-                pose.world[j] = pose.world[p] + pose.global_rot[p] * pose.pos[j];
-            }
-            None => {
-                pose.global_rot[j] = pose.rot[j];
-                pose.world[j] = pose.pos[j];
-            }
-        }
+    let ankle = ctx.rig.chains[leg][2];
+    let inv = yaw_quat(-ctx.root.yaw);
+    // The footbase moves with the ankle's transition offset.
+    let fb_cs =
+        inv * (fb_clip.position - ctx.root.position) + pose.cs[ankle] - clip_position(pose, ankle);
+    let anim = Footstep {
+        position: ctx.to_world(body, 0.0, fb_cs),
+        yaw: ctx.yaw + fb_clip.yaw - ctx.root.yaw,
+    };
+    let flags = samples.sample.flags;
+    LegFrame {
+        samples,
+        anim,
+        ankle_offset: ctx.facing * (pose.cs[ankle] - fb_cs),
+        planted_prev: flags & sflags::PLANTED_PREV != 0,
+        planted_next: flags & sflags::PLANTED_NEXT != 0,
     }
-    let transitioned = body.transitioned;
-    // Joints are matched by index, so a clip of a skeleton with other joints starts without
-    // offsets.
-    let same_skeleton = pose.skeleton == Some(rig.family);
-    pose.skeleton = Some(rig.family);
-    let decay = Decay::new(settings.blend_halflife, dt);
-    for &j in order {
-        let cs = inv * (pose.world[j] - root.position);
-        let o = &mut pose.offsets[j];
-        if transitioned {
-            // Inertialization: the offset takes over the jump of every joint.
-            if same_skeleton {
-                o.value = pose.cs[j] - cs;
-            } else {
-                *o = Spring::default();
-            }
-        }
-        o.decay(&decay);
-        pose.cs[j] = cs + o.value;
-    }
-    let facing = yaw_quat(body.yaw.value);
+}
 
-    // The clip's own footbases (character space) and the retargeted targets.
-    let mut need_drop = 0.0f32;
-    let legs = feet.len();
-    let char_yaw = body.yaw.value;
-    let mut anim = [(Footstep::default(), Vec3::ZERO); 8];
-    for (leg, foot) in feet.iter_mut().enumerate() {
-        let samples = sample_at(lib, &span, leg, pb.time);
-        let (stride, sample) = (samples.stride, samples.sample);
-        let rec = lib.stride(stride);
-        let rec1 = lib.stride(samples.stride1);
-        let fb_clip = lerp_footstep(
-            rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &sample),
-            rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
-            samples.u,
-        );
-        let chain = rig.chains[leg];
-        let ankle_offset = pose.offsets[chain[2]].value;
-        let fb_cs = Footstep {
-            position: inv * (fb_clip.position - root.position) + ankle_offset,
-            yaw: fb_clip.yaw - root.yaw,
+/// Foot state: places a new foot, re-bases the footsteps on a clip change (the foot stays
+/// where it is in the world) and moves on to the next stride, with landing events.
+pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
+    let stride = leg.samples.stride as u32;
+    let planted = leg.planted();
+    if !foot.initialised {
+        // Start from the clip's feet, put on the ground.
+        let mut fb = leg.anim;
+        let p = fb.position;
+        if let Some(h) = ctx.ground.raycast_down(p.x, p.z, p.y + 50.0) {
+            fb.position.y = h.height;
+            foot.normal.value = h.normal;
+        } else {
+            foot.normal.value = Vec3::Y;
+        }
+        foot.prev = fb;
+        foot.next = fb;
+        foot.stride = stride;
+        foot.height = Spring {
+            value: fb.position.y,
+            velocity: 0.0,
         };
-        let fb_anim = Footstep {
-            position: to_world(body, facing, 0.0, fb_cs.position),
-            yaw: char_yaw + fb_cs.yaw,
-        };
-        anim[leg] = (
-            fb_anim,
-            to_world(body, facing, 0.0, pose.cs[chain[2]]) - fb_anim.position,
-        );
-        let planted_prev = sample.flags & sflags::PLANTED_PREV != 0;
-        let planted_next = sample.flags & sflags::PLANTED_NEXT != 0;
-        let planted = planted_prev || planted_next;
-
-        if settings.mode == Mode::Baseline {
-            foot.out.target = fb_anim;
-            foot.out.planted = planted;
-            foot.out.next = fb_anim;
-            foot.out.next_normal = Vec3::Y;
-            continue;
-        }
-
-        if !foot.initialised {
-            // Start from the clip's feet, put on the ground.
-            let mut fb = fb_anim;
-            if let Some(h) = ground.raycast_down(fb.position.x, fb.position.z, fb.position.y + 50.0)
-            {
-                fb.position.y = h.height;
-                foot.normal.value = h.normal;
+        foot.was_planted_prev = leg.planted_prev;
+        foot.landed = leg.planted_next;
+        foot.lifted = false;
+        foot.blend = Inertializer::default();
+        foot.initialised = true;
+        foot.out.footbase = fb;
+    } else if ctx.transitioned {
+        // Re-base on the new clip: the foot stays where it is in the world.
+        let here = foot.out.footbase;
+        if planted {
+            // The new clip has this foot planted: it rests where it is, on the ground (its
+            // height above the ground blends out).
+            let p = here.position;
+            let g = ctx.ground_under(p).unwrap_or(p.y);
+            let rest = Footstep {
+                position: Vec3::new(p.x, g, p.z),
+                yaw: here.yaw,
+            };
+            if foot.lifted && !foot.landed {
+                // It lands as the clip changes: where it is now.
+                foot.event = Some((rest.position, Some(foot.predicted_at_liftoff), true));
+            }
+            if leg.planted_prev {
+                foot.prev = rest;
+                foot.landed = false;
             } else {
-                foot.normal.value = Vec3::Y;
+                foot.next = rest;
+                foot.landed = true;
             }
-            foot.prev = fb;
-            foot.next = fb;
-            foot.stride = stride as u32;
-            foot.height = Spring {
-                value: fb.position.y,
-                velocity: 0.0,
-            };
-            foot.was_planted_prev = planted_prev;
-            foot.landed = planted_next;
-            foot.lifted = false;
-            foot.blend = Inertializer::default();
-            foot.initialised = true;
-            foot.out.footbase = fb;
-        } else if transitioned {
-            // Re-base on the new clip: the foot stays where it is in the world.
-            let here = foot.out.footbase;
-            if planted {
-                // The new clip has this foot planted: it rests where it is, on the ground
-                // (its height above the ground blends out).
-                let p = here.position;
-                let g = ground
-                    .raycast_down(p.x, p.z, p.y + 50.0)
-                    .map_or(p.y, |h| h.height);
-                let rest = Footstep {
-                    position: Vec3::new(p.x, g, p.z),
-                    yaw: here.yaw,
-                };
-                if foot.lifted && !foot.landed {
-                    // It lands as the clip changes: where it is now.
-                    foot.event = Some((rest.position, Some(foot.predicted_at_liftoff), true));
-                }
-                if planted_prev {
-                    foot.prev = rest;
-                    foot.landed = false;
-                } else {
-                    foot.next = rest;
-                    foot.landed = true;
-                }
-                foot.blend.offset = Vec3::new(0.0, p.y - g, 0.0);
-                foot.blend.velocity = Vec3::ZERO;
-            }
-            foot.stride = stride as u32;
-            foot.interrupted |= foot.lifted && !planted_prev;
-            foot.was_planted_prev = planted_prev;
-        } else if stride as u32 != foot.stride {
-            // A new stride: the footstep it lands on is its new previous footstep.
-            if !foot.landed {
-                foot.event = Some((
-                    foot.next.position,
-                    foot.lifted.then_some(foot.predicted_at_liftoff),
-                    foot.interrupted,
-                ));
-            }
-            foot.prev = foot.next;
-            foot.stride = stride as u32;
-            foot.landed = false;
-            foot.lifted = false;
+            foot.blend.offset = Vec3::new(0.0, p.y - g, 0.0);
+            foot.blend.velocity = Vec3::ZERO;
         }
-
-        // Footstep prediction.
-        if !planted_next || !foot.landed {
-            let to_stance = lib.distance_to(&span, pb.time, rec.end.get() as i64);
-            let s_land = (body.s + body.scale_now * to_stance).min(goal.path.length());
-            let at = goal.path.position(s_land) + body.offset.offset;
-            let yaw = facing_yaw(goal, s_land, at, char_yaw);
-            let end = footstep(rec.end_offset);
-            let p = at + yaw_quat(yaw) * end.position;
-            let mut next = Footstep {
-                position: p,
-                yaw: yaw + end.yaw,
-            };
-            if let Some(h) = ground.raycast_down(p.x, p.z, foot.height.value.max(p.y) + 50.0) {
-                if foot.lifted || planted_prev {
-                    // Damped while the prediction moves with the body.
-                    foot.height.update(h.height, settings.ground_halflife, dt);
-                    foot.normal.update(h.normal, settings.ground_halflife, dt);
-                } else {
-                    foot.height = Spring {
-                        value: h.height,
-                        velocity: 0.0,
-                    };
-                    foot.normal.value = h.normal;
-                }
-            }
-            next.position.y = foot.height.value;
-            if next.position.is_finite() && next.yaw.is_finite() {
-                if foot.lifted && !planted_prev {
-                    // In the air the goal moves at a bounded speed: a path change moves the
-                    // landing gradually, never in a jump; after a transition the foot keeps
-                    // the landing it was aimed at (the new clip's swing is retargeted to it).
-                    let speed = if foot.interrupted {
-                        settings.prediction_follow_speed_after_transition
-                    } else {
-                        settings.prediction_follow_speed
-                    };
-                    let step = speed * dt;
-                    let d = next.position - foot.next.position;
-                    let h = Vec3::new(d.x, 0.0, d.z);
-                    let h = if h.length() > step {
-                        h.normalize() * step
-                    } else {
-                        h
-                    };
-                    next.position = Vec3::new(
-                        foot.next.position.x + h.x,
-                        next.position.y,
-                        foot.next.position.z + h.z,
-                    );
-                }
-                foot.next = next;
-            }
-        }
-        if foot.was_planted_prev && !planted_prev {
-            foot.lifted = true;
-            foot.interrupted = false;
-            foot.predicted_at_liftoff = foot.next.position;
-        }
-        foot.was_planted_prev = planted_prev;
-        if planted_next && !foot.landed {
-            foot.landed = true;
+        foot.stride = stride;
+        foot.interrupted |= foot.lifted && !leg.planted_prev;
+        foot.was_planted_prev = leg.planted_prev;
+    } else if stride != foot.stride {
+        // A new stride: the footstep it lands on is its new previous footstep.
+        if !foot.landed {
             foot.event = Some((
                 foot.next.position,
                 foot.lifted.then_some(foot.predicted_at_liftoff),
                 foot.interrupted,
             ));
         }
+        foot.prev = foot.next;
+        foot.stride = stride;
+        foot.landed = false;
+        foot.lifted = false;
+    }
+}
 
-        // Stride retargeting.
-        foot.blend.update(settings.blend_halflife, dt);
-        let retarget = |s: &TrajectorySample| -> Footstep {
-            if s.flags & sflags::PLANTED_PREV != 0 {
-                return foot.prev;
-            }
-            if s.flags & sflags::PLANTED_NEXT != 0 {
-                return foot.next;
-            }
-            let mut s = *s;
-            let clip_len = rec.length.get();
-            if rec.flags.get() as u8 & sflags::STATIONARY == 0 && clip_len > 0.05 {
-                let d = foot.next.position - foot.prev.position;
-                let ratio = (Vec3::new(d.x, 0.0, d.z).length() / clip_len).clamp(0.25, 2.0);
-                let gain = if ratio > 1.0 {
-                    settings.step_height_increase
-                } else {
-                    settings.step_height_decrease
+/// Footstep prediction: where the foot of a swing (or a stance about to end) lands — the
+/// remaining root-motion distance to the stride's end, scaled, along the path, the
+/// stride's end offset, and the ground under it; then lift-off and landing.
+pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Foot) {
+    let (settings, dt) = (ctx.settings, ctx.dt);
+    let rec = ctx.lib.stride(leg.samples.stride);
+    if !leg.planted_next || !foot.landed {
+        let to_stance = ctx
+            .lib
+            .distance_to(&ctx.span, ctx.pb.time, rec.end.get() as i64);
+        let goal = ctx.goal;
+        let s_land = (body.s + body.scale_now * to_stance).min(goal.path.length());
+        let at = goal.path.position(s_land) + body.offset.offset;
+        let yaw = facing_yaw(goal, s_land, at, ctx.yaw);
+        let end = footstep(rec.end_offset);
+        let p = at + yaw_quat(yaw) * end.position;
+        let mut next = Footstep {
+            position: p,
+            yaw: yaw + end.yaw,
+        };
+        if let Some(h) = ctx
+            .ground
+            .raycast_down(p.x, p.z, foot.height.value.max(p.y) + 50.0)
+        {
+            if foot.lifted || leg.planted_prev {
+                // Damped while the prediction moves with the body.
+                foot.height.update(h.height, settings.ground_halflife, dt);
+                foot.normal.update(h.normal, settings.ground_halflife, dt);
+            } else {
+                foot.height = Spring {
+                    value: h.height,
+                    velocity: 0.0,
                 };
-                s.offset.y *= 1.0 + (ratio - 1.0) * gain;
+                foot.normal.value = h.normal;
             }
-            let mut fb = rebuild_footbase(&foot.prev, &foot.next, &s);
-            if let Some(h) = ground.raycast_down(fb.position.x, fb.position.z, fb.position.y + 50.0)
-            {
-                fb.position.y = fb.position.y.max(h.height);
+        }
+        next.position.y = foot.height.value;
+        if next.position.is_finite() && next.yaw.is_finite() {
+            if foot.lifted && !leg.planted_prev {
+                // In the air the goal moves at a bounded speed: a path change moves the
+                // landing gradually, never in a jump; after a transition the foot keeps
+                // the landing it was aimed at (the new clip's swing is retargeted to it).
+                let speed = if foot.interrupted {
+                    settings.prediction_follow_speed_after_transition
+                } else {
+                    settings.prediction_follow_speed
+                };
+                let step = speed * dt;
+                let d = next.position - foot.next.position;
+                let h = Vec3::new(d.x, 0.0, d.z);
+                let h = if h.length() > step {
+                    h.normalize() * step
+                } else {
+                    h
+                };
+                next.position = Vec3::new(
+                    foot.next.position.x + h.x,
+                    next.position.y,
+                    foot.next.position.z + h.z,
+                );
             }
-            fb
-        };
-        // The footbase at both neighbouring frames, blended: the next frame's sample is in
-        // the same stride, or starts the next one on the footstep this one lands on.
-        let fb0 = retarget(&sample);
-        let fb1 = if samples.stride1 == stride {
-            retarget(&samples.sample1)
-        } else if samples.sample1.flags & sflags::PLANTED_PREV != 0 {
-            foot.next
-        } else {
-            fb0
-        };
-        let mut target = if planted && fb0 == fb1 {
-            fb0
-        } else {
-            lerp_footstep(fb0, fb1, samples.u)
-        };
-        if transitioned && !planted {
-            // Swinging through a transition: blend from where the foot is.
-            let here = foot.out.footbase.position;
-            foot.blend.offset = here - target.position;
-            foot.blend.velocity = Vec3::ZERO;
-        }
-        if planted {
-            target.position.y += foot.blend.offset.y;
-        } else {
-            target.position += foot.blend.offset;
-        }
-        foot.out.target = target;
-        // Planted when both neighbouring frames rest on the same footstep (then the target
-        // is exactly the locked footstep).
-        foot.out.planted = planted && fb0 == fb1;
-        foot.out.next = foot.next;
-        foot.out.next_normal = foot.normal.value.normalize_or(Vec3::Y);
-
-        // How far the pelvis must drop for this target to be reachable.
-        let (hip, knee, ankle) = (
-            to_world(body, facing, 0.0, pose.cs[chain[0]]),
-            to_world(body, facing, 0.0, pose.cs[chain[1]]),
-            to_world(body, facing, 0.0, pose.cs[chain[2]]),
-        );
-        let reach = ((knee - hip).length() + (ankle - knee).length()) * 0.995;
-        let (fb_anim, off) = anim[leg];
-        let a_target = target.position + yaw_quat(target.yaw - fb_anim.yaw) * off;
-        let h = Vec3::new(a_target.x - hip.x, 0.0, a_target.z - hip.z).length();
-        if h < reach {
-            let top = a_target.y + (reach * reach - h * h).sqrt();
-            need_drop = need_drop.max(hip.y - top);
+            foot.next = next;
         }
     }
+    if foot.was_planted_prev && !leg.planted_prev {
+        foot.lifted = true;
+        foot.interrupted = false;
+        foot.predicted_at_liftoff = foot.next.position;
+    }
+    foot.was_planted_prev = leg.planted_prev;
+    if leg.planted_next && !foot.landed {
+        foot.landed = true;
+        // The foot lands on the ground under it, wherever the damped height had got to.
+        if let Some(g) = ctx.ground_under(foot.next.position) {
+            foot.next.position.y = g;
+        }
+        foot.event = Some((
+            foot.next.position,
+            foot.lifted.then_some(foot.predicted_at_liftoff),
+            foot.interrupted,
+        ));
+    }
+}
 
-    let retarget = settings.mode == Mode::Retargeted;
-    let need = if retarget {
-        need_drop.clamp(0.0, 0.5)
-    } else {
-        0.0
+/// Stride retargeting: the footbase between the previous footstep and the next, rebuilt
+/// from the clip's trajectory samples (step height scaled with the stride-length ratio);
+/// a planted foot is exactly its footstep. Sets the foot's target, planted state and
+/// prediction outputs.
+pub(super) fn retarget(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
+    let settings = ctx.settings;
+    let samples = &leg.samples;
+    let rec = ctx.lib.stride(samples.stride);
+    foot.blend.update(settings.blend_halflife, ctx.dt);
+    let at = |s: &TrajectorySample| -> Footstep {
+        if s.flags & sflags::PLANTED_PREV != 0 {
+            return foot.prev;
+        }
+        if s.flags & sflags::PLANTED_NEXT != 0 {
+            return foot.next;
+        }
+        let mut s = *s;
+        let clip_len = rec.length.get();
+        if rec.flags.get() as u8 & sflags::STATIONARY == 0 && clip_len > 0.05 {
+            let d = foot.next.position - foot.prev.position;
+            let ratio = (Vec3::new(d.x, 0.0, d.z).length() / clip_len).clamp(0.25, 2.0);
+            let gain = if ratio > 1.0 {
+                settings.step_height_increase
+            } else {
+                settings.step_height_decrease
+            };
+            s.offset.y *= 1.0 + (ratio - 1.0) * gain;
+        }
+        let mut fb = rebuild_footbase(&foot.prev, &foot.next, &s);
+        if let Some(g) = ctx.ground_under(fb.position) {
+            fb.position.y = fb.position.y.max(g);
+        }
+        fb
     };
-    body.drop.update(need, settings.blend_halflife, dt);
-    if !body.drop.value.is_finite() {
-        body.drop = Spring::default();
+    // The footbase at both neighbouring frames, blended: the next frame's sample is in the
+    // same stride, or starts the next one on the footstep this one lands on.
+    let fb0 = at(&samples.sample);
+    let fb1 = if samples.stride1 == samples.stride {
+        at(&samples.sample1)
+    } else if samples.sample1.flags & sflags::PLANTED_PREV != 0 {
+        foot.next
+    } else {
+        fb0
+    };
+    let planted = leg.planted();
+    let mut target = if planted && fb0 == fb1 {
+        fb0
+    } else {
+        lerp_footstep(fb0, fb1, samples.u)
+    };
+    if ctx.transitioned && !planted {
+        // Swinging through a transition: blend from where the foot is.
+        let here = foot.out.footbase.position;
+        foot.blend.offset = here - target.position;
+        foot.blend.velocity = Vec3::ZERO;
     }
-    let drop = body.drop.value.max(need);
-    for &j in order {
-        pose.world[j] = to_world(body, facing, drop, pose.cs[j]);
+    if planted {
+        target.position.y += foot.blend.offset.y;
+    } else {
+        target.position += foot.blend.offset;
     }
-    for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
-        let (fb_anim, off) = anim[leg];
-        if !retarget {
-            let mut fb = fb_anim;
-            fb.position.y -= drop;
-            foot.out.footbase = fb;
-            continue;
-        }
-        let chain = rig.chains[leg];
-        let target = foot.out.target;
-        let turn = yaw_quat(target.yaw - fb_anim.yaw);
-        let a_target = target.position + turn * off;
-        let (h, k, a) = (
-            pose.world[chain[0]],
-            pose.world[chain[1]],
-            pose.world[chain[2]],
-        );
-        let forward = yaw_quat(char_yaw) * Vec3::Z;
-        let sol = solve_two_bone(h, k, a, a_target, forward);
-        // Joints below the ankle follow it, turned with the foot.
-        for &j in &rig.below_ankle[leg] {
-            pose.world[j] = sol.ankle + turn * (pose.world[j] - a);
-        }
-        pose.world[chain[1]] = sol.knee;
-        pose.world[chain[2]] = sol.ankle;
-        foot.out.footbase = Footstep {
-            position: sol.ankle - turn * off,
-            yaw: target.yaw,
-        };
-    }
-    body.transitioned = false;
-    body.fresh = false;
+    foot.out.target = target;
+    // Planted when both neighbouring frames rest on the same footstep (then the target is
+    // exactly the locked footstep).
+    foot.out.planted = planted && fb0 == fb1;
+    foot.out.next = foot.next;
+    foot.out.next_normal = foot.normal.value.normalize_or(Vec3::Y);
 }

@@ -22,10 +22,21 @@ pub(crate) struct SkeletonRig {
     pub chains: Vec<[usize; 3]>,
     /// Per leg: the joints below the ankle (moved rigidly with it by IK).
     pub below_ankle: Vec<Vec<usize>>,
+    /// Per leg: the heel and toe sole points (joint, offset in its space).
+    pub soles: Vec<[(usize, Vec3); 2]>,
+    /// Per leg: the joints checked against the ground besides the sole points (the ankle
+    /// and the toe joint, if any).
+    pub foot_joints: Vec<[usize; 2]>,
+    /// Joints without a parent.
+    pub roots: Vec<usize>,
+    /// Per joint: its translation is animated (or it is a root), so its bone has no rest
+    /// length.
+    pub translated: Vec<bool>,
     /// Every joint, in order.
     pub all: Vec<usize>,
-    /// The joints IK needs (the leg chains and their ancestors), in order: all a frame
-    /// computes when world joint positions are not asked for.
+    /// The joints the legs need (the leg chains, their ancestors and the joints below the
+    /// ankles), in order: all a frame computes when world joint positions are not asked
+    /// for.
     pub ik_joints: Vec<usize>,
     /// The first skeleton with the same joint names and parents (a clip and its mirror
     /// image, or one performer's takes): poses of one family match joint by joint.
@@ -127,6 +138,11 @@ impl<'db> Library<'db> {
                     })
                     .collect();
                 let mut needed = vec![false; parents.len()];
+                for below in &below_ankle {
+                    for &j in below {
+                        needed[j] = true;
+                    }
+                }
                 for c in &chains {
                     for &j in c {
                         let mut k = Some(j);
@@ -136,8 +152,33 @@ impl<'db> Library<'db> {
                         }
                     }
                 }
+                let soles = s
+                    .legs
+                    .iter()
+                    .map(|l| {
+                        [
+                            (l.heel.joint, Vec3::from_array(l.heel.offset)),
+                            (l.toe_tip.joint, Vec3::from_array(l.toe_tip.offset)),
+                        ]
+                    })
+                    .collect();
+                let foot_joints = s
+                    .legs
+                    .iter()
+                    .map(|l| [l.chain[2], l.toe.unwrap_or(l.chain[2])])
+                    .collect();
                 SkeletonRig {
                     family: 0,
+                    roots: (0..parents.len())
+                        .filter(|&j| parents[j].is_none())
+                        .collect(),
+                    translated: s
+                        .joints
+                        .iter()
+                        .map(|j| j.translated || j.parent.is_none())
+                        .collect(),
+                    soles,
+                    foot_joints,
                     all: (0..parents.len()).collect(),
                     ik_joints: (0..parents.len()).filter(|&j| needed[j]).collect(),
                     parents,

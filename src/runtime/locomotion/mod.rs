@@ -34,11 +34,14 @@
 //! `motion` (step 1), `matching` (step 2), `feet` (steps 3 to 5), `library` (what the frame
 //! needs of the database, worked out once).
 
+mod character;
 mod crowd;
 mod feet;
+mod legs;
 mod library;
 mod matching;
 mod motion;
+mod pose;
 mod state;
 
 pub use crowd::{CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats};

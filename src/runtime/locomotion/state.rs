@@ -71,6 +71,8 @@ pub(super) struct SearchSlot {
     pub(super) trajectory_error: f64,
     /// Searches that chose a frame.
     pub(super) searches: u32,
+    /// Transitions made.
+    pub(super) transitions: u32,
     /// The cost of continuing the playing frame, when continuing is allowed, else +∞ (set
     /// with the query).
     pub(super) continue_cost: f32,
@@ -99,6 +101,8 @@ pub(super) struct Foot {
     pub(super) height: Spring<f32>,
     /// Damped ground normal under `next`.
     pub(super) normal: Spring<Vec3>,
+    /// Damped ground normal under the foot's target (the foot tilts to it).
+    pub(super) tilt: Spring<Vec3>,
     /// Decaying offset after a re-base.
     pub(super) blend: Inertializer,
     /// Placed since the last spawn or teleport.
@@ -115,24 +119,66 @@ pub(super) struct Foot {
 /// skeleton).
 #[derive(Debug, Clone, Default)]
 pub(super) struct PoseBuffers {
-    /// Local rotations of the frame (blended between its two neighbours).
+    /// The pose played: local rotations with the transition offsets applied (the root
+    /// joint's in character space), before IK.
     pub(super) rot: Vec<Quat>,
-    /// Local translations.
-    pub(super) pos: Vec<Vec3>,
-    /// The second frame's rotations (scratch).
-    pub(super) rot_b: Vec<Quat>,
-    /// The second frame's translations (scratch).
-    pub(super) pos_b: Vec<Vec3>,
-    /// Model-space rotations (FK).
+    /// The clip's frame: local rotations (blended between its two neighbouring frames).
+    pub(super) clip_rot: Vec<Quat>,
+    /// The clip's local translations.
+    pub(super) clip_pos: Vec<Vec3>,
+    /// Scratch rotations.
+    pub(super) scratch_rot: Vec<Quat>,
+    /// Scratch translations.
+    pub(super) scratch_pos: Vec<Vec3>,
+    /// Inertialization offsets of the local rotations (scaled axis-angle, decaying).
+    pub(super) rot_offsets: Vec<Spring<Vec3>>,
+    /// Inertialization offsets of the local translations (decaying).
+    pub(super) pos_offsets: Vec<Spring<Vec3>>,
+    /// Whether any offset is still decaying.
+    pub(super) blending: bool,
+    /// Character-space rotations (FK of `rot`).
     pub(super) global_rot: Vec<Quat>,
-    /// Character-space joint positions (after the blend offsets).
+    /// Character-space joint positions (FK).
     pub(super) cs: Vec<Vec3>,
-    /// Inertialization offsets per joint (character space).
-    pub(super) offsets: Vec<Spring<Vec3>>,
-    /// World joint positions after IK (also FK scratch).
+    /// Character-space positions of the frame without the offsets (legs only, while
+    /// blending): where the clip's footbases belong.
+    pub(super) cs_clip: Vec<Vec3>,
+    /// World rotations after IK.
+    pub(super) world_rot: Vec<Quat>,
+    /// World joint positions after IK.
     pub(super) world: Vec<Vec3>,
     /// Joints of the skeleton drawn now (0 when joints are not computed).
     pub(super) joints: usize,
     /// The skeleton family (`SkeletonRig::family`) posed last frame.
     pub(super) skeleton: Option<usize>,
+}
+
+impl PoseBuffers {
+    /// Buffers for skeletons of up to `joints` joints.
+    pub(super) fn new(joints: usize) -> PoseBuffers {
+        PoseBuffers {
+            rot: vec![Quat::IDENTITY; joints],
+            clip_rot: vec![Quat::IDENTITY; joints],
+            clip_pos: vec![Vec3::ZERO; joints],
+            scratch_rot: vec![Quat::IDENTITY; joints],
+            scratch_pos: vec![Vec3::ZERO; joints],
+            rot_offsets: vec![Spring::default(); joints],
+            pos_offsets: vec![Spring::default(); joints],
+            blending: false,
+            global_rot: vec![Quat::IDENTITY; joints],
+            cs: vec![Vec3::ZERO; joints],
+            cs_clip: vec![Vec3::ZERO; joints],
+            world_rot: vec![Quat::IDENTITY; joints],
+            world: vec![Vec3::ZERO; joints],
+            joints: 0,
+            skeleton: None,
+        }
+    }
+
+    /// Forgets every transition offset (after a teleport).
+    pub(super) fn clear_offsets(&mut self) {
+        self.rot_offsets.fill(Spring::default());
+        self.pos_offsets.fill(Spring::default());
+        self.blending = false;
+    }
 }

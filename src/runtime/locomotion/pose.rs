@@ -1,0 +1,176 @@
+//! The pose phase: the clip's frame decoded into character space, a transition blended in
+//! rotation space (every joint's local rotation and translation carries a decaying offset,
+//! so the skeleton stays rigid: bones keep their lengths), and forward kinematics.
+
+use glam::{Quat, Vec3};
+
+use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
+use super::state::PoseBuffers;
+use crate::anim::rotation::yaw_quat;
+use crate::runtime::spring::{Decay, Spring};
+
+/// The rotation taking `to` to `from`, as a scaled axis-angle vector (the shortest way).
+#[inline]
+fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
+    let mut d = from * to.inverse();
+    if d.w < 0.0 {
+        d = -d;
+    }
+    let v = d.to_scaled_axis();
+    if v.is_finite() { v } else { Vec3::ZERO }
+}
+
+/// Forward kinematics over `order` (parents first): local rotations and translations to
+/// character space.
+#[inline]
+pub(super) fn forward_kinematics(
+    parents: &[Option<usize>],
+    order: &[usize],
+    rot: &[Quat],
+    pos: &[Vec3],
+    global_rot: &mut [Quat],
+    global_pos: &mut [Vec3],
+) {
+    for &j in order {
+        match parents[j] {
+            Some(p) => {
+                global_rot[j] = global_rot[p] * rot[j];
+                global_pos[j] = global_pos[p] + global_rot[p] * pos[j];
+            }
+            None => {
+                global_rot[j] = rot[j];
+                global_pos[j] = pos[j];
+            }
+        }
+    }
+}
+
+/// The pose phase for one character: decodes the frame at `time` of `clip`, with the root
+/// joint in character space. On a transition (`transitioned`) offsets take over the
+/// difference to the last frame's pose, within one skeleton family (another family starts
+/// without them): for joints with rest-length bones, in their local rotations (so the bones
+/// stay rigid); for joints whose translation is animated (the root, a hips joint below a
+/// ground-level root), in character space, rotation and position, so a far-away parent
+/// cannot swing them. The offsets decay by `decay`; FK over `order` fills
+/// `pose.global_rot`/`pose.cs`. While offsets remain, `pose.cs_clip` holds the positions
+/// without them (where the clip's footbases belong). Returns the clip's root at `time`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn sample_pose(
+    lib: &Library,
+    span: &ClipSpan,
+    clip: usize,
+    time: f32,
+    rig: &SkeletonRig,
+    order: &[usize],
+    transitioned: bool,
+    decay: &Decay,
+    pose: &mut PoseBuffers,
+) -> RootSample {
+    let root = lib.root_at(span, time);
+    let inv = yaw_quat(-root.yaw);
+    lib.pose_at(
+        clip,
+        span,
+        time,
+        &mut pose.clip_rot,
+        &mut pose.clip_pos,
+        &mut pose.scratch_rot,
+        &mut pose.scratch_pos,
+    );
+    for &j in &rig.roots {
+        pose.clip_rot[j] = inv * pose.clip_rot[j];
+        pose.clip_pos[j] = inv * (pose.clip_pos[j] - root.position);
+    }
+    let same_family = pose.skeleton == Some(rig.family);
+    pose.skeleton = Some(rig.family);
+    if !same_family {
+        // Joints are matched by index: another skeleton starts without offsets.
+        pose.clear_offsets();
+    }
+    if !(pose.blending || transitioned && same_family) {
+        for &j in order {
+            pose.rot[j] = pose.clip_rot[j];
+        }
+        forward_kinematics(
+            &rig.parents,
+            order,
+            &pose.clip_rot,
+            &pose.clip_pos,
+            &mut pose.global_rot,
+            &mut pose.cs,
+        );
+        return root;
+    }
+    // The clip's own pose in character space (rotations in `scratch_rot`).
+    forward_kinematics(
+        &rig.parents,
+        order,
+        &pose.clip_rot,
+        &pose.clip_pos,
+        &mut pose.scratch_rot,
+        &mut pose.cs_clip,
+    );
+    if transitioned && same_family {
+        // Inertialization: `rot`, `global_rot` and `cs` still hold the last frame's pose.
+        for &j in order {
+            let (from, to) = if rig.translated[j] {
+                (pose.global_rot[j], pose.scratch_rot[j])
+            } else {
+                (pose.rot[j], pose.clip_rot[j])
+            };
+            pose.rot_offsets[j] = Spring {
+                value: rotation_offset(from, to),
+                velocity: Vec3::ZERO,
+            };
+            pose.pos_offsets[j] = Spring {
+                value: if rig.translated[j] {
+                    pose.cs[j] - pose.cs_clip[j]
+                } else {
+                    Vec3::ZERO
+                },
+                velocity: Vec3::ZERO,
+            };
+        }
+    }
+    let mut active = false;
+    for &j in order {
+        let (r, p) = (&mut pose.rot_offsets[j], &mut pose.pos_offsets[j]);
+        r.decay(decay);
+        p.decay(decay);
+        active |= r.value != Vec3::ZERO || p.value != Vec3::ZERO;
+        let offset = |q: Quat| {
+            if r.value == Vec3::ZERO {
+                q
+            } else {
+                (Quat::from_scaled_axis(r.value) * q).normalize()
+            }
+        };
+        match rig.parents[j] {
+            Some(parent) if !rig.translated[j] => {
+                pose.rot[j] = offset(pose.clip_rot[j]);
+                pose.global_rot[j] = pose.global_rot[parent] * pose.rot[j];
+                pose.cs[j] = pose.cs[parent] + pose.global_rot[parent] * pose.clip_pos[j];
+            }
+            parent => {
+                pose.global_rot[j] = offset(pose.scratch_rot[j]);
+                pose.cs[j] = pose.cs_clip[j] + p.value;
+                pose.rot[j] = match parent {
+                    Some(parent) => pose.global_rot[parent].inverse() * pose.global_rot[j],
+                    None => pose.global_rot[j],
+                };
+            }
+        }
+    }
+    pose.blending = active;
+    root
+}
+
+/// Where the legs' joints are in the clip's own pose (without transition offsets).
+#[inline]
+pub(super) fn clip_position(pose: &PoseBuffers, j: usize) -> Vec3 {
+    if pose.blending {
+        pose.cs_clip[j]
+    } else {
+        pose.cs[j]
+    }
+}

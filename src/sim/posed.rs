@@ -1,0 +1,189 @@
+//! Metrics of what the user gets: the posed skeleton after IK, in the world, against the
+//! ground under it. Nothing here is weighted.
+
+use glam::Vec3;
+
+use super::{CONTACT_TOLERANCE, POP_ACCELERATION, Recording};
+use crate::runtime::ground::Ground;
+
+/// The raw samples of one character (kept for percentiles over many characters).
+#[derive(Debug, Clone, Default)]
+pub struct PosedSamples {
+    /// Per planted foot-frame: the lowest sole point's distance from the ground under it
+    /// (absolute), metres.
+    pub contact: Vec<f64>,
+    /// Per pair of consecutive planted frames of a foot: how far the sole point in contact
+    /// (the lower one) moved horizontally, metres.
+    pub slide: Vec<f64>,
+    /// Foot-frames.
+    pub foot_frames: usize,
+    /// Foot-frames with a sole point or a foot or toe joint more than
+    /// [`CONTACT_TOLERANCE`] below the ground.
+    pub penetrating: usize,
+    /// The largest deviation of any bone from its rest length, metres.
+    pub bone_error_max: f64,
+    /// Joint-frames whose acceleration exceeds [`POP_ACCELERATION`].
+    pub pops: usize,
+    /// Seconds simulated.
+    pub seconds: f64,
+}
+
+fn height(ground: &dyn Ground, p: Vec3) -> f32 {
+    ground
+        .raycast_down(p.x, p.z, p.y + 50.0)
+        .map_or(f32::INFINITY, |h| p.y - h.height)
+}
+
+/// Measures character `c` of `rec` over `ground`.
+pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> PosedSamples {
+    let n = rec.names.len();
+    let legs = rec.legs;
+    let frames = rec.frames;
+    let mut out = PosedSamples {
+        seconds: frames as f64 * rec.dt as f64,
+        ..PosedSamples::default()
+    };
+    let planted = |f: usize, k: usize| rec.feet[(f * n + c) * legs + k][4] > 0.5;
+    let soles = |f: usize, k: usize| rec.soles[(f * n + c) * legs + k];
+    let joints = |f: usize| rec.joints.get(f * n + c);
+    for f in 0..frames {
+        let skeleton = joints(f).map(|j| j.0);
+        for k in 0..legs {
+            let [heel, toe] = soles(f, k);
+            let (hh, ht) = (height(ground, heel), height(ground, toe));
+            out.foot_frames += 1;
+            let mut lowest = hh.min(ht);
+            if let (Some((s, js)), Some(fj)) =
+                (joints(f), skeleton.and_then(|s| rec.foot_joints.get(s)))
+                && let Some(pair) = fj.get(k)
+                && js.len() > pair[0].max(pair[1])
+            {
+                let _ = s;
+                lowest = lowest
+                    .min(height(ground, js[pair[0]]))
+                    .min(height(ground, js[pair[1]]));
+            }
+            if lowest < -CONTACT_TOLERANCE {
+                out.penetrating += 1;
+            }
+            if planted(f, k) {
+                out.contact.push(hh.min(ht).abs() as f64);
+                if f > 0 && planted(f - 1, k) {
+                    let [ph, pt] = soles(f - 1, k);
+                    let (now, before) = if hh <= ht { (heel, ph) } else { (toe, pt) };
+                    let d = Vec3::new(now.x - before.x, 0.0, now.z - before.z).length();
+                    if d.is_finite() {
+                        out.slide.push(d as f64);
+                    }
+                }
+            }
+        }
+        // Bone lengths.
+        if let Some((s, js)) = joints(f)
+            && let (Some(rest), Some(parents)) = (rec.rest_lengths.get(*s), rec.parents.get(*s))
+        {
+            for (j, (&len, &p)) in rest.iter().zip(parents).enumerate() {
+                if p < 0 || !len.is_finite() || j >= js.len() {
+                    continue;
+                }
+                let d = ((js[j] - js[p as usize]).length() - len).abs() as f64;
+                out.bone_error_max = out.bone_error_max.max(d);
+            }
+        }
+        // Pops: second differences over three frames of one skeleton.
+        if f >= 1
+            && f + 1 < frames
+            && let (Some((s0, a)), Some((s1, b)), Some((s2, cc))) =
+                (joints(f - 1), joints(f), joints(f + 1))
+            && s0 == s1
+            && s1 == s2
+        {
+            let limit = POP_ACCELERATION * rec.dt * rec.dt;
+            for j in 0..b.len().min(a.len()).min(cc.len()) {
+                let acc = cc[j] - 2.0 * b[j] + a[j];
+                out.pops += usize::from(acc.length() > limit);
+            }
+        }
+    }
+    out
+}
+
+/// The `q` quantile of `v` (nearest rank; 0 when empty). Sorts `v`.
+pub fn quantile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// The mean of `v` (0 when empty).
+pub fn mean(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        0.0
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::runtime::ground::FlatGround;
+
+    /// A recording of one one-legged character with a planted foot on flat ground.
+    fn recording(frames: usize, foot: impl Fn(usize) -> (Vec3, bool)) -> Recording {
+        let mut rec = Recording {
+            dt: 1.0 / 60.0,
+            legs: 1,
+            names: vec!["a".into()],
+            frames,
+            parents: vec![vec![-1, 0]],
+            rest_lengths: vec![vec![f32::NAN, 0.5]],
+            foot_joints: vec![vec![[1, 1]]],
+            ..Recording::default()
+        };
+        for f in 0..frames {
+            let (p, planted) = foot(f);
+            rec.feet
+                .push([p.x, p.y, p.z, 0.0, f32::from(u8::from(planted)), 0.0]);
+            rec.soles.push([p, p + Vec3::new(0.0, 0.0, 0.2)]);
+            rec.joints
+                .push((0, vec![p + Vec3::new(0.0, 0.6, 0.0), p + Vec3::Y * 0.1]));
+        }
+        rec
+    }
+
+    #[test]
+    fn a_sliding_foot_in_the_air_counts_in_full() {
+        // Planted, 10 cm up, sliding 1 cm a frame: the height-weighted skate would say 0.
+        let rec = recording(60, |f| (Vec3::new(0.01 * f as f32, 0.1, 0.0), true));
+        let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
+        assert_eq!(m.contact.len(), 60);
+        assert!(m.contact.iter().all(|&h| (h - 0.1).abs() < 1e-6));
+        assert_eq!(m.slide.len(), 59);
+        assert!(m.slide.iter().all(|&d| (d - 0.01).abs() < 1e-6));
+        assert_eq!(m.penetrating, 0);
+        // The bone from joint 0 to 1 is 0.5 long at rest and 0.5 here.
+        assert!(m.bone_error_max < 1e-6);
+        assert_eq!(m.pops, 0);
+    }
+
+    #[test]
+    fn penetration_bones_and_pops_are_seen() {
+        let rec = recording(30, |f| {
+            let y = if f == 15 { -0.05 } else { 0.0 };
+            (Vec3::new(0.0, y, 0.0), false)
+        });
+        let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
+        assert!(m.contact.is_empty() && m.slide.is_empty());
+        assert_eq!(m.penetrating, 1);
+        // A 5 cm dip for one frame is a pop of both joints at frames 14, 15 and 16.
+        assert_eq!(m.pops, 6);
+        assert!(m.bone_error_max < 1e-6);
+        let mut stretched = recording(3, |_| (Vec3::ZERO, true));
+        stretched.joints[1].1[0].y += 0.02;
+        let m = measure_character(&stretched, &FlatGround { height: 0.0 }, 0);
+        assert!((m.bone_error_max - 0.02).abs() < 1e-6);
+    }
+}
