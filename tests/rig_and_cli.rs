@@ -222,12 +222,13 @@ fn simulate_writes_the_documented_outputs() {
     let frames = 720; // 12 s at 60 Hz, one character
     assert_eq!(
         header("root.csv"),
-        ("frame,time,character,x,y,z,yaw".into(), frames)
+        ("frame,time,character,x,y,z,yaw,clip,clip_frame".into(), frames)
     );
     assert_eq!(
         header("feet.csv"),
         (
-            "frame,time,character,foot,x,y,z,yaw,planted".into(),
+            "frame,time,character,foot,x,y,z,yaw,planted,heel_x,heel_y,heel_z,toe_x,toe_y,toe_z"
+                .into(),
             2 * frames
         )
     );
@@ -243,7 +244,14 @@ fn simulate_writes_the_documented_outputs() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     for key in [
-        "skate_mm_per_frame",
+        "skate_weighted_mm_per_frame",
+        "contact_p99_m",
+        "slide_mean_mm",
+        "penetration",
+        "bone_error_max_m",
+        "pops_per_second",
+        "transitions_per_second",
+        "landing_height_p99_m",
         "prediction_mean_m",
         "path_rms_m",
         "stop_root_max_m",

@@ -108,20 +108,19 @@ pub const POP_ACCELERATION: f32 = 0.03 * 3600.0;
 /// (penetration), metres.
 pub const CONTACT_TOLERANCE: f32 = 0.01;
 
-/// Pops per second of the database's own clips: joint-frames (world positions, every joint)
-/// whose acceleration by second differences at the clip's own rate exceeds
-/// [`POP_ACCELERATION`].
-pub fn source_pops_per_second(db: &Database) -> f64 {
+/// Pops per second of the database's own clips played at the simulation's rate: world
+/// joint positions of every frame, resampled to steps of `dt` by linear interpolation (as
+/// the runtime plays them), counted like the simulation's (joint-frames whose acceleration
+/// by second differences exceeds [`POP_ACCELERATION`]).
+pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
     let schema = db.schema();
     let (mut pops, mut seconds) = (0u64, 0.0f64);
-    let max = schema
-        .skeletons
-        .iter()
-        .map(|s| s.joints.len())
-        .max()
-        .unwrap_or(0);
+    let max = schema.skeletons.iter().map(|s| s.joints.len()).max().unwrap_or(0);
     let (mut rot, mut pos) = (vec![glam::Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
     let mut grot = vec![glam::Quat::IDENTITY; max];
+    if !(dt > 0.0) {
+        return 0.0;
+    }
     for (clip, c) in db.clips().iter().enumerate() {
         let skel = &schema.skeletons[c.skeleton.get() as usize];
         let joints = skel.joints.len();
@@ -149,21 +148,25 @@ pub fn source_pops_per_second(db: &Database) -> f64 {
                 }
             }
         }
-        let limit = POP_ACCELERATION / (fps * fps);
-        for f in 1..frames - 1 {
+        let at = |t: f32, j: usize| {
+            let i = (t.floor() as usize).min(frames - 1);
+            let k = (i + 1).min(frames - 1);
+            let u = t - i as f32;
+            world[i * joints + j].lerp(world[k * joints + j], u)
+        };
+        let step = dt * fps;
+        let steps = ((frames - 1) as f32 / step).floor() as usize;
+        let limit = POP_ACCELERATION * dt * dt;
+        for s in 1..steps {
+            let t = s as f32 * step;
             for j in 0..joints {
-                let a = world[(f + 1) * joints + j] - 2.0 * world[f * joints + j]
-                    + world[(f - 1) * joints + j];
+                let a = at(t + step, j) - 2.0 * at(t, j) + at(t - step, j);
                 pops += u64::from(a.length() > limit);
             }
         }
-        seconds += (frames - 2) as f64 / fps as f64;
+        seconds += steps.saturating_sub(1) as f64 * dt as f64;
     }
-    if seconds > 0.0 {
-        pops as f64 / seconds
-    } else {
-        0.0
-    }
+    if seconds > 0.0 { pops as f64 / seconds } else { 0.0 }
 }
 
 /// Runs `scenario` on `db` and records it (world joint positions included, for the pose
@@ -255,7 +258,7 @@ pub fn run(
                 )
             })
             .collect(),
-        source_pops_per_second: source_pops_per_second(db),
+        source_pops_per_second: source_pops_per_second(db, scenario.dt),
         write_joints: joints,
         ..Recording::default()
     };

@@ -32,9 +32,8 @@ fn animated(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, j: usize) -> Vec3 {
 }
 
 /// The ankle goal of one leg: the footbase target plus the animated ankle offset, turned
-/// with the target's yaw and tilted to the ground; then raised (or, for a planted foot,
-/// also lowered) so the lowest sole point is on the ground and no sole point or foot joint
-/// is below it.
+/// with the target's yaw and tilted to the ground; then raised so no sole point is below
+/// the ground (and a planted foot's lowest sole point is on it).
 pub(super) fn ankle_goal(
     ctx: &FrameCtx,
     body: &Body,
@@ -84,16 +83,13 @@ pub(super) fn ankle_goal(
     };
     let clearance = |p: Vec3| ctx.ground_under(p).map_or(f32::INFINITY, |g| p.y - g);
     let soles = ctx.rig.soles[leg];
-    let sole =
-        clearance(point(soles[0].0, soles[0].1)).min(clearance(point(soles[1].0, soles[1].1)));
-    let joints = ctx.rig.foot_joints[leg];
-    let joint =
-        clearance(point(joints[0], Vec3::ZERO)).min(clearance(point(joints[1], Vec3::ZERO)));
+    let sole = clearance(point(soles[0].0, soles[0].1))
+        .min(clearance(point(soles[1].0, soles[1].1)));
+    // A planted foot stands on the ground; a swinging one is only kept above it.
     let lift = if foot.out.planted {
-        // A planted foot stands on the ground.
-        (-sole).max(-joint)
+        -sole
     } else {
-        (-sole).max(-joint).max(0.0)
+        (-sole).max(0.0)
     };
     if lift.is_finite() {
         position.y += lift;

@@ -24,9 +24,6 @@ pub(crate) struct SkeletonRig {
     pub below_ankle: Vec<Vec<usize>>,
     /// Per leg: the heel and toe sole points (joint, offset in its space).
     pub soles: Vec<[(usize, Vec3); 2]>,
-    /// Per leg: the joints checked against the ground besides the sole points (the ankle
-    /// and the toe joint, if any).
-    pub foot_joints: Vec<[usize; 2]>,
     /// Joints without a parent.
     pub roots: Vec<usize>,
     /// Per joint: its translation is animated (or it is a root), so its bone has no rest
@@ -162,11 +159,6 @@ impl<'db> Library<'db> {
                         ]
                     })
                     .collect();
-                let foot_joints = s
-                    .legs
-                    .iter()
-                    .map(|l| [l.chain[2], l.toe.unwrap_or(l.chain[2])])
-                    .collect();
                 SkeletonRig {
                     family: 0,
                     roots: (0..parents.len())
@@ -178,7 +170,6 @@ impl<'db> Library<'db> {
                         .map(|j| j.translated || j.parent.is_none())
                         .collect(),
                     soles,
-                    foot_joints,
                     all: (0..parents.len()).collect(),
                     ik_joints: (0..parents.len()).filter(|&j| needed[j]).collect(),
                     parents,
