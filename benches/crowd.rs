@@ -31,6 +31,8 @@ fn database() -> (Database, SearchIndex) {
     let c = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
     let config = BakeConfig {
         mirror: true,
+        // Search speed is measured on the whole corpus, skeletons mixed.
+        allow_mixed_skeletons: true,
         ..Default::default()
     };
     let (bytes, _) = bake_to_bytes(&[c.join("lafan1"), c.join("bandai")], &config, &|| {}).unwrap();

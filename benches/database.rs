@@ -44,6 +44,7 @@ fn bench_bake(c: &mut Criterion) {
     for (name, mirror) in [("human", false), ("human_mirrored", true)] {
         let config = BakeConfig {
             mirror,
+            allow_mixed_skeletons: true,
             ..Default::default()
         };
         let (_, report) = bake_to_bytes(&inputs, &config, &|| {}).expect("corpus bakes");

@@ -34,6 +34,8 @@ fn corpus_db() -> Database {
         .collect();
     let config = BakeConfig {
         mirror: true,
+        // Search speed is measured on the whole corpus, skeletons mixed.
+        allow_mixed_skeletons: true,
         ..Default::default()
     };
     Database::from_bytes(&bake_to_bytes(&inputs, &config, &|| {}).unwrap().0).unwrap()

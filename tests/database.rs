@@ -513,3 +513,47 @@ fn embedded_bytes_open_without_a_file() {
     let copy = Database::from_static(&leaked[1..]).unwrap();
     assert_eq!(copy.features(), db.features());
 }
+
+/// A database mixing skeletons (LAFAN1 and Bandai) is refused with a clear error unless
+/// asked for; the LAFAN1 obstacle clip's frames on the box are tagged `off_floor`, the
+/// plain walks' are not.
+#[test]
+fn mixed_skeletons_are_refused_and_off_floor_frames_tagged() {
+    let corpus = repo().join("../shared/corpus");
+    let lafan = corpus.join("lafan1/obstacles1_subject1.bvh");
+    let bandai = corpus.join("bandai/dataset-1/dataset-1_walk_normal_001.bvh");
+    let inputs = [lafan.clone(), bandai];
+    let e = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("different skeletons") && e.contains("allow_mixed_skeletons"),
+        "{e}"
+    );
+    let mixed = BakeConfig {
+        allow_mixed_skeletons: true,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(&inputs, &mixed, &|| {}).unwrap();
+    assert_eq!(Database::from_bytes(&bytes).unwrap().clip_count(), 2);
+
+    let walk = corpus.join("lafan1/walk4_subject1.bvh");
+    let (bytes, _) = bake_to_bytes(&[lafan, walk], &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let s = db.schema();
+    let bit = 1u64 << s.tags.iter().position(|t| t == "off_floor").expect("tag");
+    let share = |name: &str| {
+        let i = s.clip_names.iter().position(|n| n == name).unwrap();
+        let c = &db.clips()[i];
+        let (a, n) = (c.first_frame.get() as usize, c.frames.get() as usize);
+        db.frame_tags()[a..a + n]
+            .iter()
+            .filter(|&&t| t & bit != 0)
+            .count() as f64
+            / n as f64
+    };
+    let (obstacles, walk) = (share("obstacles1_subject1"), share("walk4_subject1"));
+    println!("off_floor: obstacles {obstacles:.3}, walk {walk:.3}");
+    assert!(obstacles > 0.05, "obstacles {obstacles}");
+    assert!(walk < 0.01, "walk {walk}");
+}

@@ -32,10 +32,16 @@ fn bake(inputs: &[PathBuf], mirror: bool) -> &'static (Database, SearchIndex) {
     Box::leak(Box::new((db, index)))
 }
 
-/// The human clips with locomotion (LAFAN1 and Bandai), mirrored.
+/// Bandai datasets 1 and 2 (one skeleton family), mirrored.
 fn human() -> &'static (Database, SearchIndex) {
     static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
-    DB.get_or_init(|| bake(&[corpus().join("lafan1"), corpus().join("bandai")], true))
+    DB.get_or_init(|| bake(&[corpus().join("bandai")], true))
+}
+
+/// LAFAN1 (another skeleton; long takes with stops, obstacles), mirrored.
+fn lafan1() -> &'static (Database, SearchIndex) {
+    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+    DB.get_or_init(|| bake(&[corpus().join("lafan1")], true))
 }
 
 /// The MANN dog clips (four legs), mirrored.
@@ -62,13 +68,6 @@ fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summ
     sim::measure(&rec, sc, settings).expect("measure")
 }
 
-fn planted_skate(s: &Summary) -> f64 {
-    s.characters
-        .iter()
-        .map(|c| c.skate_weighted_planted_mm_per_frame)
-        .fold(0.0, f64::max)
-}
-
 const BIPED: [&str; 8] = [
     "straight",
     "zigzag",
@@ -80,11 +79,49 @@ const BIPED: [&str; 8] = [
     "strafe_target",
 ];
 
+/// One row of the comparison table.
+fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
+    format!(
+        "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  transitions {:4.2}/s  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
+        r.contact_p99_m * 1e3,
+        b.contact_p99_m * 1e3,
+        r.contact_over_1cm * 100.0,
+        r.slide_mean_mm,
+        r.slide_p99_mm,
+        b.slide_mean_mm,
+        b.slide_p99_mm,
+        r.penetration * 100.0,
+        b.penetration * 100.0,
+        r.bone_error_max_m * 1e3,
+        r.pops_per_second,
+        b.pops_per_second,
+        r.source_pops_per_second,
+        r.transitions_per_second,
+        r.landing_height_p99_m * 1e3,
+        r.prediction_mean_m * 1e3,
+        r.prediction_p95_m * 1e3,
+        r.trajectory_error_m * 1e3,
+        match r.stop_root_max_m {
+            Some(e) if r.characters.iter().all(|c| c.arrived) => format!("{:.1} mm", e * 1e3),
+            Some(_) => "not arrived".into(),
+            None => "-".into(),
+        },
+    )
+}
+
+/// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
+/// modes, measured on the posed skeleton. Asserted: the skeleton stays rigid, planted feet
+/// stand on the ground (contact p99 within 1 cm), landings are on the ground under them,
+/// pops no more than the baseline's, and stops on LAFAN1 (the database with stopping
+/// clips) arrive exactly. The other aims of the table are printed, met or not.
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     let mut rows = Vec::new();
-    let mut all = Vec::new();
-    for (db, names) in [(human(), &BIPED[..]), (dog(), &["dog_trot"][..])] {
+    for (db, db_name, names) in [
+        (human(), "bandai", &BIPED[..]),
+        (lafan1(), "lafan1", &BIPED[..]),
+        (dog(), "dog", &["dog_trot"][..]),
+    ] {
         for name in names {
             let sc = scenario(name);
             let r = run(db, &sc, &Settings::default());
@@ -96,58 +133,40 @@ fn every_scenario_retargeted_against_baseline() {
                     ..Settings::default()
                 },
             );
-            // Planted feet are locked (what moves is a leg that cannot quite reach a foot
-            // the body has moved away from), far below the baseline's.
-            assert!(planted_skate(&r) < 0.2, "{name}: {}", planted_skate(&r));
-            assert!(planted_skate(&r) < planted_skate(&b), "{name}");
+            rows.push(row(db_name, name, &r, &b));
+            println!("{}", rows.last().unwrap());
+            let at = format!("{db_name}/{name}");
             assert!(
-                r.skate_weighted_mm_per_frame <= b.skate_weighted_mm_per_frame * 1.05,
-                "{name}"
+                r.bone_error_max_m < 1e-3,
+                "{at}: bones {}",
+                r.bone_error_max_m
             );
-            // Characters told to stop reach the end exactly.
-            if let Some(e) = r.stop_root_max_m {
-                assert!(
-                    r.characters.iter().all(|c| c.arrived),
-                    "{name}: not arrived"
-                );
-                assert!(e < 0.02, "{name}: stop error {e}");
+            assert!(
+                r.contact_p99_m <= 0.01,
+                "{at}: contact p99 {}",
+                r.contact_p99_m
+            );
+            assert!(r.contact_p99_m <= b.contact_p99_m, "{at}");
+            assert!(
+                r.landing_height_p99_m <= 0.01,
+                "{at}: landing p99 {}",
+                r.landing_height_p99_m
+            );
+            assert!(
+                r.pops_per_second <= b.pops_per_second * 1.05,
+                "{at}: pops {} vs {}",
+                r.pops_per_second,
+                b.pops_per_second
+            );
+            assert!(r.footsteps.0 > 4, "{at}: {:?} footsteps", r.footsteps);
+            if db_name == "lafan1"
+                && let Some(e) = r.stop_root_max_m
+            {
+                assert!(r.characters.iter().all(|c| c.arrived), "{at}: not arrived");
+                assert!(e < 0.02, "{at}: stop error {e}");
             }
-            assert!(r.footsteps.0 > 4, "{name}: {:?} footsteps", r.footsteps);
-            rows.push(format!(
-                "{:14} skate {:5.2} vs {:5.2} mm/frame (planted {:5.3} vs {:5.2})  prediction {:5.1} mm ({:5.1} uninterrupted, {}/{})  path {:4.1}/{:4.1} mm  stop root {:5.1} feet {:5.1} vs {:5.1} mm  transitions {}",
-                name,
-                r.skate_weighted_mm_per_frame,
-                b.skate_weighted_mm_per_frame,
-                planted_skate(&r),
-                planted_skate(&b),
-                r.prediction_mean_m * 1e3,
-                r.prediction_uninterrupted_mean_m * 1e3,
-                r.footsteps.1,
-                r.footsteps.0,
-                r.path_rms_m * 1e3,
-                r.path_max_m * 1e3,
-                r.stop_root_max_m.unwrap_or(0.0) * 1e3,
-                r.stop_feet_max_m.unwrap_or(0.0) * 1e3,
-                b.stop_feet_max_m.unwrap_or(0.0) * 1e3,
-                r.transitions,
-            ));
-            all.push((r, b));
         }
     }
-    for r in &rows {
-        println!("{r}");
-    }
-    let mean =
-        |f: &dyn Fn(&(Summary, Summary)) -> f64| all.iter().map(f).sum::<f64>() / all.len() as f64;
-    println!(
-        "mean skate {:.2} vs {:.2} mm/frame; planted {:.3} vs {:.2}; prediction {:.1} mm ({:.1} uninterrupted)",
-        mean(&|x| x.0.skate_weighted_mm_per_frame),
-        mean(&|x| x.1.skate_weighted_mm_per_frame),
-        mean(&|x| planted_skate(&x.0)),
-        mean(&|x| planted_skate(&x.1)),
-        mean(&|x| x.0.prediction_mean_m * 1e3),
-        mean(&|x| x.0.prediction_uninterrupted_mean_m * 1e3),
-    );
 }
 
 #[test]

@@ -222,7 +222,10 @@ fn simulate_writes_the_documented_outputs() {
     let frames = 720; // 12 s at 60 Hz, one character
     assert_eq!(
         header("root.csv"),
-        ("frame,time,character,x,y,z,yaw,clip,clip_frame".into(), frames)
+        (
+            "frame,time,character,x,y,z,yaw,clip,clip_frame".into(),
+            frames
+        )
     );
     assert_eq!(
         header("feet.csv"),

@@ -39,6 +39,10 @@ pub struct BakeConfig {
     pub mirror: bool,
     /// Features, weights and channels.
     pub features: FeatureConfig,
+    /// Allow clips of skeletons with different joints (names or hierarchy) in one
+    /// database. A character then changes skeleton when motion matching moves it between
+    /// them, so this is for search-only uses; by default such a bake is refused.
+    pub allow_mixed_skeletons: bool,
 }
 
 impl BakeConfig {
@@ -94,7 +98,102 @@ struct Prepared {
     analysis: ClipAnalysis,
     features: ClipFeatures,
     tags: Vec<String>,
+    /// Per frame: the support is not the clip's floor (tagged [`OFF_FLOOR`]).
+    off_floor: Vec<bool>,
     mirrored: bool,
+}
+
+/// The frame tag of frames whose support is not the clip's floor: a foot planted more than
+/// [`OFF_FLOOR_HEIGHT`] above it (standing or stepping on an obstacle, climbing), or all
+/// feet off the ground for longer than [`OFF_FLOOR_FLIGHT`] (a jump), with
+/// [`OFF_FLOOR_MARGIN`] either side. Ground locomotion forbids it by default
+/// (`Settings::forbid_tags`).
+pub const OFF_FLOOR: &str = "off_floor";
+
+/// How high above the clip's floor a plant is off it, metres.
+pub const OFF_FLOOR_HEIGHT: f32 = 0.05;
+
+/// How long every foot may be in the air before the clip is jumping, seconds.
+pub const OFF_FLOOR_FLIGHT: f32 = 0.3;
+
+/// Frames this close to off-floor frames are off-floor too (stepping up, landing), seconds.
+pub const OFF_FLOOR_MARGIN: f32 = 0.2;
+
+/// Refuses clips of more than one skeleton family (joint names and parents): a character
+/// must never change skeleton mid-run.
+fn check_one_skeleton(clips: &[Prepared]) -> Result<()> {
+    let shape = |c: &Prepared| -> Vec<(String, Option<usize>)> {
+        c.clip
+            .clip
+            .skeleton
+            .joints
+            .iter()
+            .map(|j| (j.name.clone(), j.parent))
+            .collect()
+    };
+    let Some(first) = clips.first() else {
+        return Ok(());
+    };
+    let reference = shape(first);
+    if let Some(other) = clips.iter().find(|c| shape(c) != reference) {
+        let count = clips.iter().filter(|c| shape(c) == reference).count();
+        return Err(Error::InvalidArgument(format!(
+            "the clips have different skeletons: {} ({} joints, root {:?}; {count} clips) and {} ({} joints, root {:?}); \
+             a character would change skeleton mid-run. Bake each skeleton into its own database, \
+             or set allow_mixed_skeletons = true in the bake configuration for a search-only database",
+            first.clip.clip.name,
+            reference.len(),
+            reference.first().map_or("", |j| j.0.as_str()),
+            other.clip.clip.name,
+            other.clip.clip.skeleton.joints.len(),
+            other
+                .clip
+                .clip
+                .skeleton
+                .joints
+                .first()
+                .map_or("", |j| j.name.as_str()),
+        )));
+    }
+    Ok(())
+}
+
+/// Which frames of an analysed clip are off its floor (see [`OFF_FLOOR`]).
+fn off_floor_frames(
+    frames: usize,
+    fps: f32,
+    plants: &[Vec<crate::offline::strides::Plant>],
+) -> Vec<bool> {
+    let mut off = vec![false; frames];
+    let mut planted = vec![false; frames];
+    for p in plants.iter().flatten() {
+        for f in p.start..=p.end.min(frames.saturating_sub(1)) {
+            planted[f] = true;
+            off[f] |= p.position.y > OFF_FLOOR_HEIGHT;
+        }
+    }
+    // Flights inside the clip (not touching its ends, where the plants are unknown).
+    let longest = (OFF_FLOOR_FLIGHT * fps).ceil() as usize;
+    let mut f = 0;
+    while f < frames {
+        if planted[f] {
+            f += 1;
+            continue;
+        }
+        let start = f;
+        while f < frames && !planted[f] {
+            f += 1;
+        }
+        if start > 0 && f < frames && f - start > longest {
+            off[start..f].fill(true);
+        }
+    }
+    let margin = (OFF_FLOOR_MARGIN * fps).round() as usize;
+    let marked: Vec<usize> = (0..frames).filter(|&f| off[f]).collect();
+    for f in marked {
+        off[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
+    }
+    off
 }
 
 /// Tags of a clip: the words of its file name (without numbers), plus those listed in a
@@ -134,6 +233,11 @@ fn prepare_imported(
     let mut one = |clip: ImportedClip, mirrored: bool, mut tags: Vec<String>| {
         let analysis = analyse(&clip, &AnalysisOptions::default());
         let features = clip_features(&clip, &analysis, &config.features);
+        let off_floor = off_floor_frames(
+            clip.clip.frames(),
+            1.0 / clip.clip.frame_time as f32,
+            &analysis.plants,
+        );
         if mirrored {
             tags.push("mirror".into());
         }
@@ -142,6 +246,7 @@ fn prepare_imported(
             analysis,
             features,
             tags,
+            off_floor,
             mirrored,
         });
     };
@@ -376,6 +481,9 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         }
         skeleton_of.push(idx);
     }
+    if !config.allow_mixed_skeletons {
+        check_one_skeleton(clips)?;
+    }
     let skeleton_infos: Vec<SkeletonInfo> = skeletons
         .iter()
         .map(|(c, translated)| SkeletonInfo {
@@ -414,20 +522,29 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         })
         .collect();
 
-    // Tags: the most common 64.
+    // Tags: the frame tag `off_floor` when any frame has it, then the most common clip tags
+    // (64 in all).
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
     for c in clips {
         for t in &c.tags {
-            *counts.entry(t.as_str()).or_default() += 1;
+            if t != OFF_FLOOR {
+                *counts.entry(t.as_str()).or_default() += 1;
+            }
         }
     }
     let mut by_count: Vec<(&str, usize)> = counts.into_iter().collect();
     by_count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
-    let mut tags: Vec<String> = by_count
-        .iter()
-        .take(64)
-        .map(|(t, _)| t.to_string())
+    let any_off_floor = clips.iter().any(|c| c.off_floor.contains(&true));
+    let mut tags: Vec<String> = any_off_floor
+        .then(|| OFF_FLOOR.to_string())
+        .into_iter()
         .collect();
+    tags.extend(
+        by_count
+            .iter()
+            .take(64 - tags.len())
+            .map(|(t, _)| t.to_string()),
+    );
     tags.sort();
     let tag_mask = |names: &[String]| -> u64 {
         names
@@ -435,6 +552,8 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
             .filter_map(|t| tags.iter().position(|x| x == t))
             .fold(0u64, |m, i| m | (1 << i))
     };
+
+    let off_floor_bit = tag_mask(&[OFF_FLOOR.to_string()]);
 
     // Normalisation: mean per dimension, one standard deviation per group.
     let mut mean = vec![0f64; dims];
@@ -520,7 +639,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 features[d * padded + g] = (row[d] - mean32[d]) * dim_factor[d];
             }
             flags[g] = cf.flags[f] | if c.mirrored { frame_flags::MIRRORED } else { 0 };
-            frame_tags[g] = tag_mask(&c.tags);
+            frame_tags[g] = tag_mask(&c.tags) | if c.off_floor[f] { off_floor_bit } else { 0 };
             stop[g] = cf.stop_distance[f];
             speed[g] = cf.speed[f];
             let rm = &c.clip.root_motion;

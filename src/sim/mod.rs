@@ -115,7 +115,12 @@ pub const CONTACT_TOLERANCE: f32 = 0.01;
 pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
     let schema = db.schema();
     let (mut pops, mut seconds) = (0u64, 0.0f64);
-    let max = schema.skeletons.iter().map(|s| s.joints.len()).max().unwrap_or(0);
+    let max = schema
+        .skeletons
+        .iter()
+        .map(|s| s.joints.len())
+        .max()
+        .unwrap_or(0);
     let (mut rot, mut pos) = (vec![glam::Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
     let mut grot = vec![glam::Quat::IDENTITY; max];
     if !(dt > 0.0) {
@@ -166,7 +171,11 @@ pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
         }
         seconds += steps.saturating_sub(1) as f64 * dt as f64;
     }
-    if seconds > 0.0 { pops as f64 / seconds } else { 0.0 }
+    if seconds > 0.0 {
+        pops as f64 / seconds
+    } else {
+        0.0
+    }
 }
 
 /// Runs `scenario` on `db` and records it (world joint positions included, for the pose

@@ -107,6 +107,8 @@ pub struct Crowd<'db> {
     overdue_results: Vec<SearchResult>,
     kernel: Kernel,
     naive_scratch: Scratch,
+    /// Tag masks every chosen frame must have, and must not have.
+    tags: (u64, u64),
     events: Vec<FootstepEvent>,
 }
 
@@ -171,6 +173,10 @@ impl<'db> Crowd<'db> {
         threads: usize,
         capacity: usize,
     ) -> Result<Crowd<'db>> {
+        let tags = (
+            lib.tag_mask(&settings.require_tags, true)?,
+            lib.tag_mask(&settings.forbid_tags, false)?,
+        );
         let searcher = Arc::new(Searcher::new(threads, lib.dims(), capacity)?);
         let legs = lib.legs();
         let dims = lib.dims();
@@ -195,6 +201,7 @@ impl<'db> Crowd<'db> {
             overdue_results: Vec::with_capacity(capacity),
             kernel: Kernel::best(),
             naive_scratch: Scratch::new(dims),
+            tags,
             events: Vec::with_capacity(capacity * legs),
         })
     }
@@ -478,6 +485,7 @@ impl<'db> Crowd<'db> {
         };
         let lib = &self.lib;
         let settings = &self.settings;
+        let tags = self.tags;
         let legs = lib.legs();
         let dims = lib.dims();
         let n = self.ids.len();
@@ -503,6 +511,8 @@ impl<'db> Crowd<'db> {
                 decide(lib, settings, dt, pb, body, ss);
                 if ss.wants {
                     build_query(lib, settings, goal, pb, body, ss, q, filter);
+                    filter.require_tags |= tags.0;
+                    filter.forbid_tags |= tags.1;
                     (ss.continue_cost, ss.bounded) =
                         continuing(lib, settings, goal, pb, body, ss, q);
                 }
@@ -641,6 +651,7 @@ impl<'db> Crowd<'db> {
                         body.transitioned = !body.fresh;
                         stats.transitions += usize::from(!body.fresh);
                         ss.transitions += u32::from(!body.fresh);
+                        ss.dwell = 0.0;
                     }
                 }
                 SearchResult::NoMatch { exact } if ss.bounded => {

@@ -83,8 +83,8 @@ pub(super) fn ankle_goal(
     };
     let clearance = |p: Vec3| ctx.ground_under(p).map_or(f32::INFINITY, |g| p.y - g);
     let soles = ctx.rig.soles[leg];
-    let sole = clearance(point(soles[0].0, soles[0].1))
-        .min(clearance(point(soles[1].0, soles[1].1)));
+    let sole =
+        clearance(point(soles[0].0, soles[0].1)).min(clearance(point(soles[1].0, soles[1].1)));
     // A planted foot stands on the ground; a swinging one is only kept above it.
     let lift = if foot.out.planted {
         -sole

@@ -218,6 +218,26 @@ impl<'db> Library<'db> {
         })
     }
 
+    /// The tag mask of `names`: every name must be one of the database's tags when
+    /// `strict`, else unknown names are left out.
+    pub fn tag_mask(&self, names: &[String], strict: bool) -> Result<u64> {
+        let tags = &self.db.schema().tags;
+        let mut mask = 0u64;
+        for n in names {
+            match tags.iter().position(|t| t == n) {
+                Some(i) => mask |= 1 << i,
+                None if strict => {
+                    return Err(Error::InvalidArgument(format!(
+                        "the database has no tag {n:?} (it has {})",
+                        tags.join(", ")
+                    )));
+                }
+                None => {}
+            }
+        }
+        Ok(mask)
+    }
+
     /// Legs per character.
     pub fn legs(&self) -> usize {
         self.legs

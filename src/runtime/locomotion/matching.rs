@@ -21,11 +21,16 @@ pub(super) fn decide(
     ss: &mut SearchSlot,
 ) {
     ss.timer += dt;
+    ss.dwell += dt;
     let flags = lib.db.frame_flags()[pb.frame as usize];
     let planted = (flags >> frame_flags::PLANTED_SHIFT) & 0xff != 0;
     let end_zone = flags & frame_flags::END_ZONE != 0 || pb.ended;
     let must = body.fresh || (end_zone && !body.arrived) || ss.waited >= settings.max_wait;
-    let may = planted && !body.arrived && (ss.timer >= settings.search_interval || ss.repath);
+    // Steady walking stays in its clip: no new pick within `min_dwell` of the last
+    // transition unless something forces it.
+    let may = planted
+        && !body.arrived
+        && (ss.repath || (ss.timer >= settings.search_interval && ss.dwell >= settings.min_dwell));
     ss.wants = must || may || (ss.repath && ss.waited > 0);
     ss.forced = must || ss.repath;
 }

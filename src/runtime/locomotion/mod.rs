@@ -125,6 +125,9 @@ pub struct Settings {
     pub search_interval: f32,
     /// Cost added to every frame but the current one (a bias for continuing).
     pub transition_cost: f32,
+    /// Seconds after a transition before the next unforced search (a clip ending, a new
+    /// path or a long wait still search at once): steady walking stays in its clip.
+    pub min_dwell: f32,
     /// Frames within this many seconds of the one playing are never jumped to.
     pub exclude_window: f32,
     /// Half-life of the inertialization of a transition, seconds.
@@ -173,6 +176,12 @@ pub struct Settings {
     pub bound_searches: bool,
     /// Compute world joint positions (for viewers and `joints.csv`).
     pub joints: bool,
+    /// Tags every chosen frame must have (a name the database lacks is an error when the
+    /// crowd is made).
+    pub require_tags: Vec<String>,
+    /// Tags no chosen frame may have (names the database lacks are ignored). The default
+    /// forbids `off_floor`: frames standing on obstacles, climbing or jumping.
+    pub forbid_tags: Vec<String>,
 }
 
 impl Default for Settings {
@@ -183,6 +192,7 @@ impl Default for Settings {
             strategy: SearchStrategy::Batched,
             search_interval: 0.1,
             transition_cost: 0.1,
+            min_dwell: 0.5,
             exclude_window: 0.25,
             blend_halflife: 0.08,
             yaw_halflife: 0.12,
@@ -203,6 +213,8 @@ impl Default for Settings {
             max_wait: 4,
             bound_searches: true,
             joints: true,
+            require_tags: Vec::new(),
+            forbid_tags: vec![crate::offline::bake::OFF_FLOOR.to_string()],
         }
     }
 }

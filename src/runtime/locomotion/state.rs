@@ -73,6 +73,8 @@ pub(super) struct SearchSlot {
     pub(super) searches: u32,
     /// Transitions made.
     pub(super) transitions: u32,
+    /// Seconds since the last transition (or spawn).
+    pub(super) dwell: f32,
     /// The cost of continuing the playing frame, when continuing is allowed, else +∞ (set
     /// with the query).
     pub(super) continue_cost: f32,
