@@ -508,13 +508,13 @@ impl<'db> Crowd<'db> {
             );
             let one = |(((((pb, body), ss), q), filter), goal): Row| {
                 advance(lib, settings, dt, ground, goal, pb, body);
-                decide(lib, settings, dt, pb, body, ss);
+                decide(lib, settings, dt, pb, body, ss, tags.1);
                 if ss.wants {
                     build_query(lib, settings, goal, pb, body, ss, q, filter);
                     filter.require_tags |= tags.0;
                     filter.forbid_tags |= tags.1;
                     (ss.continue_cost, ss.bounded) =
-                        continuing(lib, settings, goal, pb, body, ss, q);
+                        continuing(lib, settings, goal, pb, body, ss, q, tags.1);
                 }
             };
             if n < PARALLEL_FROM {

@@ -19,12 +19,17 @@ pub(super) fn decide(
     pb: &Playback,
     body: &Body,
     ss: &mut SearchSlot,
+    forbid_tags: u64,
 ) {
     ss.timer += dt;
     ss.dwell += dt;
     let flags = lib.db.frame_flags()[pb.frame as usize];
     let planted = (flags >> frame_flags::PLANTED_SHIFT) & 0xff != 0;
-    let end_zone = flags & frame_flags::END_ZONE != 0 || pb.ended;
+    // A clip running into frames its tags forbid (onto an obstacle, into a jump) must be
+    // left like a clip that ends.
+    let end_zone = flags & frame_flags::END_ZONE != 0
+        || pb.ended
+        || lib.db.frame_tags()[pb.frame as usize] & forbid_tags != 0;
     let must = body.fresh || (end_zone && !body.arrived) || ss.waited >= settings.max_wait;
     // Steady walking stays in its clip: no new pick within `min_dwell` of the last
     // transition unless something forces it.
@@ -142,12 +147,15 @@ pub(super) fn continuing(
     body: &Body,
     ss: &SearchSlot,
     query: &[f32],
+    forbid_tags: u64,
 ) -> (f32, bool) {
     let f = pb.frame as usize;
     let speed = lib.db.speed()[f];
     let v = goal.speed;
     let pace_ok = v <= 0.0 || (speed >= 0.5 * v && speed <= 2.0 * v + 0.3);
-    let ending = pb.ended || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0;
+    let ending = pb.ended
+        || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0
+        || lib.db.frame_tags()[f] & forbid_tags != 0;
     if !pace_ok || ending {
         return (f32::INFINITY, false);
     }
