@@ -270,8 +270,8 @@ fn crowd(
         a.frame_ms_p99,
         times.len()
     );
-    say!("  {:28} {:>12} {:>12}", "", "retargeted", "baseline");
-    let row = |name: &str, x: f64, y: f64| say!("  {name:28} {x:>12.3} {y:>12.3}");
+    say!("  {:32} {:>12} {:>12}", "", "retargeted", "baseline");
+    let row = |name: &str, x: f64, y: f64| say!("  {name:32} {x:>12.3} {y:>12.3}");
     for (name, x, y) in sim::posed_rows(&a, &b) {
         row(name, x, y);
     }

@@ -123,7 +123,7 @@ pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
         .unwrap_or(0);
     let (mut rot, mut pos) = (vec![glam::Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
     let mut grot = vec![glam::Quat::IDENTITY; max];
-    if !(dt > 0.0) {
+    if !dt.is_finite() || dt <= 0.0 {
         return 0.0;
     }
     for (clip, c) in db.clips().iter().enumerate() {
@@ -131,7 +131,7 @@ pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
         let joints = skel.joints.len();
         let frames = c.frames.get() as usize;
         let fps = c.fps.get();
-        if frames < 3 || !(fps > 0.0) {
+        if frames < 3 || !fps.is_finite() || fps <= 0.0 {
             continue;
         }
         let mut world = vec![Vec3::ZERO; joints * frames];

@@ -138,7 +138,9 @@ pub(super) fn build_query(
 /// worth a transition, so it bounds the search (`max_cost`), and a bounded search that finds
 /// nothing means "keep playing". Where an empty filter must be told apart from that, so the
 /// filter is relaxed step by step, the search stays unbounded: near a stop (the clip must
-/// stop on the goal), standing, and once the filter has been relaxed.
+/// stop on the goal), standing, and once the filter has been relaxed. Frames with a tag in
+/// `forbid_tags` are never continued.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn continuing(
     lib: &Library,
     settings: &Settings,
