@@ -83,18 +83,18 @@ const BIPED: [&str; 8] = [
 fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     format!(
         "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  transitions {:4.2}/s  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
-        r.contact_p99_m * 1e3,
-        b.contact_p99_m * 1e3,
-        r.contact_over_1cm * 100.0,
-        r.slide_mean_mm,
-        r.slide_p99_mm,
-        b.slide_mean_mm,
-        b.slide_p99_mm,
-        r.penetration * 100.0,
-        b.penetration * 100.0,
-        r.bone_error_max_m * 1e3,
-        r.pops_per_second,
-        b.pops_per_second,
+        r.posed.contact_p99_m * 1e3,
+        b.posed.contact_p99_m * 1e3,
+        r.posed.contact_over_1cm * 100.0,
+        r.posed.slide_mean_mm,
+        r.posed.slide_p99_mm,
+        b.posed.slide_mean_mm,
+        b.posed.slide_p99_mm,
+        r.posed.penetration * 100.0,
+        b.posed.penetration * 100.0,
+        r.posed.bone_error_max_m * 1e3,
+        r.posed.pops_per_second,
+        b.posed.pops_per_second,
         r.source_pops_per_second,
         r.transitions_per_second,
         r.landing_height_p99_m * 1e3,
@@ -137,22 +137,22 @@ fn every_scenario_retargeted_against_baseline() {
             println!("{}", rows.last().unwrap());
             let at = format!("{db_name}/{name}");
             assert!(
-                r.bone_error_max_m < 1e-3,
+                r.posed.bone_error_max_m < 1e-3,
                 "{at}: bones {}",
-                r.bone_error_max_m
+                r.posed.bone_error_max_m
             );
             assert!(r.footsteps.0 > 4, "{at}: {:?} footsteps", r.footsteps);
             if db_name == "dog" {
                 // Four legs under one pelvis drop: some paws stay in the air (README).
-                assert!(r.contact_p99_m <= b.contact_p99_m, "{at}");
+                assert!(r.posed.contact_p99_m <= b.posed.contact_p99_m, "{at}");
                 continue;
             }
             assert!(
-                r.contact_p99_m <= 0.01,
+                r.posed.contact_p99_m <= 0.01,
                 "{at}: contact p99 {}",
-                r.contact_p99_m
+                r.posed.contact_p99_m
             );
-            assert!(r.contact_p99_m <= b.contact_p99_m, "{at}");
+            assert!(r.posed.contact_p99_m <= b.posed.contact_p99_m, "{at}");
             assert!(
                 r.landing_height_p99_m <= 0.01,
                 "{at}: landing p99 {}",

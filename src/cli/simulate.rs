@@ -108,12 +108,12 @@ pub fn run(o: &Options) -> Result<()> {
     );
     say!(
         "  contact p99 {:.1} mm ({:.1} % over 1 cm)   planted slide {:.3} mean, {:.2} p99 mm/frame   penetration {:.2} %   bones within {:.2} mm   {:.2} transitions/s",
-        summary.contact_p99_m * 1e3,
-        summary.contact_over_1cm * 100.0,
-        summary.slide_mean_mm,
-        summary.slide_p99_mm,
-        summary.penetration * 100.0,
-        summary.bone_error_max_m * 1e3,
+        summary.posed.contact_p99_m * 1e3,
+        summary.posed.contact_over_1cm * 100.0,
+        summary.posed.slide_mean_mm,
+        summary.posed.slide_p99_mm,
+        summary.posed.penetration * 100.0,
+        summary.posed.bone_error_max_m * 1e3,
         summary.transitions_per_second
     );
     say!(

@@ -344,26 +344,9 @@ pub struct CharacterMetrics {
     pub skate_weighted_planted_mm_per_frame: f64,
     /// Planted foot-frames.
     pub planted_foot_frames: usize,
-    /// Contact: mean distance of a planted foot's lowest sole point from the ground, metres.
-    pub contact_mean_m: f64,
-    /// 99th percentile of it, metres.
-    pub contact_p99_m: f64,
-    /// Share of planted foot-frames with it over 1 cm.
-    pub contact_over_1cm: f64,
-    /// Planted slide: mean horizontal motion of the sole point in contact between
-    /// consecutive planted frames, unweighted, mm per frame.
-    pub slide_mean_mm: f64,
-    /// 99th percentile of it, mm per frame.
-    pub slide_p99_mm: f64,
-    /// Largest, mm per frame.
-    pub slide_max_mm: f64,
-    /// Share of foot-frames with a sole point or a foot or toe joint over 1 cm below the
-    /// ground.
-    pub penetration: f64,
-    /// Largest deviation of any bone from its rest length, metres.
-    pub bone_error_max_m: f64,
-    /// Joint-frames with an acceleration spike, per second.
-    pub pops_per_second: f64,
+    /// The posed skeleton against the ground.
+    #[serde(flatten)]
+    pub posed: posed::PosedFigures,
     /// Transitions.
     pub transitions: usize,
     /// Transitions per second.
@@ -424,24 +407,9 @@ pub struct Summary {
     pub skate_weighted_mm_per_frame: f64,
     /// The same over planted foot-frames.
     pub skate_weighted_planted_mm_per_frame: f64,
-    /// Contact of planted feet (the lowest sole point against the ground): mean, metres.
-    pub contact_mean_m: f64,
-    /// Its 99th percentile, metres.
-    pub contact_p99_m: f64,
-    /// Share of planted foot-frames beyond 1 cm.
-    pub contact_over_1cm: f64,
-    /// Planted slide of the sole point in contact, unweighted: mean, mm per frame.
-    pub slide_mean_mm: f64,
-    /// Its 99th percentile, mm per frame.
-    pub slide_p99_mm: f64,
-    /// Its largest, mm per frame.
-    pub slide_max_mm: f64,
-    /// Share of foot-frames with a sole point or foot/toe joint over 1 cm below the ground.
-    pub penetration: f64,
-    /// Largest deviation of any bone from its rest length, metres.
-    pub bone_error_max_m: f64,
-    /// Joint-frames with an acceleration spike per character-second.
-    pub pops_per_second: f64,
+    /// The posed skeleton against the ground, over every character.
+    #[serde(flatten)]
+    pub posed: posed::PosedFigures,
     /// The same for the database's own clips.
     pub source_pops_per_second: f64,
     /// Transitions per character-second.
@@ -490,15 +458,6 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     posed::quantile(v, q)
 }
 
-/// The share of `v` above `limit`.
-fn share(v: &[f64], limit: f64) -> f64 {
-    if v.is_empty() {
-        0.0
-    } else {
-        v.iter().filter(|&&x| x > limit).count() as f64 / v.len() as f64
-    }
-}
-
 /// Measures a recording.
 pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Result<Summary> {
     let n = rec.names.len();
@@ -512,9 +471,9 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
     let mut all_pred: Vec<f64> = Vec::new();
     let mut all_clean: Vec<f64> = Vec::new();
     let ground = scenario.build_ground();
-    let (mut contact, mut slide, mut landing) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut foot_frames, mut penetrating, mut pops, mut seconds) = (0usize, 0usize, 0usize, 0.0);
-    let (mut bone_max, mut transitions, mut intervals) = (0.0f64, 0usize, Vec::new());
+    let mut all_posed = posed::PosedSamples::default();
+    let mut landing = Vec::new();
+    let (mut transitions, mut intervals) = (0usize, Vec::new());
     #[allow(clippy::needless_range_loop)]
     for c in 0..n {
         let mut m = CharacterMetrics {
@@ -557,30 +516,9 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         // The posed skeleton against the ground.
         let mut p = posed::measure_character(rec, ground.as_ref(), c);
         m.planted_foot_frames = p.contact.len();
-        m.contact_mean_m = posed::mean(&p.contact);
-        m.contact_over_1cm = share(&p.contact, CONTACT_TOLERANCE as f64);
-        m.contact_p99_m = posed::quantile(&mut p.contact, 0.99);
-        m.slide_mean_mm = posed::mean(&p.slide) * 1e3;
-        m.slide_max_mm = p.slide.iter().copied().fold(0.0, f64::max) * 1e3;
-        m.slide_p99_mm = posed::quantile(&mut p.slide, 0.99) * 1e3;
-        m.penetration = if p.foot_frames > 0 {
-            p.penetrating as f64 / p.foot_frames as f64
-        } else {
-            0.0
-        };
-        m.bone_error_max_m = p.bone_error_max;
-        m.pops_per_second = if p.seconds > 0.0 {
-            p.pops as f64 / p.seconds
-        } else {
-            0.0
-        };
-        contact.append(&mut p.contact);
-        slide.append(&mut p.slide);
-        foot_frames += p.foot_frames;
-        penetrating += p.penetrating;
-        pops += p.pops;
-        seconds += p.seconds;
-        bone_max = bone_max.max(p.bone_error_max);
+        m.posed = posed::PosedFigures::of(&mut p.clone());
+        let seconds_c = p.seconds;
+        all_posed.append(&mut p);
         let tf = rec.transition_frames.get(c).map_or(&[][..], |v| &v[..]);
         m.transitions = tf.len();
         transitions += tf.len();
@@ -595,7 +533,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
             .collect();
         intervals.extend(&gaps);
         m.transition_interval_median_s = if gaps.is_empty() {
-            p.seconds
+            seconds_c
         } else {
             posed::quantile(&mut gaps, 0.5)
         };
@@ -699,31 +637,15 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         } else {
             0.0
         },
-        contact_mean_m: posed::mean(&contact),
-        contact_over_1cm: share(&contact, CONTACT_TOLERANCE as f64),
-        contact_p99_m: posed::quantile(&mut contact, 0.99),
-        slide_mean_mm: posed::mean(&slide) * 1e3,
-        slide_max_mm: slide.iter().copied().fold(0.0, f64::max) * 1e3,
-        slide_p99_mm: posed::quantile(&mut slide, 0.99) * 1e3,
-        penetration: if foot_frames > 0 {
-            penetrating as f64 / foot_frames as f64
-        } else {
-            0.0
-        },
-        bone_error_max_m: bone_max,
-        pops_per_second: if seconds > 0.0 {
-            pops as f64 / seconds
-        } else {
-            0.0
-        },
+        posed: posed::PosedFigures::of(&mut all_posed),
         source_pops_per_second: rec.source_pops_per_second,
-        transitions_per_second: if seconds > 0.0 {
-            transitions as f64 / seconds
+        transitions_per_second: if all_posed.seconds > 0.0 {
+            transitions as f64 / all_posed.seconds
         } else {
             0.0
         },
         transition_interval_median_s: if intervals.is_empty() {
-            seconds / n.max(1) as f64
+            all_posed.seconds / n.max(1) as f64
         } else {
             posed::quantile(&mut intervals, 0.5)
         },
@@ -773,22 +695,28 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
 pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
     let both = |f: &dyn Fn(&Summary) -> f64| (f(a), f(b));
     let rows: [(&'static str, (f64, f64)); 12] = [
-        ("contact p99, mm", both(&|s| s.contact_p99_m * 1e3)),
+        ("contact p99, mm", both(&|s| s.posed.contact_p99_m * 1e3)),
         (
             "contact over 1 cm, %",
-            both(&|s| s.contact_over_1cm * 100.0),
+            both(&|s| s.posed.contact_over_1cm * 100.0),
         ),
-        ("planted slide mean, mm/frame", both(&|s| s.slide_mean_mm)),
-        ("planted slide p99, mm/frame", both(&|s| s.slide_p99_mm)),
+        (
+            "planted slide mean, mm/frame",
+            both(&|s| s.posed.slide_mean_mm),
+        ),
+        (
+            "planted slide p99, mm/frame",
+            both(&|s| s.posed.slide_p99_mm),
+        ),
         (
             "penetration, % foot-frames",
-            both(&|s| s.penetration * 100.0),
+            both(&|s| s.posed.penetration * 100.0),
         ),
         (
             "bone length error max, mm",
-            both(&|s| s.bone_error_max_m * 1e3),
+            both(&|s| s.posed.bone_error_max_m * 1e3),
         ),
-        ("pops per second", both(&|s| s.pops_per_second)),
+        ("pops per second", both(&|s| s.posed.pops_per_second)),
         (
             "transitions per second",
             both(&|s| s.transitions_per_second),

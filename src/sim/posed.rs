@@ -28,6 +28,73 @@ pub struct PosedSamples {
     pub seconds: f64,
 }
 
+impl PosedSamples {
+    /// Moves `other`'s samples into these.
+    pub fn append(&mut self, other: &mut PosedSamples) {
+        self.contact.append(&mut other.contact);
+        self.slide.append(&mut other.slide);
+        self.foot_frames += other.foot_frames;
+        self.penetrating += other.penetrating;
+        self.bone_error_max = self.bone_error_max.max(other.bone_error_max);
+        self.pops += other.pops;
+        self.seconds += other.seconds;
+    }
+}
+
+/// The figures of the posed skeleton, for one character or a whole run.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct PosedFigures {
+    /// Contact: mean distance of a planted foot's lowest sole point from the ground, metres.
+    pub contact_mean_m: f64,
+    /// Its 99th percentile, metres.
+    pub contact_p99_m: f64,
+    /// Share of planted foot-frames beyond 1 cm.
+    pub contact_over_1cm: f64,
+    /// Planted slide of the sole point in contact, unweighted: mean, mm per frame.
+    pub slide_mean_mm: f64,
+    /// Its 99th percentile, mm per frame.
+    pub slide_p99_mm: f64,
+    /// Its largest, mm per frame.
+    pub slide_max_mm: f64,
+    /// Share of foot-frames with a sole point or foot/toe joint over 1 cm below the ground.
+    pub penetration: f64,
+    /// Largest deviation of any bone from its rest length, metres.
+    pub bone_error_max_m: f64,
+    /// Joint-frames with an acceleration spike per character-second.
+    pub pops_per_second: f64,
+}
+
+impl PosedFigures {
+    /// The figures of `p` (sorts its samples).
+    pub fn of(p: &mut PosedSamples) -> PosedFigures {
+        let limit = CONTACT_TOLERANCE as f64;
+        let over = p.contact.iter().filter(|&&h| h > limit).count();
+        PosedFigures {
+            contact_mean_m: mean(&p.contact),
+            contact_over_1cm: if p.contact.is_empty() {
+                0.0
+            } else {
+                over as f64 / p.contact.len() as f64
+            },
+            contact_p99_m: quantile(&mut p.contact, 0.99),
+            slide_mean_mm: mean(&p.slide) * 1e3,
+            slide_max_mm: p.slide.iter().copied().fold(0.0, f64::max) * 1e3,
+            slide_p99_mm: quantile(&mut p.slide, 0.99) * 1e3,
+            penetration: if p.foot_frames > 0 {
+                p.penetrating as f64 / p.foot_frames as f64
+            } else {
+                0.0
+            },
+            bone_error_max_m: p.bone_error_max,
+            pops_per_second: if p.seconds > 0.0 {
+                p.pops as f64 / p.seconds
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
 fn height(ground: &dyn Ground, p: Vec3) -> f32 {
     ground
         .raycast_down(p.x, p.z, p.y + 50.0)
