@@ -116,7 +116,6 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 /// clips) arrive exactly. The other aims of the table are printed, met or not.
 #[test]
 fn every_scenario_retargeted_against_baseline() {
-    let mut rows = Vec::new();
     for (db, db_name, names) in [
         (human(), "bandai", &BIPED[..]),
         (lafan1(), "lafan1", &BIPED[..]),
@@ -133,8 +132,7 @@ fn every_scenario_retargeted_against_baseline() {
                     ..Settings::default()
                 },
             );
-            rows.push(row(db_name, name, &r, &b));
-            println!("{}", rows.last().unwrap());
+            println!("{}", row(db_name, name, &r, &b));
             let at = format!("{db_name}/{name}");
             assert!(
                 r.posed.bone_error_max_m < 1e-3,

@@ -3,7 +3,8 @@
 //! [`forward_kinematics`] is the batched form: it walks the joints once, parents first, and
 //! for each joint transforms all frames of the clip in 8-wide SIMD lanes over the pose
 //! columns. [`forward_kinematics_per_frame`] is the textbook per-frame loop, kept as the
-//! reference the batched form is tested and benchmarked against.
+//! reference the batched form is tested and benchmarked against. [`pose_to_model`] is the
+//! form for one pose in plain arrays (the runtime's), over any subset of joints.
 
 use glam::{Quat, Vec3};
 use wide::f32x8;
@@ -85,6 +86,32 @@ pub struct Transform {
     pub rotation: Quat,
     /// Translation.
     pub translation: Vec3,
+}
+
+/// Model-space rotations and positions of one pose, for the joints of `order` (parents
+/// before children; a joint's parent must be in `order` or already computed): `rot` and
+/// `pos` are the local transforms, `parents` the hierarchy.
+#[inline]
+pub fn pose_to_model(
+    parents: &[Option<usize>],
+    order: &[usize],
+    rot: &[Quat],
+    pos: &[Vec3],
+    model_rot: &mut [Quat],
+    model_pos: &mut [Vec3],
+) {
+    for &j in order {
+        match parents[j] {
+            Some(p) => {
+                model_rot[j] = model_rot[p] * rot[j];
+                model_pos[j] = model_pos[p] + model_rot[p] * pos[j];
+            }
+            None => {
+                model_rot[j] = rot[j];
+                model_pos[j] = pos[j];
+            }
+        }
+    }
 }
 
 /// The per-frame reference: for each frame, each joint in order, with glam types. Writes

@@ -72,6 +72,18 @@ pub struct SkeletonInfo {
 }
 
 impl SkeletonInfo {
+    /// Whether `other` has the same joints (names and parents, in order): poses of the two
+    /// match joint by joint (a clip and its mirror image, one performer's takes), whatever
+    /// their rest offsets.
+    pub fn same_joints(&self, other: &SkeletonInfo) -> bool {
+        self.joints.len() == other.joints.len()
+            && self
+                .joints
+                .iter()
+                .zip(&other.joints)
+                .all(|(a, b)| a.name == b.name && a.parent == b.parent)
+    }
+
     /// Joints whose translation is stored per frame.
     pub fn translated_joints(&self) -> impl Iterator<Item = usize> + '_ {
         self.joints

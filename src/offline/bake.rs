@@ -119,45 +119,6 @@ pub const OFF_FLOOR_FLIGHT: f32 = 0.3;
 /// Frames this close to off-floor frames are off-floor too (stepping up, landing), seconds.
 pub const OFF_FLOOR_MARGIN: f32 = 0.2;
 
-/// Refuses clips of more than one skeleton family (joint names and parents): a character
-/// must never change skeleton mid-run.
-fn check_one_skeleton(clips: &[Prepared]) -> Result<()> {
-    let shape = |c: &Prepared| -> Vec<(String, Option<usize>)> {
-        c.clip
-            .clip
-            .skeleton
-            .joints
-            .iter()
-            .map(|j| (j.name.clone(), j.parent))
-            .collect()
-    };
-    let Some(first) = clips.first() else {
-        return Ok(());
-    };
-    let reference = shape(first);
-    if let Some(other) = clips.iter().find(|c| shape(c) != reference) {
-        let count = clips.iter().filter(|c| shape(c) == reference).count();
-        return Err(Error::InvalidArgument(format!(
-            "the clips have different skeletons: {} ({} joints, root {:?}; {count} clips) and {} ({} joints, root {:?}); \
-             a character would change skeleton mid-run. Bake each skeleton into its own database, \
-             or set allow_mixed_skeletons = true in the bake configuration for a search-only database",
-            first.clip.clip.name,
-            reference.len(),
-            reference.first().map_or("", |j| j.0.as_str()),
-            other.clip.clip.name,
-            other.clip.clip.skeleton.joints.len(),
-            other
-                .clip
-                .clip
-                .skeleton
-                .joints
-                .first()
-                .map_or("", |j| j.name.as_str()),
-        )));
-    }
-    Ok(())
-}
-
 /// Which frames of an analysed clip are off its floor (see [`OFF_FLOOR`]).
 fn off_floor_frames(
     frames: usize,
@@ -481,9 +442,6 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         }
         skeleton_of.push(idx);
     }
-    if !config.allow_mixed_skeletons {
-        check_one_skeleton(clips)?;
-    }
     let skeleton_infos: Vec<SkeletonInfo> = skeletons
         .iter()
         .map(|(c, translated)| SkeletonInfo {
@@ -521,6 +479,34 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 .collect(),
         })
         .collect();
+    if !config.allow_mixed_skeletons
+        && let Some(k) = skeleton_infos
+            .iter()
+            .position(|s| !s.same_joints(&skeleton_infos[0]))
+    {
+        // A character must never change skeleton mid-run.
+        let name = |s: usize| {
+            let c = skeleton_of.iter().position(|&x| x == s).unwrap_or(0);
+            clips[c].clip.clip.name.as_str()
+        };
+        let root = |s: usize| {
+            skeleton_infos[s]
+                .joints
+                .first()
+                .map_or("", |j| j.name.as_str())
+        };
+        return Err(Error::InvalidArgument(format!(
+            "the clips have different skeletons: {} ({} joints, root {:?}) and {} ({} joints, root {:?}); \
+             a character would change skeleton mid-run. Bake each skeleton into its own database, \
+             or set allow_mixed_skeletons = true in the bake configuration for a search-only database",
+            name(0),
+            skeleton_infos[0].joints.len(),
+            root(0),
+            name(k),
+            skeleton_infos[k].joints.len(),
+            root(k),
+        )));
+    }
 
     // Tags: the frame tag `off_floor` when any frame has it, then the most common clip tags
     // (64 in all).

@@ -76,8 +76,8 @@ pub struct Recording {
     pub foot_joints: Vec<Vec<[usize; 2]>>,
     /// Per character: the frames in which it started a transition.
     pub transition_frames: Vec<Vec<usize>>,
-    /// Acceleration spikes ("pops", see [`POP_ACCELERATION`]) per second of the database's
-    /// own clips, over all joints.
+    /// Acceleration spikes ("pops", see [`POP_ACCELERATION`]) per second of the database
+    /// clips the characters played, over all joints.
     pub source_pops_per_second: f64,
     /// Seconds per update.
     pub frame_seconds: Vec<f64>,
@@ -108,49 +108,41 @@ pub const POP_ACCELERATION: f32 = 0.03 * 3600.0;
 /// (penetration), metres.
 pub const CONTACT_TOLERANCE: f32 = 0.01;
 
-/// Pops per second of the database's own clips played at the simulation's rate: world
+/// Pops per second of the database clips `clips`, played at the simulation's rate: world
 /// joint positions of every frame, resampled to steps of `dt` by linear interpolation (as
 /// the runtime plays them), counted like the simulation's (joint-frames whose acceleration
 /// by second differences exceeds [`POP_ACCELERATION`]).
-pub fn source_pops_per_second(db: &Database, dt: f32) -> f64 {
-    let schema = db.schema();
-    let (mut pops, mut seconds) = (0u64, 0.0f64);
-    let max = schema
-        .skeletons
-        .iter()
-        .map(|s| s.joints.len())
-        .max()
-        .unwrap_or(0);
-    let (mut rot, mut pos) = (vec![glam::Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
-    let mut grot = vec![glam::Quat::IDENTITY; max];
+pub fn source_pops_per_second(db: &Database, dt: f32, clips: &[usize]) -> f64 {
     if !dt.is_finite() || dt <= 0.0 {
         return 0.0;
     }
-    for (clip, c) in db.clips().iter().enumerate() {
-        let skel = &schema.skeletons[c.skeleton.get() as usize];
-        let joints = skel.joints.len();
+    let schema = db.schema();
+    let (mut pops, mut seconds) = (0u64, 0.0f64);
+    let (mut rot, mut pos, mut model_rot) = (Vec::new(), Vec::new(), Vec::new());
+    for &clip in clips {
+        let Some(c) = db.clips().get(clip) else {
+            continue;
+        };
+        let parents: Vec<Option<usize>> = schema.skeletons[c.skeleton.get() as usize]
+            .joints
+            .iter()
+            .map(|j| j.parent)
+            .collect();
+        let joints = parents.len();
+        let order: Vec<usize> = (0..joints).collect();
         let frames = c.frames.get() as usize;
         let fps = c.fps.get();
         if frames < 3 || !fps.is_finite() || fps <= 0.0 {
             continue;
         }
+        rot.resize(joints, glam::Quat::IDENTITY);
+        pos.resize(joints, Vec3::ZERO);
+        model_rot.resize(joints, glam::Quat::IDENTITY);
         let mut world = vec![Vec3::ZERO; joints * frames];
         for f in 0..frames {
-            if db.pose(clip, f, &mut rot, &mut pos).is_err() {
-                continue;
-            }
-            let w = &mut world[f * joints..(f + 1) * joints];
-            for (j, joint) in skel.joints.iter().enumerate() {
-                match joint.parent {
-                    Some(p) => {
-                        grot[j] = grot[p] * rot[j];
-                        w[j] = w[p] + grot[p] * pos[j];
-                    }
-                    None => {
-                        grot[j] = rot[j];
-                        w[j] = pos[j];
-                    }
-                }
+            if db.pose(clip, f, &mut rot, &mut pos).is_ok() {
+                let w = &mut world[f * joints..(f + 1) * joints];
+                crate::anim::fk::pose_to_model(&parents, &order, &rot, &pos, &mut model_rot, w);
             }
         }
         let at = |t: f32, j: usize| {
@@ -196,6 +188,7 @@ pub fn run(
     let mut settings = settings.clone();
     settings.joints = true;
     let goals = scenario.goals()?;
+    let skeletons = &db.schema().skeletons;
     let mut crowd = Crowd::new(lib, settings, threads, goals.len())?;
     let mut rec = Recording {
         dt: scenario.dt,
@@ -213,9 +206,7 @@ pub fn run(
             })
             .collect(),
         paths: goals.iter().map(|g| g.path.points().to_vec()).collect(),
-        parents: db
-            .schema()
-            .skeletons
+        parents: skeletons
             .iter()
             .map(|s| {
                 s.joints
@@ -224,9 +215,7 @@ pub fn run(
                     .collect()
             })
             .collect(),
-        rest_lengths: db
-            .schema()
-            .skeletons
+        rest_lengths: skeletons
             .iter()
             .map(|s| {
                 s.joints
@@ -241,9 +230,7 @@ pub fn run(
                     .collect()
             })
             .collect(),
-        foot_joints: db
-            .schema()
-            .skeletons
+        foot_joints: skeletons
             .iter()
             .map(|s| {
                 s.legs
@@ -267,7 +254,6 @@ pub fn run(
                 )
             })
             .collect(),
-        source_pops_per_second: source_pops_per_second(db, scenario.dt),
         write_joints: joints,
         ..Recording::default()
     };
@@ -330,6 +316,14 @@ pub fn run(
         .map(|i| crowd.trajectory_error(i))
         .collect();
     rec.arrived = (0..crowd.len()).map(|i| crowd.arrived(i)).collect();
+    let mut played: Vec<usize> = rec
+        .played
+        .iter()
+        .filter_map(|&g| db.clip_of_frame(g as usize).map(|(clip, _)| clip))
+        .collect();
+    played.sort_unstable();
+    played.dedup();
+    rec.source_pops_per_second = source_pops_per_second(db, scenario.dt, &played);
     Ok((rec, ground))
 }
 
@@ -410,7 +404,7 @@ pub struct Summary {
     /// The posed skeleton against the ground, over every character.
     #[serde(flatten)]
     pub posed: posed::PosedFigures,
-    /// The same for the database's own clips.
+    /// The same for the database clips the characters played, played at the same rate.
     pub source_pops_per_second: f64,
     /// Transitions per character-second.
     pub transitions_per_second: f64,
@@ -452,10 +446,6 @@ pub struct Summary {
     pub frame_ms_p99: f64,
     /// Per character.
     pub characters: Vec<CharacterMetrics>,
-}
-
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    posed::quantile(v, q)
 }
 
 /// Measures a recording.
@@ -569,7 +559,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
             m.prediction_mean_m = errs.iter().sum::<f64>() / errs.len() as f64;
             m.prediction_max_m = errs.iter().copied().fold(0.0, f64::max);
             all_pred.extend(&errs);
-            m.prediction_p95_m = percentile(&mut errs, 0.95);
+            m.prediction_p95_m = posed::quantile(&mut errs, 0.95);
         }
         let path = &goals[c].path;
         let (mut sq, mut mx) = (0.0f64, 0.0f64);
@@ -651,13 +641,9 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         },
         landing_height_max_m: landing.iter().copied().fold(0.0, f64::max),
         landing_height_p99_m: posed::quantile(&mut landing, 0.99),
-        prediction_p95_m: posed::quantile(&mut all_pred.clone(), 0.95),
-        prediction_mean_m: if all_pred.is_empty() {
-            0.0
-        } else {
-            all_pred.iter().sum::<f64>() / all_pred.len() as f64
-        },
+        prediction_mean_m: posed::mean(&all_pred),
         prediction_max_m: all_pred.iter().copied().fold(0.0, f64::max),
+        prediction_p95_m: posed::quantile(&mut all_pred, 0.95),
         prediction_uninterrupted_mean_m: if all_clean.is_empty() {
             0.0
         } else {
@@ -684,8 +670,8 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         },
         transitions: rec.transitions,
         no_match: rec.no_match,
-        frame_ms_median: percentile(&mut ms, 0.5),
-        frame_ms_p99: percentile(&mut ms, 0.99),
+        frame_ms_median: posed::quantile(&mut ms, 0.5),
+        frame_ms_p99: posed::quantile(&mut ms, 0.99),
         characters: chars,
     })
 }

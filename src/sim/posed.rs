@@ -114,18 +114,17 @@ pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> Pose
     let soles = |f: usize, k: usize| rec.soles[(f * n + c) * legs + k];
     let joints = |f: usize| rec.joints.get(f * n + c);
     for f in 0..frames {
-        let skeleton = joints(f).map(|j| j.0);
+        // The ankle and toe joints of each foot, when the joints were recorded.
+        let foot_joints = joints(f).and_then(|(s, js)| Some((js, rec.foot_joints.get(*s)?)));
         for k in 0..legs {
             let [heel, toe] = soles(f, k);
             let (hh, ht) = (height(ground, heel), height(ground, toe));
             out.foot_frames += 1;
             let mut lowest = hh.min(ht);
-            if let (Some((s, js)), Some(fj)) =
-                (joints(f), skeleton.and_then(|s| rec.foot_joints.get(s)))
+            if let Some((js, fj)) = foot_joints
                 && let Some(pair) = fj.get(k)
                 && js.len() > pair[0].max(pair[1])
             {
-                let _ = s;
                 lowest = lowest
                     .min(height(ground, js[pair[0]]))
                     .min(height(ground, js[pair[1]]));

@@ -70,7 +70,7 @@ pub(super) fn update_character(
     };
     let retargeted = settings.mode == Mode::Retargeted;
     let legs = feet.len().min(MAX_LEGS);
-    let mut frames = [None::<LegFrame>; MAX_LEGS];
+    let mut frames = [LegFrame::default(); MAX_LEGS];
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
         let frame = read_leg(&ctx, body, pose, leg);
         if retargeted {
@@ -83,15 +83,13 @@ pub(super) fn update_character(
             foot.out.next = frame.anim;
             foot.out.next_normal = glam::Vec3::Y;
         }
-        frames[leg] = Some(frame);
+        frames[leg] = frame;
     }
 
     let mut goals = [AnkleGoal::default(); MAX_LEGS];
     let drop = if retargeted {
         for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
-            if let Some(frame) = &frames[leg] {
-                goals[leg] = ankle_goal(&ctx, body, pose, leg, frame, foot);
-            }
+            goals[leg] = ankle_goal(&ctx, body, pose, leg, &frames[leg], foot);
         }
         let need = pelvis_drop(&ctx, body, pose, &goals[..legs]);
         body.drop.update(need, settings.blend_halflife, dt);
@@ -106,8 +104,8 @@ pub(super) fn update_character(
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
         if retargeted {
             foot.out.footbase = solve_leg(&ctx, pose, leg, &goals[leg], foot.out.target);
-        } else if let Some(frame) = &frames[leg] {
-            foot.out.footbase = frame.anim;
+        } else {
+            foot.out.footbase = frames[leg].anim;
         }
         foot.out.soles = sole_points(&ctx, pose, leg);
     }

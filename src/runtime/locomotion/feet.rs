@@ -14,7 +14,7 @@ use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Inertializer, Spring};
 
 /// The trajectory samples of `leg` at the two frames around a fractional time.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 pub(super) struct Samples {
     pub(super) stride: usize,
     pub(super) sample: TrajectorySample,
@@ -101,7 +101,7 @@ impl FrameCtx<'_, '_> {
 }
 
 /// One leg as the clip has it this frame.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Default)]
 pub(super) struct LegFrame {
     /// The trajectory samples around the playing time.
     pub(super) samples: Samples,

@@ -179,16 +179,10 @@ impl<'db> Library<'db> {
             })
             .collect();
         let mut skeletons = skeletons;
-        fn shape(s: &crate::db::schema::SkeletonInfo) -> Vec<(&str, Option<usize>)> {
-            s.joints
-                .iter()
-                .map(|j| (j.name.as_str(), j.parent))
-                .collect()
-        }
         for (i, rig) in skeletons.iter_mut().enumerate() {
-            let me = shape(&schema.skeletons[i]);
+            let me = &schema.skeletons[i];
             rig.family = (0..i)
-                .find(|&k| shape(&schema.skeletons[k]) == me)
+                .find(|&k| schema.skeletons[k].same_joints(me))
                 .unwrap_or(i);
         }
         if skeletons.iter().any(|s| s.chains.len() != legs) {

@@ -6,6 +6,7 @@ use glam::{Quat, Vec3};
 
 use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
 use super::state::PoseBuffers;
+use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
 use crate::runtime::spring::{Decay, Spring};
 
@@ -18,31 +19,6 @@ fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
     }
     let v = d.to_scaled_axis();
     if v.is_finite() { v } else { Vec3::ZERO }
-}
-
-/// Forward kinematics over `order` (parents first): local rotations and translations to
-/// character space.
-#[inline]
-pub(super) fn forward_kinematics(
-    parents: &[Option<usize>],
-    order: &[usize],
-    rot: &[Quat],
-    pos: &[Vec3],
-    global_rot: &mut [Quat],
-    global_pos: &mut [Vec3],
-) {
-    for &j in order {
-        match parents[j] {
-            Some(p) => {
-                global_rot[j] = global_rot[p] * rot[j];
-                global_pos[j] = global_pos[p] + global_rot[p] * pos[j];
-            }
-            None => {
-                global_rot[j] = rot[j];
-                global_pos[j] = pos[j];
-            }
-        }
-    }
 }
 
 /// The pose phase for one character: decodes the frame at `time` of `clip`, with the root
@@ -91,7 +67,7 @@ pub(super) fn sample_pose(
         for &j in order {
             pose.rot[j] = pose.clip_rot[j];
         }
-        forward_kinematics(
+        pose_to_model(
             &rig.parents,
             order,
             &pose.clip_rot,
@@ -102,7 +78,7 @@ pub(super) fn sample_pose(
         return root;
     }
     // The clip's own pose in character space (rotations in `scratch_rot`).
-    forward_kinematics(
+    pose_to_model(
         &rig.parents,
         order,
         &pose.clip_rot,
