@@ -61,16 +61,14 @@ pub(super) fn ankle_goal(
     } else {
         foot.tilt.update(n, ctx.settings.ground_halflife, ctx.dt);
     }
-    let normal = foot.tilt.value.normalize_or(Vec3::Y);
-    let tilt = {
-        let q = Quat::from_rotation_arc(Vec3::Y, normal);
-        let (axis, angle) = q.to_axis_angle();
-        if angle > MAX_TILT && axis.is_finite() {
-            Quat::from_axis_angle(axis, MAX_TILT)
-        } else {
-            q
-        }
-    };
+    // Limited to MAX_TILT from the vertical (the horizontal part shortened, no trigonometry).
+    let mut normal = foot.tilt.value.normalize_or(Vec3::Y);
+    let (cos_max, sin_max) = (MAX_TILT.cos(), MAX_TILT.sin());
+    if normal.y < cos_max {
+        let h = Vec3::new(normal.x, 0.0, normal.z).normalize_or(Vec3::X);
+        normal = h * sin_max + Vec3::Y * cos_max;
+    }
+    let tilt = Quat::from_rotation_arc(Vec3::Y, normal);
     let turn = tilt * yaw_turn;
     let ankle = ctx.rig.chains[leg][2];
     let a_anim = animated(ctx, body, pose, ankle);
