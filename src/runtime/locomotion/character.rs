@@ -102,11 +102,18 @@ pub(super) fn update_character(
     };
     place_pose(&ctx, body, pose, order, drop);
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
-        if retargeted {
-            foot.out.footbase = solve_leg(&ctx, pose, leg, &goals[leg], foot.out.target);
+        let footbase = if retargeted {
+            solve_leg(&ctx, pose, leg, &goals[leg], foot.out.target)
         } else {
-            foot.out.footbase = frames[leg].anim;
-        }
+            frames[leg].anim
+        };
+        let step = footbase.position - foot.out.footbase.position;
+        foot.step = if step.is_finite() && step.length_squared() < 1.0 {
+            step
+        } else {
+            glam::Vec3::ZERO
+        };
+        foot.out.footbase = footbase;
         foot.out.soles = sole_points(&ctx, pose, leg);
     }
     body.transitioned = false;

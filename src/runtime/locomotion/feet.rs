@@ -180,6 +180,7 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.blend = Inertializer::default();
         foot.initialised = true;
         foot.out.footbase = fb;
+        foot.step = Vec3::ZERO;
     } else if ctx.transitioned {
         // Re-base on the new clip: the foot stays where it is in the world.
         let here = foot.out.footbase;
@@ -360,8 +361,9 @@ pub(super) fn retarget(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         lerp_footstep(fb0, fb1, samples.u)
     };
     if ctx.transitioned && !planted {
-        // Swinging through a transition: blend from where the foot is.
-        let here = foot.out.footbase.position;
+        // Swinging through a transition: blend from where the foot would be now (it moves
+        // on by its last step, so it never stops for a frame).
+        let here = foot.out.footbase.position + foot.step;
         foot.blend.offset = here - target.position;
         foot.blend.velocity = Vec3::ZERO;
     }

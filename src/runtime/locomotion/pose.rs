@@ -63,6 +63,13 @@ pub(super) fn sample_pose(
         // Joints are matched by index: another skeleton starts without offsets.
         pose.clear_offsets();
     }
+    // The last frame's pose moves to `prev_*`; the one before it is left in `rot`,
+    // `global_rot` and `cs` until they are written below.
+    std::mem::swap(&mut pose.rot, &mut pose.prev_rot);
+    std::mem::swap(&mut pose.global_rot, &mut pose.prev_global_rot);
+    std::mem::swap(&mut pose.cs, &mut pose.prev_cs);
+    let extrapolate = pose.history >= 2;
+    pose.history = (pose.history + 1).min(2);
     if !(pose.blending || transitioned && same_family) {
         for &j in order {
             pose.rot[j] = pose.clip_rot[j];
@@ -87,22 +94,35 @@ pub(super) fn sample_pose(
         &mut pose.cs_clip,
     );
     if transitioned && same_family {
-        // Inertialization: `rot`, `global_rot` and `cs` still hold the last frame's pose.
+        // Inertialization: the offsets take over from where the last pose would be now
+        // had the clip not changed (the last frame moved on by its own last step), so no
+        // joint stops for a frame at the transition.
         for &j in order {
-            let (from, to) = if rig.translated[j] {
-                (pose.global_rot[j], pose.scratch_rot[j])
+            let (last, before, to) = if rig.translated[j] {
+                (
+                    pose.prev_global_rot[j],
+                    pose.global_rot[j],
+                    pose.scratch_rot[j],
+                )
             } else {
-                (pose.rot[j], pose.clip_rot[j])
+                (pose.prev_rot[j], pose.rot[j], pose.clip_rot[j])
+            };
+            let from = if extrapolate {
+                (last * before.inverse() * last).normalize()
+            } else {
+                last
             };
             pose.rot_offsets[j] = Spring {
                 value: rotation_offset(from, to),
                 velocity: Vec3::ZERO,
             };
             pose.pos_offsets[j] = Spring {
-                value: if rig.translated[j] {
-                    pose.cs[j] - pose.cs_clip[j]
-                } else {
+                value: if !rig.translated[j] {
                     Vec3::ZERO
+                } else if extrapolate {
+                    2.0 * pose.prev_cs[j] - pose.cs[j] - pose.cs_clip[j]
+                } else {
+                    pose.prev_cs[j] - pose.cs_clip[j]
                 },
                 velocity: Vec3::ZERO,
             };

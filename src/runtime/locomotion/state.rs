@@ -111,6 +111,9 @@ pub(super) struct Foot {
     pub(super) initialised: bool,
     /// What the frame hands out.
     pub(super) out: FootOutput,
+    /// How far the footbase moved in the last frame (where it would go on without a
+    /// transition).
+    pub(super) step: Vec3,
     /// A transition happened since lift-off.
     pub(super) interrupted: bool,
     /// A landing this frame: where, the prediction at lift-off, interrupted.
@@ -138,6 +141,15 @@ pub(super) struct PoseBuffers {
     pub(super) pos_offsets: Vec<Spring<Vec3>>,
     /// Whether any offset is still decaying.
     pub(super) blending: bool,
+    /// The last frame's `rot`, `global_rot` and `cs` (swapped in each frame): with the
+    /// frame before, where the pose would be now had the clip not changed.
+    pub(super) prev_rot: Vec<Quat>,
+    /// The last frame's `global_rot`.
+    pub(super) prev_global_rot: Vec<Quat>,
+    /// The last frame's `cs`.
+    pub(super) prev_cs: Vec<Vec3>,
+    /// Frames posed since the pose was last reset (up to 2: both buffers valid).
+    pub(super) history: u8,
     /// Character-space rotations (FK of `rot`).
     pub(super) global_rot: Vec<Quat>,
     /// Character-space joint positions (FK).
@@ -167,6 +179,10 @@ impl PoseBuffers {
             rot_offsets: vec![Spring::default(); joints],
             pos_offsets: vec![Spring::default(); joints],
             blending: false,
+            prev_rot: vec![Quat::IDENTITY; joints],
+            prev_global_rot: vec![Quat::IDENTITY; joints],
+            prev_cs: vec![Vec3::ZERO; joints],
+            history: 0,
             global_rot: vec![Quat::IDENTITY; joints],
             cs: vec![Vec3::ZERO; joints],
             cs_clip: vec![Vec3::ZERO; joints],
@@ -182,5 +198,6 @@ impl PoseBuffers {
         self.rot_offsets.fill(Spring::default());
         self.pos_offsets.fill(Spring::default());
         self.blending = false;
+        self.history = 0;
     }
 }
