@@ -111,9 +111,9 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted: the skeleton stays rigid, planted feet
-/// stand on the ground (contact p99 within 1 cm), landings are on the ground under them,
-/// pops no more than the baseline's, and stops on LAFAN1 (the database with stopping
-/// clips) arrive exactly. The other aims of the table are printed, met or not.
+/// stand on the ground (contact p99 within 1 cm, biped and dog), landings are on the ground
+/// under them, and stops on LAFAN1 (the database with stopping clips) arrive exactly. The
+/// other aims of the table are printed, met or not.
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     for (db, db_name, names) in [
@@ -140,11 +140,6 @@ fn every_scenario_retargeted_against_baseline() {
                 r.posed.bone_error_max_m
             );
             assert!(r.footsteps.0 > 4, "{at}: {:?} footsteps", r.footsteps);
-            if db_name == "dog" {
-                // Four legs under one pelvis drop: some paws stay in the air (README).
-                assert!(r.posed.contact_p99_m <= b.posed.contact_p99_m, "{at}");
-                continue;
-            }
             assert!(
                 r.posed.contact_p99_m <= 0.01,
                 "{at}: contact p99 {}",

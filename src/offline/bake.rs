@@ -98,10 +98,24 @@ struct Prepared {
     analysis: ClipAnalysis,
     features: ClipFeatures,
     tags: Vec<String>,
-    /// Per frame: the support is not the clip's floor (tagged [`OFF_FLOOR`]).
-    off_floor: Vec<bool>,
+    /// Per frame: which of [`FRAME_TAGS`] it has (bit `i` for `FRAME_TAGS[i]`).
+    frame_tags: Vec<u8>,
     mirrored: bool,
 }
+
+/// The tags the bake sets on frames by what they show (not from names), each forbidden for
+/// ground locomotion by default (`Settings::forbid_tags`).
+pub const FRAME_TAGS: [&str; 2] = [OFF_FLOOR, LOW_BODY];
+
+/// The frame tag of frames where the body is not carried upright on its legs: the legs'
+/// hip joints, on average, lower than [`LOW_BODY_HIPS`] leg lengths above the floor
+/// (crawling, crouching low, kneeling, sitting, lying), with [`OFF_FLOOR_MARGIN`] either
+/// side.
+pub const LOW_BODY: &str = "low_body";
+
+/// How low the hips may be, in leg lengths (hip to ankle at rest) above the floor, before
+/// a frame is [`LOW_BODY`].
+pub const LOW_BODY_HIPS: f32 = 0.6;
 
 /// The frame tag of frames whose support is not the clip's floor: a foot planted more than
 /// [`OFF_FLOOR_HEIGHT`] above it (standing or stepping on an obstacle, climbing), or all
@@ -119,7 +133,45 @@ pub const OFF_FLOOR_FLIGHT: f32 = 0.3;
 /// Frames this close to off-floor frames are off-floor too (stepping up, landing), seconds.
 pub const OFF_FLOOR_MARGIN: f32 = 0.2;
 
-/// Which frames of an analysed clip are off its floor (see [`OFF_FLOOR`]).
+/// The [`FRAME_TAGS`] of every frame of an analysed clip.
+fn frame_tag_bits(clip: &ImportedClip, plants: &[Vec<crate::offline::strides::Plant>]) -> Vec<u8> {
+    let frames = clip.clip.frames();
+    let fps = clip.clip.fps() as f32;
+    let margin = (OFF_FLOOR_MARGIN * fps).round() as usize;
+    let widen = |marks: &mut Vec<bool>| {
+        let marked: Vec<usize> = (0..frames).filter(|&f| marks[f]).collect();
+        for f in marked {
+            marks[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
+        }
+    };
+    let mut off = off_floor_frames(frames, fps, plants);
+    widen(&mut off);
+    let legs = clip.rig.legs.len();
+    let leg_length = (0..legs)
+        .map(|l| crate::offline::strides::leg_length(clip, l))
+        .sum::<f32>()
+        / legs.max(1) as f32;
+    let mut low: Vec<bool> = (0..frames)
+        .map(|f| {
+            let hips = clip
+                .rig
+                .legs
+                .iter()
+                .map(|l| clip.model.translation(l.hip, f).y)
+                .sum::<f32>()
+                / legs.max(1) as f32;
+            legs > 0 && hips < LOW_BODY_HIPS * leg_length
+        })
+        .collect();
+    widen(&mut low);
+    off.iter()
+        .zip(&low)
+        .map(|(&o, &l)| u8::from(o) | u8::from(l) << 1)
+        .collect()
+}
+
+/// Which frames of an analysed clip are off its floor (see [`OFF_FLOOR`]), before the
+/// margin.
 fn off_floor_frames(
     frames: usize,
     fps: f32,
@@ -148,11 +200,6 @@ fn off_floor_frames(
         if start > 0 && f < frames && f - start > longest {
             off[start..f].fill(true);
         }
-    }
-    let margin = (OFF_FLOOR_MARGIN * fps).round() as usize;
-    let marked: Vec<usize> = (0..frames).filter(|&f| off[f]).collect();
-    for f in marked {
-        off[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
     }
     off
 }
@@ -194,11 +241,7 @@ fn prepare_imported(
     let mut one = |clip: ImportedClip, mirrored: bool, mut tags: Vec<String>| {
         let analysis = analyse(&clip, &AnalysisOptions::default());
         let features = clip_features(&clip, &analysis, &config.features);
-        let off_floor = off_floor_frames(
-            clip.clip.frames(),
-            1.0 / clip.clip.frame_time as f32,
-            &analysis.plants,
-        );
+        let frame_tags = frame_tag_bits(&clip, &analysis.plants);
         if mirrored {
             tags.push("mirror".into());
         }
@@ -207,7 +250,7 @@ fn prepare_imported(
             analysis,
             features,
             tags,
-            off_floor,
+            frame_tags,
             mirrored,
         });
     };
@@ -508,22 +551,26 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         )));
     }
 
-    // Tags: the frame tag `off_floor` when any frame has it, then the most common clip tags
-    // (64 in all).
+    // Tags: the frame tags that some frame has, then the most common clip tags (64 in all).
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
     for c in clips {
         for t in &c.tags {
-            if t != OFF_FLOOR {
+            if !FRAME_TAGS.contains(&t.as_str()) {
                 *counts.entry(t.as_str()).or_default() += 1;
             }
         }
     }
     let mut by_count: Vec<(&str, usize)> = counts.into_iter().collect();
     by_count.sort_by(|a, b| b.1.cmp(&a.1).then(a.0.cmp(b.0)));
-    let any_off_floor = clips.iter().any(|c| c.off_floor.contains(&true));
-    let mut tags: Vec<String> = any_off_floor
-        .then(|| OFF_FLOOR.to_string())
-        .into_iter()
+    let mut tags: Vec<String> = FRAME_TAGS
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| {
+            clips
+                .iter()
+                .any(|c| c.frame_tags.iter().any(|b| b >> i & 1 != 0))
+        })
+        .map(|(_, t)| t.to_string())
         .collect();
     tags.extend(
         by_count
@@ -539,7 +586,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
             .fold(0u64, |m, i| m | (1 << i))
     };
 
-    let off_floor_bit = tag_mask(&[OFF_FLOOR.to_string()]);
+    let frame_tag_masks = FRAME_TAGS.map(|t| tag_mask(&[t.to_string()]));
 
     // Normalisation: mean per dimension, one standard deviation per group.
     let mut mean = vec![0f64; dims];
@@ -625,7 +672,11 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 features[d * padded + g] = (row[d] - mean32[d]) * dim_factor[d];
             }
             flags[g] = cf.flags[f] | if c.mirrored { frame_flags::MIRRORED } else { 0 };
-            frame_tags[g] = tag_mask(&c.tags) | if c.off_floor[f] { off_floor_bit } else { 0 };
+            frame_tags[g] = frame_tag_masks
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| c.frame_tags[f] >> i & 1 != 0)
+                .fold(tag_mask(&c.tags), |m, (_, b)| m | b);
             stop[g] = cf.stop_distance[f];
             speed[g] = cf.speed[f];
             let rm = &c.clip.root_motion;

@@ -180,7 +180,8 @@ pub struct Settings {
     /// crowd is made).
     pub require_tags: Vec<String>,
     /// Tags no chosen frame may have (names the database lacks are ignored). The default
-    /// forbids `off_floor`: frames standing on obstacles, climbing or jumping.
+    /// forbids the bake's frame tags (`offline::bake::FRAME_TAGS`): `off_floor` (standing on
+    /// obstacles, climbing, jumping) and `low_body` (crawling, crouching low, sitting).
     pub forbid_tags: Vec<String>,
 }
 
@@ -214,7 +215,10 @@ impl Default for Settings {
             bound_searches: true,
             joints: true,
             require_tags: Vec::new(),
-            forbid_tags: vec![crate::offline::bake::OFF_FLOOR.to_string()],
+            forbid_tags: crate::offline::bake::FRAME_TAGS
+                .iter()
+                .map(|t| t.to_string())
+                .collect(),
         }
     }
 }

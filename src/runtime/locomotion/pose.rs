@@ -8,6 +8,7 @@ use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
 use super::state::PoseBuffers;
 use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
+use crate::db::schema::SkeletonInfo;
 use crate::runtime::spring::{Decay, Spring};
 
 /// The rotation taking `to` to `from`, as a scaled axis-angle vector (the shortest way).
@@ -19,6 +20,59 @@ fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
     }
     let v = d.to_scaled_axis();
     if v.is_finite() { v } else { Vec3::ZERO }
+}
+
+/// The rotation taking skeleton `new`'s frame at joint `j` to skeleton `old`'s: the one that
+/// lays `new`'s rest offsets of `j`'s children (the two longest) onto `old`'s. Skeletons of
+/// one family (the same joints) may still set their joint frames up differently: a mirror
+/// image reflects every rest offset. `None` for a joint without children.
+fn frame_alignment(old: &SkeletonInfo, new: &SkeletonInfo, j: usize) -> Option<Quat> {
+    let offset = |s: &SkeletonInfo, c: usize| Vec3::from_array(s.joints[c].offset);
+    let (mut first, mut second) = (None::<usize>, None::<usize>);
+    for (c, joint) in new.joints.iter().enumerate() {
+        if joint.parent != Some(j) || offset(new, c).length_squared() < 1e-12 {
+            continue;
+        }
+        let len = offset(new, c).length_squared();
+        match first {
+            Some(f) if offset(new, f).length_squared() >= len => {
+                if second.is_none_or(|s| offset(new, s).length_squared() < len) {
+                    second = Some(c);
+                }
+            }
+            _ => {
+                second = first;
+                first = Some(c);
+            }
+        }
+    }
+    let f = first?;
+    let (a0, b0) = (
+        offset(old, f).normalize_or_zero(),
+        offset(new, f).normalize_or_zero(),
+    );
+    if a0 == Vec3::ZERO {
+        return Some(Quat::IDENTITY);
+    }
+    let arc = Quat::from_rotation_arc(b0, a0);
+    let Some(s) = second else {
+        return Some(arc);
+    };
+    // Two children fix the twist too: orthonormal frames from both, one onto the other.
+    let triad = |u: Vec3, v: Vec3| -> Option<glam::Mat3> {
+        let w = u.cross(v);
+        (w.length_squared() > 1e-8).then(|| {
+            let w = w.normalize();
+            glam::Mat3::from_cols(u, w.cross(u), w)
+        })
+    };
+    match (
+        triad(a0, offset(old, s).normalize_or_zero()),
+        triad(b0, offset(new, s).normalize_or_zero()),
+    ) {
+        (Some(ta), Some(tb)) => Some(Quat::from_mat3(&(ta * tb.transpose())).normalize()),
+        _ => Some(arc),
+    }
 }
 
 /// The pose phase for one character: decodes the frame at `time` of `clip`, with the root
@@ -57,8 +111,10 @@ pub(super) fn sample_pose(
         pose.clip_rot[j] = inv * pose.clip_rot[j];
         pose.clip_pos[j] = inv * (pose.clip_pos[j] - root.position);
     }
-    let same_family = pose.skeleton == Some(rig.family);
-    pose.skeleton = Some(rig.family);
+    let skeletons = &lib.db.schema().skeletons;
+    let old = pose.skeleton;
+    let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
+    pose.skeleton = Some(span.skeleton);
     if !same_family {
         // Joints are matched by index: another skeleton starts without offsets.
         pose.clear_offsets();
@@ -96,16 +152,30 @@ pub(super) fn sample_pose(
     if transitioned && same_family {
         // Inertialization: the offsets take over from where the last pose would be now
         // had the clip not changed (the last frame moved on by its own last step), so no
-        // joint stops for a frame at the transition.
+        // joint stops for a frame at the transition. Between two skeletons of the family
+        // the old rotations are first expressed in the new skeleton's joint frames.
+        let other = old.filter(|&o| o != span.skeleton);
         for &j in order {
+            let up = rig.parents[j].map_or(Quat::IDENTITY, |p| pose.align[p]);
+            pose.align[j] = match other {
+                Some(o) => {
+                    frame_alignment(&skeletons[o], &skeletons[span.skeleton], j).unwrap_or(up)
+                }
+                None => Quat::IDENTITY,
+            };
+            let f = pose.align[j];
             let (last, before, to) = if rig.translated[j] {
                 (
-                    pose.prev_global_rot[j],
-                    pose.global_rot[j],
+                    pose.prev_global_rot[j] * f,
+                    pose.global_rot[j] * f,
                     pose.scratch_rot[j],
                 )
             } else {
-                (pose.prev_rot[j], pose.rot[j], pose.clip_rot[j])
+                (
+                    up.inverse() * pose.prev_rot[j] * f,
+                    up.inverse() * pose.rot[j] * f,
+                    pose.clip_rot[j],
+                )
             };
             let from = if extrapolate {
                 (last * before.inverse() * last).normalize()
@@ -168,5 +238,58 @@ pub(super) fn clip_position(pose: &PoseBuffers, j: usize) -> Vec3 {
         pose.cs_clip[j]
     } else {
         pose.cs[j]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::db::Database;
+    use crate::offline::bake::{BakeConfig, bake_to_bytes};
+    use crate::search::SearchIndex;
+
+    /// A transition between a LAFAN1 take and its mirror image (the same joints, every rest
+    /// offset reflected, so other joint frames) starts where the pose was going: every joint
+    /// within 5 % of the jump (and 1 mm) of the last pose moved on by its last step. Taking
+    /// the offsets in the joints' own frames without aligning them folded the body over.
+    #[test]
+    fn a_transition_to_a_mirror_image_starts_where_the_pose_was_going() {
+        let take = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../shared/corpus/lafan1/walk4_subject1.bvh");
+        let config = BakeConfig {
+            mirror: true,
+            ..Default::default()
+        };
+        let (bytes, _) = bake_to_bytes(&[take], &config, &|| {}).unwrap();
+        let db = Database::from_bytes(&bytes).unwrap();
+        let index = SearchIndex::new(&db);
+        let lib = Library::new(&db, &index).unwrap();
+        let (a, b) = (0, 1);
+        let (sa, sb) = (lib.clip_span(a), lib.clip_span(b));
+        assert_ne!(sa.skeleton, sb.skeleton, "the mirror has its own skeleton");
+        let rig_a = &lib.skeletons[sa.skeleton];
+        let rig_b = &lib.skeletons[sb.skeleton];
+        assert_eq!(rig_a.family, rig_b.family);
+        let mut pose = PoseBuffers::new(lib.max_joints());
+        let decay = Decay::new(0.08, 1.0 / 60.0);
+        for (from, to) in [(300.0, 300.0), (1000.0, 1400.0), (2200.0, 900.0)] {
+            pose.skeleton = None;
+            pose.clear_offsets();
+            for k in 0..3 {
+                let t = from + 0.5 * k as f32;
+                sample_pose(&lib, &sa, a, t, rig_a, &rig_a.all, false, &decay, &mut pose);
+            }
+            let n = rig_a.all.len();
+            let expected: Vec<Vec3> = (0..n).map(|j| 2.0 * pose.cs[j] - pose.prev_cs[j]).collect();
+            sample_pose(&lib, &sb, b, to, rig_b, &rig_b.all, true, &decay, &mut pose);
+            for (j, want) in expected.iter().enumerate() {
+                let jump = (pose.cs_clip[j] - *want).length();
+                let off = (pose.cs[j] - *want).length();
+                assert!(
+                    off <= 0.05 * jump + 1e-3,
+                    "{from}→{to}: joint {j} starts {off} m from where it was going (the clip is {jump} m away)"
+                );
+            }
+        }
     }
 }

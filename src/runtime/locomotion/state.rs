@@ -163,8 +163,11 @@ pub(super) struct PoseBuffers {
     pub(super) world: Vec<Vec3>,
     /// Joints of the skeleton drawn now (0 when joints are not computed).
     pub(super) joints: usize,
-    /// The skeleton family (`SkeletonRig::family`) posed last frame.
+    /// The skeleton (index into the schema) posed last frame.
     pub(super) skeleton: Option<usize>,
+    /// Per joint, at a transition between two skeletons of one family: the rotation from
+    /// the new skeleton's joint frame to the old one's (scratch).
+    pub(super) align: Vec<Quat>,
 }
 
 impl PoseBuffers {
@@ -190,6 +193,7 @@ impl PoseBuffers {
             world: vec![Vec3::ZERO; joints],
             joints: 0,
             skeleton: None,
+            align: vec![Quat::IDENTITY; joints],
         }
     }
 
