@@ -552,8 +552,41 @@ fn mixed_skeletons_are_refused_and_off_floor_frames_tagged() {
             .count() as f64
             / n as f64
     };
+    let low = s.tags.iter().position(|t| t == "low_body");
+    assert!(low.is_none(), "LAFAN1 walks upright: {:?}", s.tags);
     let (obstacles, walk) = (share("obstacles1_subject1"), share("walk4_subject1"));
     println!("off_floor: obstacles {obstacles:.3}, walk {walk:.3}");
     assert!(obstacles > 0.05, "obstacles {obstacles}");
     assert!(walk < 0.01, "walk {walk}");
+}
+
+/// The MANN dog's `low_body` frames (hips below 0.6 leg lengths: sitting, lying) are the ones
+/// where it rests: some frames have it, hardly any frame moving faster than a walk does.
+#[test]
+fn a_resting_dog_is_low_body_and_a_moving_one_is_not() {
+    let dog = repo().join("../shared/corpus/mann_dog");
+    let (bytes, _) = bake_to_bytes(&[dog], &BakeConfig::default(), &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let bit = 1u64
+        << db
+            .schema()
+            .tags
+            .iter()
+            .position(|t| t == "low_body")
+            .expect("tag");
+    let frames = db.frames();
+    let low: Vec<usize> = (0..frames)
+        .filter(|&f| db.frame_tags()[f] & bit != 0)
+        .collect();
+    let moving = (0..frames).filter(|&f| db.speed()[f] > 0.5).count();
+    let low_moving = low.iter().filter(|&&f| db.speed()[f] > 0.5).count();
+    println!(
+        "low_body: {} of {frames} frames; {low_moving} of the {moving} moving faster than 0.5 m/s",
+        low.len()
+    );
+    assert!(low.len() * 100 > frames, "{} low_body frames", low.len());
+    assert!(
+        low_moving * 100 < moving,
+        "{low_moving} of {moving} moving frames"
+    );
 }
