@@ -128,18 +128,18 @@ impl Decay {
     }
 }
 
-impl Spring<Vec3> {
+impl<T: Settle + PartialEq> Spring<T> {
     /// Decays value and velocity toward zero by one precomputed step; a spring at rest
     /// stays exactly at rest.
     #[inline]
     pub fn decay(&mut self, d: &Decay) {
-        if d.dt == 0.0 || (self.value == Vec3::ZERO && self.velocity == Vec3::ZERO) {
+        if d.dt == 0.0 || (self.value == T::ZERO && self.velocity == T::ZERO) {
             return;
         }
-        (self.value, self.velocity) = step(self.value, self.velocity, Vec3::ZERO, d.y, d.e, d.dt);
+        (self.value, self.velocity) = step(self.value, self.velocity, T::ZERO, d.y, d.e, d.dt);
         if self.value.below(SETTLED_VALUE) && self.velocity.below(SETTLED_VELOCITY) {
-            self.value = Vec3::ZERO;
-            self.velocity = Vec3::ZERO;
+            self.value = T::ZERO;
+            self.velocity = T::ZERO;
         }
     }
 }

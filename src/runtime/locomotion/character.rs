@@ -67,6 +67,7 @@ pub(super) fn update_character(
         yaw: body.yaw.value,
         facing: yaw_quat(body.yaw.value),
         transitioned: body.transitioned,
+        decay,
     };
     let retargeted = settings.mode == Mode::Retargeted;
     let legs = feet.len().min(MAX_LEGS);

@@ -8,7 +8,7 @@ use super::motion::facing_yaw;
 use super::pose::clip_position;
 use super::state::{Body, Foot, Playback, PoseBuffers};
 use super::{Goal, Settings};
-use crate::anim::rotation::yaw_quat;
+use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::{Footstep, TrajectorySample, flags as sflags, rebuild_footbase};
 use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Inertializer, Spring};
@@ -82,6 +82,8 @@ pub(super) struct FrameCtx<'a, 'db> {
     pub(super) facing: Quat,
     /// A transition started this frame.
     pub(super) transitioned: bool,
+    /// One frame's decay of transition offsets.
+    pub(super) decay: crate::runtime::spring::Decay,
 }
 
 impl FrameCtx<'_, '_> {
@@ -181,6 +183,12 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.initialised = true;
         foot.out.footbase = fb;
         foot.step = Vec3::ZERO;
+        foot.ankle_blend = Spring::default();
+        foot.last_ankle_offset = ctx.facing.inverse() * leg.ankle_offset;
+        foot.yaw_blend = Spring::default();
+        foot.last_yaw_turn = wrap_angle(fb.yaw - leg.anim.yaw);
+        foot.lock = None;
+        foot.lock_shift = Spring::default();
     } else if ctx.transitioned {
         // Re-base on the new clip: the foot stays where it is in the world.
         let here = foot.out.footbase;

@@ -6,14 +6,22 @@
 use glam::{Quat, Vec3};
 
 use super::feet::{FrameCtx, LegFrame};
-use super::state::{Body, Foot, PoseBuffers};
-use crate::anim::rotation::yaw_quat;
+use super::state::{Body, Foot, PoseBuffers, SoleLock};
+use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::Footstep;
 use crate::runtime::ik::solve_two_bone;
 use crate::runtime::spring::Spring;
 
 /// The most a foot is tilted to the ground under it, radians.
 const MAX_TILT: f32 = 0.5;
+
+/// A planted foot moves its lock to the other sole point once that is this much lower,
+/// metres.
+const LOCK_SWITCH: f32 = 0.005;
+
+/// The furthest a sole lock holds a foot from where the animation puts it, in leg
+/// lengths (hip to ankle); beyond it the lock is dragged along.
+const MAX_LOCK_SHIFT: f32 = 0.2;
 
 /// Where one ankle goes and how the foot below it turns.
 #[derive(Clone, Copy, Default)]
@@ -23,6 +31,8 @@ pub(super) struct AnkleGoal {
     /// The rotation of the foot (the ankle and every joint below it) relative to the
     /// animated pose, world space.
     pub(super) turn: Quat,
+    /// How far a planted foot's sole lock moved it (world, horizontal).
+    pub(super) shift: Vec3,
 }
 
 /// The world position of joint `j` of the animated pose (no pelvis drop).
@@ -43,7 +53,21 @@ pub(super) fn ankle_goal(
     foot: &mut Foot,
 ) -> AnkleGoal {
     let target = foot.out.target;
-    let yaw_turn = yaw_quat(target.yaw - frame.anim.yaw);
+    // The foot's turn from the animated footbase to the target and the ankle relative to
+    // the footbase, both continuous through a transition (the foot keeps its pose on the
+    // footstep and eases into the new clip's).
+    let raw_turn = wrap_angle(target.yaw - frame.anim.yaw);
+    let raw = ctx.facing.inverse() * frame.ankle_offset;
+    if ctx.transitioned {
+        foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + foot.last_yaw_turn - raw_turn);
+        foot.ankle_blend.value += foot.last_ankle_offset - raw;
+    } else {
+        foot.yaw_blend.decay(&ctx.decay);
+        foot.ankle_blend.decay(&ctx.decay);
+    }
+    foot.last_yaw_turn = raw_turn + foot.yaw_blend.value;
+    foot.last_ankle_offset = raw + foot.ankle_blend.value;
+    let yaw_turn = yaw_quat(foot.last_yaw_turn);
     // The ground's slope under the foot, damped, limited.
     let n = ctx
         .ground
@@ -70,29 +94,82 @@ pub(super) fn ankle_goal(
     }
     let tilt = Quat::from_rotation_arc(Vec3::Y, normal);
     let turn = tilt * yaw_turn;
-    let ankle = ctx.rig.chains[leg][2];
+    let [hip, knee, ankle] = ctx.rig.chains[leg];
     let a_anim = animated(ctx, body, pose, ankle);
-    let mut position = target.position + turn * frame.ankle_offset;
-    // Where the foot's points land with the ankle there.
-    let point = |j: usize, offset: Vec3| -> Vec3 {
-        let local =
-            animated(ctx, body, pose, j) - a_anim + ctx.facing * (pose.global_rot[j] * offset);
-        position + turn * local
+    let mut position = target.position + turn * (ctx.facing * foot.last_ankle_offset);
+    // Where the foot's points land with the ankle at `at`.
+    let point = |at: Vec3, j: usize, local: Vec3| -> Vec3 {
+        let rel = animated(ctx, body, pose, j) - a_anim + ctx.facing * (pose.global_rot[j] * local);
+        at + turn * rel
     };
     let clearance = |p: Vec3| ctx.ground_under(p).map_or(f32::INFINITY, |g| p.y - g);
     let soles = ctx.rig.soles[leg];
-    let sole =
-        clearance(point(soles[0].0, soles[0].1)).min(clearance(point(soles[1].0, soles[1].1)));
-    // A planted foot stands on the ground; a swinging one is only kept above it.
-    let lift = if foot.out.planted {
-        -sole
-    } else {
-        (-sole).max(0.0)
+    let ground_it = |position: &mut Vec3| -> [f32; 2] {
+        let c = soles.map(|(j, o)| clearance(point(*position, j, o)));
+        let sole = c[0].min(c[1]);
+        // A planted foot stands on the ground; a swinging one is only kept above it.
+        let lift = if foot.out.planted {
+            -sole
+        } else {
+            (-sole).max(0.0)
+        };
+        if lift.is_finite() {
+            position.y += lift;
+            c.map(|x| x + lift)
+        } else {
+            c
+        }
     };
-    if lift.is_finite() {
-        position.y += lift;
+    let c = ground_it(&mut position);
+    // A planted foot stands still on the sole point it rests on: the lowest one, kept until
+    // the other is clearly lower (the foot rolls from heel to toe about the point that is
+    // down). Lifted, the correction decays.
+    if foot.out.planted {
+        let lowest = usize::from(c[1] < c[0]);
+        let shift = foot.lock_shift.value;
+        let lock = match foot.lock {
+            Some(l) if c[l.point] <= c[1 - l.point] + LOCK_SWITCH => l,
+            _ => {
+                let (j, o) = soles[lowest];
+                SoleLock {
+                    point: lowest,
+                    at: point(position, j, o) + shift,
+                }
+            }
+        };
+        let (j, o) = soles[lock.point];
+        let here = point(position, j, o);
+        let mut shift = Vec3::new(lock.at.x - here.x, 0.0, lock.at.z - here.z);
+        // Never further than the leg allows: a lock out of reach is dragged along.
+        let k_anim = animated(ctx, body, pose, knee);
+        let leg_length =
+            (a_anim - k_anim).length() + (k_anim - animated(ctx, body, pose, hip)).length();
+        let max = MAX_LOCK_SHIFT * leg_length;
+        if shift.length() > max {
+            shift = shift.normalize() * max;
+        }
+        let at = here + shift;
+        foot.lock = Some(SoleLock {
+            point: lock.point,
+            at: Vec3::new(at.x, lock.at.y, at.z),
+        });
+        foot.lock_shift.value = shift;
+        foot.lock_shift.velocity = Vec3::ZERO;
+    } else {
+        foot.lock = None;
+        foot.lock_shift.decay(&ctx.decay);
     }
-    AnkleGoal { position, turn }
+    let shift = foot.lock_shift.value;
+    if shift != Vec3::ZERO && shift.is_finite() {
+        position += shift;
+        // On sloped ground the shifted foot is put back on it.
+        ground_it(&mut position);
+    }
+    AnkleGoal {
+        position,
+        turn,
+        shift,
+    }
 }
 
 /// How far the pelvis must come down for every ankle goal to be in reach (never more than
@@ -161,7 +238,7 @@ pub(super) fn solve_leg(
         pose.world_rot[j] = goal.turn * pose.world_rot[j];
     }
     Footstep {
-        position: target.position + (sol.ankle - goal.position),
+        position: target.position + goal.shift + (sol.ankle - goal.position),
         yaw: target.yaw,
     }
 }

@@ -6,8 +6,11 @@ use std::ops::Range;
 
 use glam::{Quat, Vec3};
 
+use crate::anim::fk::pose_to_model;
+use crate::anim::rotation::yaw_quat;
 use crate::db::Database;
 use crate::db::format::StrideRecord;
+use crate::db::schema::SkeletonInfo;
 use crate::error::{Error, Result};
 use crate::search::SearchIndex;
 
@@ -38,6 +41,94 @@ pub(crate) struct SkeletonRig {
     /// The first skeleton with the same joint names and parents (a clip and its mirror
     /// image, or one performer's takes): poses of one family match joint by joint.
     pub family: usize,
+    /// Per other skeleton of the family (by skeleton index): per joint, the rotation taking
+    /// this skeleton's joint frame to the other's (see [`joint_alignment`]).
+    pub align_from: Vec<Option<Vec<Quat>>>,
+}
+
+impl SkeletonRig {
+    /// The rotation taking this skeleton's frame at joint `j` to skeleton `old`'s (identity
+    /// outside the family).
+    #[inline]
+    pub fn alignment(&self, old: usize, j: usize) -> Quat {
+        self.align_from
+            .get(old)
+            .and_then(|a| a.as_ref())
+            .and_then(|a| a.get(j).copied())
+            .unwrap_or(Quat::IDENTITY)
+    }
+}
+
+/// The rotation taking skeleton `new`'s frame at joint `j` to skeleton `old`'s. Skeletons of
+/// one family (the same joints) may set their joint frames up differently: a mirror image
+/// reflects every rest offset, and a rig's left and right joints may have frames turned
+/// about the bone (Bandai's feet). The rest offsets of `j`'s children fix the bone's
+/// direction (two children fix the whole frame); the twist about a single bone comes from
+/// the joints' mean orientations in character space over the skeletons' clips
+/// (`mean_old`, `mean_new`), which agree for the same motion played by either skeleton.
+pub(crate) fn joint_alignment(
+    old: &SkeletonInfo,
+    new: &SkeletonInfo,
+    mean_old: Quat,
+    mean_new: Quat,
+    j: usize,
+) -> Quat {
+    let guess = (mean_old.inverse() * mean_new).normalize();
+    let offset = |s: &SkeletonInfo, c: usize| Vec3::from_array(s.joints[c].offset);
+    let (mut first, mut second) = (None::<usize>, None::<usize>);
+    for (c, joint) in new.joints.iter().enumerate() {
+        if joint.parent != Some(j) || offset(new, c).length_squared() < 1e-12 {
+            continue;
+        }
+        let len = offset(new, c).length_squared();
+        match first {
+            Some(f) if offset(new, f).length_squared() >= len => {
+                if second.is_none_or(|s| offset(new, s).length_squared() < len) {
+                    second = Some(c);
+                }
+            }
+            _ => {
+                second = first;
+                first = Some(c);
+            }
+        }
+    }
+    let Some(f) = first else {
+        return if guess.is_finite() {
+            guess
+        } else {
+            Quat::IDENTITY
+        };
+    };
+    let (a0, b0) = (
+        offset(old, f).normalize_or_zero(),
+        offset(new, f).normalize_or_zero(),
+    );
+    if a0 == Vec3::ZERO {
+        return Quat::IDENTITY;
+    }
+    // Two children fix the twist too: orthonormal frames from both, one onto the other.
+    let triad = |u: Vec3, v: Vec3| -> Option<glam::Mat3> {
+        let w = u.cross(v);
+        (w.length_squared() > 1e-4).then(|| {
+            let w = w.normalize();
+            glam::Mat3::from_cols(u, w.cross(u), w)
+        })
+    };
+    if let Some(s) = second
+        && let (Some(ta), Some(tb)) = (
+            triad(a0, offset(old, s).normalize_or_zero()),
+            triad(b0, offset(new, s).normalize_or_zero()),
+        )
+    {
+        return Quat::from_mat3(&(ta * tb.transpose())).normalize();
+    }
+    if !guess.is_finite() {
+        return Quat::from_rotation_arc(b0, a0);
+    }
+    // One child: the mean orientations' rotation, turned so the bone lies exactly on the
+    // other skeleton's.
+    (Quat::from_rotation_arc((guess * b0).normalize(), a0) * guess).normalize()
 }
 
 /// Precomputed, read-only view of a database for the frame loop.
@@ -161,6 +252,7 @@ impl<'db> Library<'db> {
                     .collect();
                 SkeletonRig {
                     family: 0,
+                    align_from: Vec::new(),
                     roots: (0..parents.len())
                         .filter(|&j| parents[j].is_none())
                         .collect(),
@@ -191,7 +283,7 @@ impl<'db> Library<'db> {
             ));
         }
         let max_joints = skeletons.iter().map(|s| s.parents.len()).max().unwrap_or(0);
-        Ok(Library {
+        let mut lib = Library {
             db,
             index,
             dims,
@@ -209,7 +301,89 @@ impl<'db> Library<'db> {
             skeletons,
             max_joints,
             stop_speed: schema.stop_speed,
-        })
+        };
+        lib.align_families();
+        Ok(lib)
+    }
+
+    /// Fills every skeleton's frame alignments to the others of its family.
+    fn align_families(&mut self) {
+        let n = self.skeletons.len();
+        let shared = (0..n).any(|i| {
+            (0..n).any(|k| k != i && self.skeletons[k].family == self.skeletons[i].family)
+        });
+        if !shared {
+            return;
+        }
+        let means: Vec<Vec<Quat>> = (0..n).map(|s| self.mean_rotations(s)).collect();
+        let schema = self.db.schema();
+        for new in 0..n {
+            let align = (0..n)
+                .map(|old| {
+                    (old != new && self.skeletons[old].family == self.skeletons[new].family).then(
+                        || {
+                            (0..self.skeletons[new].parents.len())
+                                .map(|j| {
+                                    joint_alignment(
+                                        &schema.skeletons[old],
+                                        &schema.skeletons[new],
+                                        means[old][j],
+                                        means[new][j],
+                                        j,
+                                    )
+                                })
+                                .collect()
+                        },
+                    )
+                })
+                .collect();
+            self.skeletons[new].align_from = align;
+        }
+    }
+
+    /// The mean character-space rotation of every joint of skeleton `s` over up to about
+    /// 2000 of its clips' frames (quaternions summed on one hemisphere, normalised).
+    fn mean_rotations(&self, s: usize) -> Vec<Quat> {
+        let rig = &self.skeletons[s];
+        let joints = rig.parents.len();
+        let clips: Vec<usize> = (0..self.db.clips().len())
+            .filter(|&c| self.clip_span(c).skeleton == s)
+            .collect();
+        let total: usize = clips.iter().map(|&c| self.clip_span(c).frames).sum();
+        let every = (total / 2000).max(1);
+        let mut sum = vec![glam::Vec4::ZERO; joints];
+        let (mut rot, mut pos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+        let (mut grot, mut gpos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+        let mut k = 0usize;
+        for &c in &clips {
+            let span = self.clip_span(c);
+            for f in 0..span.frames {
+                k += 1;
+                if !k.is_multiple_of(every) || self.db.pose(c, f, &mut rot, &mut pos).is_err() {
+                    continue;
+                }
+                let yaw = self.db.root_column(2)[span.first + f];
+                let inv = yaw_quat(-yaw);
+                for &r in &rig.roots {
+                    rot[r] = inv * rot[r];
+                }
+                pose_to_model(&rig.parents, &rig.all, &rot, &pos, &mut grot, &mut gpos);
+                for j in 0..joints {
+                    let q = glam::Vec4::from(grot[j]);
+                    let q = if sum[j].dot(q) < 0.0 { -q } else { q };
+                    sum[j] += q;
+                }
+            }
+        }
+        sum.into_iter()
+            .map(|v| {
+                if v.length_squared() > 1e-12 {
+                    Quat::from_vec4(v.normalize())
+                } else {
+                    Quat::IDENTITY
+                }
+            })
+            .collect()
     }
 
     /// The tag mask of `names`: every name must be one of the database's tags when

@@ -8,7 +8,6 @@ use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
 use super::state::PoseBuffers;
 use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
-use crate::db::schema::SkeletonInfo;
 use crate::runtime::spring::{Decay, Spring};
 
 /// The rotation taking `to` to `from`, as a scaled axis-angle vector (the shortest way).
@@ -20,59 +19,6 @@ fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
     }
     let v = d.to_scaled_axis();
     if v.is_finite() { v } else { Vec3::ZERO }
-}
-
-/// The rotation taking skeleton `new`'s frame at joint `j` to skeleton `old`'s: the one that
-/// lays `new`'s rest offsets of `j`'s children (the two longest) onto `old`'s. Skeletons of
-/// one family (the same joints) may still set their joint frames up differently: a mirror
-/// image reflects every rest offset. `None` for a joint without children.
-fn frame_alignment(old: &SkeletonInfo, new: &SkeletonInfo, j: usize) -> Option<Quat> {
-    let offset = |s: &SkeletonInfo, c: usize| Vec3::from_array(s.joints[c].offset);
-    let (mut first, mut second) = (None::<usize>, None::<usize>);
-    for (c, joint) in new.joints.iter().enumerate() {
-        if joint.parent != Some(j) || offset(new, c).length_squared() < 1e-12 {
-            continue;
-        }
-        let len = offset(new, c).length_squared();
-        match first {
-            Some(f) if offset(new, f).length_squared() >= len => {
-                if second.is_none_or(|s| offset(new, s).length_squared() < len) {
-                    second = Some(c);
-                }
-            }
-            _ => {
-                second = first;
-                first = Some(c);
-            }
-        }
-    }
-    let f = first?;
-    let (a0, b0) = (
-        offset(old, f).normalize_or_zero(),
-        offset(new, f).normalize_or_zero(),
-    );
-    if a0 == Vec3::ZERO {
-        return Some(Quat::IDENTITY);
-    }
-    let arc = Quat::from_rotation_arc(b0, a0);
-    let Some(s) = second else {
-        return Some(arc);
-    };
-    // Two children fix the twist too: orthonormal frames from both, one onto the other.
-    let triad = |u: Vec3, v: Vec3| -> Option<glam::Mat3> {
-        let w = u.cross(v);
-        (w.length_squared() > 1e-8).then(|| {
-            let w = w.normalize();
-            glam::Mat3::from_cols(u, w.cross(u), w)
-        })
-    };
-    match (
-        triad(a0, offset(old, s).normalize_or_zero()),
-        triad(b0, offset(new, s).normalize_or_zero()),
-    ) {
-        (Some(ta), Some(tb)) => Some(Quat::from_mat3(&(ta * tb.transpose())).normalize()),
-        _ => Some(arc),
-    }
 }
 
 /// The pose phase for one character: decodes the frame at `time` of `clip`, with the root
@@ -111,7 +57,6 @@ pub(super) fn sample_pose(
         pose.clip_rot[j] = inv * pose.clip_rot[j];
         pose.clip_pos[j] = inv * (pose.clip_pos[j] - root.position);
     }
-    let skeletons = &lib.db.schema().skeletons;
     let old = pose.skeleton;
     let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
     pose.skeleton = Some(span.skeleton);
@@ -158,9 +103,7 @@ pub(super) fn sample_pose(
         for &j in order {
             let up = rig.parents[j].map_or(Quat::IDENTITY, |p| pose.align[p]);
             pose.align[j] = match other {
-                Some(o) => {
-                    frame_alignment(&skeletons[o], &skeletons[span.skeleton], j).unwrap_or(up)
-                }
+                Some(o) => rig.alignment(o, j),
                 None => Quat::IDENTITY,
             };
             let f = pose.align[j];

@@ -118,6 +118,26 @@ pub(super) struct Foot {
     pub(super) interrupted: bool,
     /// A landing this frame: where, the prediction at lift-off, interrupted.
     pub(super) event: Option<(Vec3, Option<Vec3>, bool)>,
+    /// Decaying offset of the ankle relative to its footbase (character space) after a
+    /// transition: the foot keeps its pose on the footstep and eases into the new clip's.
+    pub(super) ankle_blend: Spring<Vec3>,
+    /// The ankle relative to its footbase used last frame (character space).
+    pub(super) last_ankle_offset: Vec3,
+    /// Decaying offset of the foot's yaw relative to its footbase after a transition.
+    pub(super) yaw_blend: Spring<f32>,
+    /// The foot's yaw relative to the animated footbase used last frame.
+    pub(super) last_yaw_turn: f32,
+    /// The sole point a planted foot stands on, held still in the world.
+    pub(super) lock: Option<SoleLock>,
+    /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
+    pub(super) lock_shift: Spring<Vec3>,
+}
+
+/// A planted foot's contact: which sole point (0 heel, 1 toe) and where it stays.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct SoleLock {
+    pub(super) point: usize,
+    pub(super) at: Vec3,
 }
 
 /// Per-character pose buffers (allocated at spawn, one slot per joint of the largest
