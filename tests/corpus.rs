@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use footfall::offline::{ImportOptions, import_bvh};
+use glam::Vec3;
 
 fn corpus_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus")
@@ -171,4 +172,140 @@ fn mirrored_dogs_keep_four_legs() {
                 .replace("Left", "Right")
         );
     }
+}
+
+/// Sole points on every corpus clip, five sources and skeleton conventions (none tuned for
+/// one): a left and a right foot of the same kind get the same foot length (within 15 %)
+/// and the same heel depth below the ankle (within 5 mm); a heel point is under or
+/// behind its ankle, never in front of it, and a toe point ahead of it; a sole point never
+/// sits above the joint it belongs to (a toe on the floor must not push its joint into the
+/// ground); and the feet's plants are found on the clip's floor (the median plant within
+/// 3 cm of it). Clips with fewer than ten frames of flat feet are counted, not checked.
+#[test]
+fn sole_points_are_alike_left_and_right_and_under_their_joints() {
+    use footfall::anim::rig::Side;
+    use footfall::offline::strides::{AnalysisOptions, analyse};
+    let mut failures = Vec::new();
+    let mut worst_length = 0.0f32;
+    let mut worst_depth = 0.0f32;
+    // Clips without enough frames of a flat foot (sprints on the toes, very short takes)
+    // calibrate nothing; a bake gives them their skeleton's best calibration.
+    const MIN_CALIBRATION: usize = 10;
+    let (mut calibrated, mut uncalibrated) = (0, 0);
+    for row in manifest() {
+        let path = corpus_dir().join(&row.file);
+        let clip = import_bvh(&path, &ImportOptions::default()).unwrap();
+        let a = analyse(&clip, &AnalysisOptions::default());
+        let legs = &clip.rig.legs;
+        let model = &clip.model;
+        for (i, l) in legs.iter().enumerate() {
+            if l.side != Side::Left {
+                continue;
+            }
+            let Some(r) = legs
+                .iter()
+                .find(|r| r.side == Side::Right && r.kind == l.kind)
+            else {
+                continue;
+            };
+            if l.calibration_frames < MIN_CALIBRATION || r.calibration_frames < MIN_CALIBRATION {
+                uncalibrated += 1;
+                continue;
+            }
+            calibrated += 1;
+            let ratio =
+                l.foot_length.max(r.foot_length) / l.foot_length.min(r.foot_length).max(1e-6);
+            worst_length = worst_length.max(ratio - 1.0);
+            if l.toe.is_some() && ratio > 1.15 {
+                failures.push(format!(
+                    "{}: foot lengths {:.3} and {:.3} m",
+                    row.file, l.foot_length, r.foot_length
+                ));
+            }
+            // Sole depths below the ankle and the toe joint (rigid offsets: the same at any
+            // frame with the foot flat; median over each foot's flat frames).
+            let depth = |k: usize, leg: &footfall::anim::rig::Leg| -> [f32; 2] {
+                let mut hs = Vec::new();
+                let mut ts = Vec::new();
+                for p in &a.plants[k] {
+                    for f in p.land..=p.lift.max(p.land) {
+                        hs.push(model.translation(leg.ankle, f).y - leg.heel.position(model, f).y);
+                        let toe = leg.toe.unwrap_or(leg.ankle);
+                        ts.push(model.translation(toe, f).y - leg.toe_tip.position(model, f).y);
+                    }
+                }
+                hs.sort_by(f32::total_cmp);
+                ts.sort_by(f32::total_cmp);
+                [
+                    hs.get(hs.len() / 2).copied().unwrap_or(0.0),
+                    ts.get(ts.len() / 2).copied().unwrap_or(0.0),
+                ]
+            };
+            let rk = legs.iter().position(|x| std::ptr::eq(x, r)).unwrap();
+            let (dl, dr) = (depth(i, l), depth(rk, r));
+            // (The toe point hangs below the toe tip, whose height above the toe joint varies
+            // with the toe's pitch: only the heel's depth is rigid.)
+            let d = (dl[0] - dr[0]).abs();
+            worst_depth = worst_depth.max(d);
+            if l.toe.is_some() && d > 0.005 {
+                failures.push(format!("{}: sole depths {dl:?} and {dr:?} m", row.file));
+            }
+        }
+        for (k, l) in legs.iter().enumerate() {
+            let Some(toe) = l.toe else { continue };
+            if l.calibration_frames < MIN_CALIBRATION {
+                continue;
+            }
+            // Over the frames the foot stands flat in its plants.
+            let mut ahead = Vec::new();
+            for p in &a.plants[k] {
+                for f in p.land..=p.lift.max(p.land) {
+                    let ankle = model.translation(l.ankle, f);
+                    let heel = l.heel.position(model, f);
+                    let tip = l.toe_tip.position(model, f);
+                    let fwd = Vec3::new(tip.x - ankle.x, 0.0, tip.z - ankle.z).normalize_or_zero();
+                    ahead.push((heel - ankle).dot(fwd));
+                    if heel.y > ankle.y - 0.02 || tip.y > model.translation(toe, f).y + 0.002 {
+                        failures.push(format!(
+                            "{}: {} frame {f}: a sole point above its joint",
+                            row.file, l.name
+                        ));
+                        break;
+                    }
+                }
+            }
+            ahead.sort_by(f32::total_cmp);
+            if let Some(&m) = ahead.get(ahead.len() / 2)
+                && m > 0.01
+            {
+                failures.push(format!(
+                    "{}: {} heel {:.3} m in front of the ankle",
+                    row.file, l.name, m
+                ));
+            }
+            let mut heights: Vec<f32> = a.plants[k].iter().map(|p| p.position.y).collect();
+            heights.sort_by(f32::total_cmp);
+            if let Some(&m) = heights.get(heights.len() / 2)
+                && m.abs() > 0.03
+            {
+                failures.push(format!(
+                    "{}: {} plants {:.3} m above the floor (median)",
+                    row.file, l.name, m
+                ));
+            }
+        }
+    }
+    println!(
+        "{calibrated} left/right pairs calibrated ({uncalibrated} without flat feet): worst foot length difference {:.1} %, sole depth difference {:.1} mm",
+        worst_length * 100.0,
+        worst_depth * 1e3
+    );
+    assert!(calibrated > 200, "{calibrated} calibrated pairs");
+    failures.dedup();
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }

@@ -520,3 +520,40 @@ fn degenerate_clips_have_defined_strides() {
     let (pos, _) = reconstruction_error(&a, 2);
     assert!(pos < 1e-4);
 }
+
+/// A gallop held back from tuning (the corpus dog's canter/gallop take) and the synthetic
+/// gallop: paws down for three to four frames at 60 fps, rolling meanwhile. Every paw is
+/// found planted once per stride: no foot goes more than 1.5 median strides without a
+/// plant.
+#[test]
+fn every_paw_of_a_gallop_plants_every_stride() {
+    let files = [
+        corpus().join("mann_dog/D1_010_KAN01_002.bvh"),
+        repo().join("data/synth/dog_gallop.bvh"),
+    ];
+    for file in files {
+        let clip = import_bvh(&file, &ImportOptions::default()).unwrap();
+        let a = analyse(&clip, &AnalysisOptions::default());
+        assert_eq!(a.plants.len(), 4, "{}", file.display());
+        for (foot, plants) in a.plants.iter().enumerate() {
+            let mut gaps: Vec<usize> = plants
+                .windows(2)
+                .map(|w| w[1].stance - w[0].stance)
+                .collect();
+            assert!(
+                gaps.len() >= 3,
+                "{}: foot {foot}: {} plants",
+                file.display(),
+                plants.len()
+            );
+            gaps.sort_unstable();
+            let median = gaps[gaps.len() / 2];
+            let worst = gaps[gaps.len() - 1];
+            assert!(
+                worst * 2 <= median * 3,
+                "{}: foot {foot} goes {worst} frames without a plant (median stride {median})",
+                file.display()
+            );
+        }
+    }
+}

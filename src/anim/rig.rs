@@ -69,9 +69,13 @@ pub struct Leg {
     pub heel: SolePoint,
     /// Front sole point (under the ball or toe tip; the paw for digitigrade feet).
     pub toe_tip: SolePoint,
-    /// Horizontal heel-to-toe distance in the reference pose, metres (0 for one contact
+    /// Horizontal heel-to-toe distance with the foot flat, metres (0 for one contact
     /// point).
     pub foot_length: f32,
+    /// How many frames with the foot standing flat calibrated the sole points (0: none
+    /// were found, the points are dropped to y = 0 at the foot's lowest frame, or they
+    /// came from a rig file).
+    pub calibration_frames: usize,
 }
 
 impl Leg {

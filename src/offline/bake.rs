@@ -225,52 +225,127 @@ fn clip_tags(path: &Path, name: &str) -> Result<Vec<String>> {
     Ok(tags)
 }
 
-fn prepare(path: &Path, config: &BakeConfig) -> Result<Vec<Prepared>> {
-    let clip = import_bvh(path, &ImportOptions::default())?;
-    let tags = clip_tags(path, &clip.clip.name)?;
-    prepare_imported(clip, tags, config)
+/// One imported clip (or mirror image) before analysis.
+struct Imported {
+    clip: ImportedClip,
+    tags: Vec<String>,
+    mirrored: bool,
 }
 
-/// Analyses one imported clip (and its mirror image if configured).
-fn prepare_imported(
+/// Imports one file (and its mirror image if configured).
+fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
+    let clip = import_bvh(path, &ImportOptions::default())?;
+    let tags = clip_tags(path, &clip.clip.name)?;
+    with_mirror(clip, tags, config)
+}
+
+/// An imported clip and, if configured, its mirror image.
+fn with_mirror(
     clip: ImportedClip,
     tags: Vec<String>,
     config: &BakeConfig,
-) -> Result<Vec<Prepared>> {
+) -> Result<Vec<Imported>> {
     let mut out = Vec::new();
-    let mut one = |clip: ImportedClip, mirrored: bool, mut tags: Vec<String>| {
-        let analysis = analyse(&clip, &AnalysisOptions::default());
-        let features = clip_features(&clip, &analysis, &config.features);
-        let frame_tags = frame_tag_bits(&clip, &analysis.plants);
-        if mirrored {
-            tags.push("mirror".into());
-        }
-        out.push(Prepared {
-            clip,
-            analysis,
-            features,
-            tags,
-            frame_tags,
-            mirrored,
-        });
-    };
-    let mirror = config.mirror.then(|| mirror_clip(&clip.clip));
-    let rig_file = clip.rig_file.clone();
-    let source = clip.clip.name.clone();
-    one(clip, false, tags.clone());
-    if let Some(m) = mirror {
+    if config.mirror {
+        let m = mirror_clip(&clip.clip);
         let mirrored = import_clip(
             m,
-            &source,
-            rig_file,
+            &clip.clip.name,
+            clip.rig_file.clone(),
             &ImportOptions {
                 scale_to_metres: Some(1.0),
                 ..Default::default()
             },
         )?;
-        one(mirrored, true, tags);
+        let mut mtags = tags.clone();
+        mtags.push("mirror".into());
+        out.push(Imported {
+            clip: mirrored,
+            tags: mtags,
+            mirrored: true,
+        });
     }
+    out.insert(
+        0,
+        Imported {
+            clip,
+            tags,
+            mirrored: false,
+        },
+    );
     Ok(out)
+}
+
+/// Clips of one skeleton share its sole points: those of the clip with the most frames
+/// of feet standing flat (a walk calibrates them better than a sprint on the toes), so
+/// every clip's footbases and the runtime's sole points agree.
+fn share_sole_points(clips: &mut [Imported]) {
+    let mut groups: Vec<(SkeletonKey, Vec<usize>)> = Vec::new();
+    for (i, c) in clips.iter().enumerate() {
+        let key = skeleton_key(&c.clip.clip.skeleton);
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) => g.1.push(i),
+            None => groups.push((key, vec![i])),
+        }
+    }
+    for (_, members) in groups {
+        let score = |i: usize| -> usize {
+            clips[i]
+                .clip
+                .rig
+                .legs
+                .iter()
+                .map(|l| l.calibration_frames)
+                .min()
+                .unwrap_or(0)
+        };
+        let Some(best) = members
+            .iter()
+            .copied()
+            .max_by_key(|&i| (score(i), usize::MAX - i))
+        else {
+            continue;
+        };
+        if score(best) == 0 {
+            continue;
+        }
+        let legs = clips[best].clip.rig.legs.clone();
+        for &i in &members {
+            let rig = &mut clips[i].clip.rig;
+            if rig.legs.len() != legs.len() {
+                continue;
+            }
+            for (mine, shared) in rig.legs.iter_mut().zip(&legs) {
+                if mine.chain() == shared.chain() && mine.calibration_frames > 0 {
+                    mine.heel = shared.heel;
+                    mine.toe_tip = shared.toe_tip;
+                    mine.foot_length = shared.foot_length;
+                    mine.calibration_frames = shared.calibration_frames;
+                }
+            }
+        }
+    }
+}
+
+/// Stride analysis, features and frame tags of one imported clip.
+fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
+    let analysis = analyse(&c.clip, &AnalysisOptions::default());
+    let features = clip_features(&c.clip, &analysis, &config.features);
+    let frame_tags = frame_tag_bits(&c.clip, &analysis.plants);
+    Prepared {
+        clip: c.clip,
+        analysis,
+        features,
+        tags: c.tags,
+        frame_tags,
+        mirrored: c.mirrored,
+    }
+}
+
+/// Shares sole points within skeletons and analyses every clip, in parallel.
+fn prepare_all(mut clips: Vec<Imported>, config: &BakeConfig) -> Vec<Prepared> {
+    share_sole_points(&mut clips);
+    clips.into_par_iter().map(|c| prepare(c, config)).collect()
 }
 
 /// Bakes clips that are already imported (tags from their names), in parallel.
@@ -279,14 +354,14 @@ pub fn bake_imported(
     config: &BakeConfig,
 ) -> Result<(Vec<u8>, BakeReport)> {
     validate_config(config)?;
-    let prepared: Vec<Vec<Prepared>> = clips
+    let imported: Vec<Vec<Imported>> = clips
         .into_par_iter()
         .map(|c| {
             let tags = clip_tags(Path::new(""), &c.clip.name)?;
-            prepare_imported(c, tags, config)
+            with_mirror(c, tags, config)
         })
         .collect::<Result<_>>()?;
-    let clips: Vec<Prepared> = prepared.into_iter().flatten().collect();
+    let clips = prepare_all(imported.into_iter().flatten().collect(), config);
     write_database(&clips, config)
 }
 
@@ -298,6 +373,14 @@ fn validate_config(config: &BakeConfig) -> Result<()> {
         if v.len() > 8 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
             return Err(Error::InvalidArgument(format!(
                 "features.{name}: at most 8 positive values, got {v:?}"
+            )));
+        }
+    }
+    let f = &config.features;
+    for (name, v) in [("end_zone", f.end_zone), ("entry_lead", f.entry_lead)] {
+        if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
+            return Err(Error::InvalidArgument(format!(
+                "features.{name}: seconds from 0 to 60, got {v}"
             )));
         }
     }
@@ -329,25 +412,16 @@ pub fn bake_to_bytes(
     on_clip: &(dyn Fn() + Sync),
 ) -> Result<(Vec<u8>, BakeReport)> {
     let files = collect_inputs(inputs)?;
-    for (name, v) in [
-        ("distances", &config.features.distances),
-        ("times", &config.features.times),
-    ] {
-        if v.len() > 8 || v.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-            return Err(Error::InvalidArgument(format!(
-                "features.{name}: at most 8 positive values, got {v:?}"
-            )));
-        }
-    }
-    let prepared: Vec<Vec<Prepared>> = files
+    validate_config(config)?;
+    let imported: Vec<Vec<Imported>> = files
         .par_iter()
         .map(|p| {
-            let r = prepare(p, config);
+            let r = import_file(p, config);
             on_clip();
             r
         })
         .collect::<Result<_>>()?;
-    let clips: Vec<Prepared> = prepared.into_iter().flatten().collect();
+    let clips = prepare_all(imported.into_iter().flatten().collect(), config);
     write_database(&clips, config)
 }
 
@@ -665,6 +739,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
     for (ci, c) in clips.iter().enumerate() {
         let n = c.clip.clip.frames();
         let cf = &c.features;
+        let lead = (config.features.entry_lead * c.clip.clip.fps() as f32).ceil() as usize;
         for f in 0..n {
             let g = first + f;
             let row = &cf.values[f * dims..(f + 1) * dims];
@@ -672,6 +747,15 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 features[d * padded + g] = (row[d] - mean32[d]) * dim_factor[d];
             }
             flags[g] = cf.flags[f] | if c.mirrored { frame_flags::MIRRORED } else { 0 };
+            if c.frame_tags[f] == 0
+                && c.frame_tags[f..(f + lead + 1).min(n)]
+                    .iter()
+                    .any(|&t| t != 0)
+            {
+                // Untagged frames just before tagged ones (an obstacle, a jump) are not
+                // entered: the clip would have to be left again at once.
+                flags[g] &= !frame_flags::TRANSITION_ALLOWED;
+            }
             frame_tags[g] = frame_tag_masks
                 .iter()
                 .enumerate()

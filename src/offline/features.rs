@@ -42,6 +42,10 @@ pub struct FeatureConfig {
     pub weights: GroupWeights,
     /// Seconds at the end of a one-shot clip flagged `END_ZONE` (not entered by a search).
     pub end_zone: f32,
+    /// A search does not enter a clip less than this many seconds before its end zone (or
+    /// before frames with one of the bake's frame tags), so what it picks plays at least
+    /// that long: the runtime's minimum dwell.
+    pub entry_lead: f32,
     /// Root speed below which a clip has stopped, m/s.
     pub stop_speed: f32,
     /// How long the root must stay below `stop_speed` to count as stopped, seconds.
@@ -109,6 +113,7 @@ impl Default for FeatureConfig {
             times: vec![0.33, 0.67, 1.0],
             weights: GroupWeights::default(),
             end_zone: 0.25,
+            entry_lead: 0.5,
             stop_speed: 0.15,
             stop_hold: 0.25,
         }
@@ -373,10 +378,11 @@ pub fn clip_features(
         }
         row.extend(planted);
         debug_assert_eq!(row.len(), dims);
-        let end_zone = analysis.looping.is_none() && ((n - 1 - f) as f32) * dt < config.end_zone;
-        if end_zone {
+        let left = ((n - 1 - f) as f32) * dt;
+        let one_shot = analysis.looping.is_none();
+        if one_shot && left < config.end_zone {
             flags |= frame_flags::END_ZONE;
-        } else if planted_any {
+        } else if planted_any && !(one_shot && left < config.end_zone + config.entry_lead) {
             flags |= frame_flags::TRANSITION_ALLOWED;
         }
         out.flags[f] = flags;

@@ -177,6 +177,172 @@ fn median_height(model: &PoseColumns, joint: usize, local: Vec3) -> f32 {
     ys[ys.len() / 2]
 }
 
+/// Frames where the foot of chain `c` stands flat and still: its ankle and front point
+/// (toe joint, or the paw) both slower than a quarter of the leg's length per second.
+/// Calibration poses (a T-pose first frame) are never among them: the foot is in the air.
+fn flat_frames(model: &PoseColumns, frame_time: f32, c: &LegChain) -> Vec<usize> {
+    let frames = model.frames();
+    if frames < 2 {
+        return Vec::new();
+    }
+    let leg = (model.translation(c.knee, 0) - model.translation(c.hip, 0)).length()
+        + (model.translation(c.ankle, 0) - model.translation(c.knee, 0)).length();
+    let front = c.toe.unwrap_or(c.ankle);
+    let speed = |j: usize, f: usize| {
+        let (a, b) = (f.saturating_sub(1), (f + 1).min(frames - 1));
+        (model.translation(j, b) - model.translation(j, a)).length()
+            / ((b - a).max(1) as f32 * frame_time)
+    };
+    let slow = 0.25 * leg;
+    (0..frames)
+        .filter(|&f| speed(c.ankle, f) < slow && speed(front, f) < slow)
+        .collect()
+}
+
+/// The calibration of one sole point: the frames it is measured on and how far below the
+/// point the sole lies there.
+struct SoleCalibration {
+    joint: usize,
+    local: Vec3,
+    /// The frames the foot stands flat on the floor; empty: none found.
+    frames: Vec<usize>,
+    /// The point's median height above the floor over `frames`, metres.
+    depth: f32,
+    /// Without flat frames: the foot's lowest frame (the point is dropped to y = 0 there).
+    lowest: usize,
+}
+
+/// Measures a sole point below `local` on `joint` (a point of the foot: the toe tip, the
+/// paw, or the ankle for the heel). The floor is y = 0, or lower where the feet go below it
+/// (the 5th percentile of the front point's height over the frames the foot stands flat:
+/// the toe joint or the paw, the point itself when `front`); the frames are the flat ones
+/// on that floor (not on a box or a step) with the whole foot down.
+fn calibrate_sole(
+    model: &PoseColumns,
+    frame_time: f32,
+    c: &LegChain,
+    joint: usize,
+    local: Vec3,
+    front: bool,
+) -> SoleCalibration {
+    let (front_joint, front_local) = if front {
+        (joint, local)
+    } else {
+        (c.toe.unwrap_or(c.ankle), Vec3::ZERO)
+    };
+    let front_y = |f: usize| model.transform_point(front_joint, f, front_local).y;
+    let lowest = (0..model.frames())
+        .min_by(|&a, &b| front_y(a).total_cmp(&front_y(b)))
+        .unwrap_or(0);
+    let none = SoleCalibration {
+        joint,
+        local,
+        frames: Vec::new(),
+        depth: 0.0,
+        lowest,
+    };
+    let flat = flat_frames(model, frame_time, c);
+    if flat.len() < 3 {
+        return none;
+    }
+    let mut heights: Vec<f32> = flat.iter().map(|&f| front_y(f)).collect();
+    heights.sort_by(f32::total_cmp);
+    let low_front = heights[heights.len() / 20];
+    let floor = low_front.min(0.0);
+    let on_floor: Vec<usize> = flat
+        .into_iter()
+        .filter(|&f| front_y(f) < low_front + FLOOR_BAND)
+        .collect();
+    // The ankle near its lowest too: not rolling onto the heel or the toe.
+    let mut ankle: Vec<f32> = on_floor
+        .iter()
+        .map(|&f| model.translation(c.ankle, f).y)
+        .collect();
+    ankle.sort_by(f32::total_cmp);
+    let low = ankle.get(ankle.len() / 10).copied().unwrap_or(0.0) + ANKLE_BAND;
+    let frames: Vec<usize> = on_floor
+        .into_iter()
+        .filter(|&f| model.translation(c.ankle, f).y <= low)
+        .collect();
+    if frames.is_empty() {
+        return none;
+    }
+    let mut depths: Vec<f32> = frames
+        .iter()
+        .map(|&f| model.transform_point(joint, f, local).y - floor)
+        .collect();
+    depths.sort_by(f32::total_cmp);
+    let depth = depths[depths.len() / 2];
+    SoleCalibration {
+        frames,
+        depth,
+        ..none
+    }
+}
+
+impl SoleCalibration {
+    /// The sole point's offset in its joint's frame: the point dropped vertically by
+    /// `depth`, over the calibration frames (median).
+    fn offset(&self, model: &PoseColumns, depth: f32) -> Vec3 {
+        if model.frames() == 0 {
+            return Vec3::ZERO;
+        }
+        let drop = |f: usize, y: f32| -> Vec3 {
+            let p = model.transform_point(self.joint, f, self.local);
+            model.rotation(self.joint, f).inverse()
+                * (Vec3::new(p.x, y, p.z) - model.translation(self.joint, f))
+        };
+        if self.frames.is_empty() {
+            return drop(self.lowest, 0.0);
+        }
+        // The median of each component: the exactly flat frames win over those rolling a
+        // little onto the heel or the toe.
+        let offsets: Vec<Vec3> = self
+            .frames
+            .iter()
+            .map(|&f| {
+                drop(
+                    f,
+                    model.transform_point(self.joint, f, self.local).y - depth,
+                )
+            })
+            .collect();
+        let median = |c: usize| {
+            let mut v: Vec<f32> = offsets.iter().map(|o| o[c]).collect();
+            v.sort_by(f32::total_cmp);
+            v[v.len() / 2]
+        };
+        Vec3::new(median(0), median(1), median(2))
+    }
+}
+
+/// Per leg, the depths of its two sole points (heel, toe) made the same for a left and a
+/// right leg of the same kind (their mean): a body's feet are alike, and a tilted or uneven
+/// capture floor must not make them differ.
+fn symmetric_depths(chains: &[LegChain], cal: &[[SoleCalibration; 2]]) -> Vec<[f32; 2]> {
+    (0..chains.len())
+        .map(|i| {
+            let partner = (0..chains.len()).find(|&k| {
+                k != i && chains[k].kind == chains[i].kind && chains[k].side != chains[i].side
+            });
+            std::array::from_fn(|p| match partner {
+                Some(k) if !cal[i][p].frames.is_empty() && !cal[k][p].frames.is_empty() => {
+                    0.5 * (cal[i][p].depth + cal[k][p].depth)
+                }
+                _ => cal[i][p].depth,
+            })
+        })
+        .collect()
+}
+
+/// How far above the floor a flat foot's front point may be for the frame to calibrate the
+/// sole points, metres.
+const FLOOR_BAND: f32 = 0.03;
+
+/// How far above its lowest (10th percentile) a flat foot's ankle may be for the frame to
+/// calibrate the sole points, metres.
+const ANKLE_BAND: f32 = 0.005;
+
 /// Finds the legs of `skel` from joint names and the clip's geometry (`model` in file
 /// units, `standing_height` in the same units). `source` names the file in errors.
 pub fn detect_legs(
@@ -294,7 +460,8 @@ fn no_legs_error(skel: &Skeleton, source: &str) -> Error {
 /// unless the chain gives them.
 pub fn build_rig(clip: &Clip, model: &PoseColumns, chains: &[LegChain]) -> Rig {
     let skel = &clip.skeleton;
-    let legs = chains
+    let ft = clip.frame_time as f32;
+    let cal: Vec<[SoleCalibration; 2]> = chains
         .iter()
         .map(|c| {
             // Front contact: toe tip on the toe bone, or the paw on the ankle bone.
@@ -311,65 +478,50 @@ pub fn build_rig(clip: &Clip, model: &PoseColumns, chains: &[LegChain]) -> Rig {
                 }
                 None => (c.ankle, limb_tip(skel, c.ankle)),
             };
-            // The reference frame: the foot lowest and flattest while planted (slow ankle),
-            // so calibration poses (a T-pose first frame) are never chosen.
-            let frames = model.frames();
-            let ankle_speed = |f: usize| {
-                let (a, b) = (f.saturating_sub(1), (f + 1).min(frames.saturating_sub(1)));
-                let d = model.translation(c.ankle, b) - model.translation(c.ankle, a);
-                d.length() / (b - a).max(1) as f32 / clip.frame_time as f32
-            };
-            let leg_scale =
-                skel.joints[c.knee].offset.length() + skel.joints[c.ankle].offset.length();
-            let planted: Vec<usize> = (0..frames)
-                .filter(|&f| ankle_speed(f) < 0.25 * leg_scale)
-                .collect();
-            let candidates = if planted.is_empty() {
-                (0..frames).collect()
-            } else {
-                planted
-            };
-            let reference = candidates
-                .into_iter()
-                .min_by(|&a, &b| {
-                    let s = |f| {
-                        model.translation(c.ankle, f).y
-                            + model.transform_point(front_joint, f, front_local).y
-                    };
-                    s(a).total_cmp(&s(b))
-                })
-                .unwrap_or(0);
-            let to_local = |joint: usize, world: Vec3| -> Vec3 {
-                if model.frames() == 0 {
-                    return Vec3::ZERO;
-                }
-                model.rotation(joint, reference).inverse()
-                    * (world - model.translation(joint, reference))
-            };
-            let ground = |p: Vec3| Vec3::new(p.x, 0.0, p.z);
-            let front_world = if model.frames() > 0 {
-                ground(model.transform_point(front_joint, reference, front_local))
-            } else {
-                Vec3::ZERO
-            };
-            let toe_tip = c.toe_tip.unwrap_or(SolePoint {
-                joint: front_joint,
-                offset: to_local(front_joint, front_world),
+            [
+                calibrate_sole(model, ft, c, c.ankle, Vec3::ZERO, false),
+                calibrate_sole(model, ft, c, front_joint, front_local, true),
+            ]
+        })
+        .collect();
+    let depths = symmetric_depths(chains, &cal);
+    let legs = chains
+        .iter()
+        .enumerate()
+        .map(|(li, c)| {
+            let [heel_depth, toe_depth] = depths[li];
+            let toe_tip = c.toe_tip.unwrap_or_else(|| SolePoint {
+                joint: cal[li][1].joint,
+                offset: cal[li][1].offset(model, toe_depth),
             });
             let heel = c.heel.unwrap_or_else(|| match c.toe {
-                Some(_) if model.frames() > 0 => SolePoint {
+                Some(_) => SolePoint {
                     joint: c.ankle,
-                    offset: to_local(c.ankle, ground(model.translation(c.ankle, reference))),
+                    offset: cal[li][0].offset(model, heel_depth),
                 },
                 _ => toe_tip,
             });
-            let foot_length = if model.frames() > 0 {
-                let h = heel.position(model, reference);
-                let t = toe_tip.position(model, reference);
-                Vec3::new(t.x - h.x, 0.0, t.z - h.z).length()
+            let frames = &cal[li][0].frames;
+            let calibration_frames = if c.heel.is_some() || c.toe_tip.is_some() {
+                0
             } else {
-                0.0
+                frames.len().min(cal[li][1].frames.len())
             };
+            // Heel to toe with the foot flat (or at its lowest frame).
+            let mut lengths: Vec<f32> = if frames.is_empty() {
+                vec![cal[li][0].lowest]
+            } else {
+                frames.clone()
+            }
+            .into_iter()
+            .filter(|&f| f < model.frames())
+            .map(|f| {
+                let d = toe_tip.position(model, f) - heel.position(model, f);
+                Vec3::new(d.x, 0.0, d.z).length()
+            })
+            .collect();
+            lengths.sort_by(f32::total_cmp);
+            let foot_length = lengths.get(lengths.len() / 2).copied().unwrap_or(0.0);
             Leg {
                 name: c.name.clone(),
                 side: c.side,
@@ -381,6 +533,7 @@ pub fn build_rig(clip: &Clip, model: &PoseColumns, chains: &[LegChain]) -> Rig {
                 heel,
                 toe_tip,
                 foot_length,
+                calibration_frames,
             }
         })
         .collect();

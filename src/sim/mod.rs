@@ -76,6 +76,10 @@ pub struct Recording {
     pub foot_joints: Vec<Vec<[usize; 2]>>,
     /// Per character: the frames in which it started a transition.
     pub transition_frames: Vec<Vec<usize>>,
+    /// Per character: corrective steps (planted feet out of reach that stepped).
+    pub corrective_steps: Vec<usize>,
+    /// Per character: swings a transition cut short (the foot put down where it was).
+    pub cut_swings: Vec<usize>,
     /// Acceleration spikes ("pops", see [`POP_ACCELERATION`]) per second of the database
     /// clips the characters played, over all joints.
     pub source_pops_per_second: f64,
@@ -240,6 +244,8 @@ pub fn run(
             })
             .collect(),
         transition_frames: vec![Vec::new(); goals.len()],
+        corrective_steps: vec![0; goals.len()],
+        cut_swings: vec![0; goals.len()],
         clips: db
             .clips()
             .iter()
@@ -301,6 +307,12 @@ pub fn run(
         }
         for e in crowd.events() {
             let c = crowd.index_of(e.character).unwrap_or(0);
+            if e.corrective {
+                rec.corrective_steps[c] += 1;
+            }
+            if e.interrupted && e.predicted.is_none() {
+                rec.cut_swings[c] += 1;
+            }
             rec.footsteps.push((
                 c,
                 e.foot as usize,
@@ -345,6 +357,9 @@ pub struct CharacterMetrics {
     pub transitions: usize,
     /// Transitions per second.
     pub transitions_per_second: f64,
+    /// Corrective steps: planted feet the leg could no longer reach that stepped under the
+    /// body before their stance ended.
+    pub corrective_steps: usize,
     /// Median time between transitions, seconds (the whole run with fewer than two).
     pub transition_interval_median_s: f64,
     /// Largest distance of a landed footstep from the ground under it, metres.
@@ -408,6 +423,11 @@ pub struct Summary {
     pub source_pops_per_second: f64,
     /// Transitions per character-second.
     pub transitions_per_second: f64,
+    /// Corrective steps per character-minute.
+    pub corrective_steps_per_minute: f64,
+    /// Swings a transition cut short (the foot put down where it was, no prediction
+    /// measured), per character-minute.
+    pub cut_swings_per_minute: f64,
     /// Median time between a character's transitions, seconds.
     pub transition_interval_median_s: f64,
     /// Landed footsteps' distance from the ground under them: 99th percentile, metres.
@@ -512,6 +532,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         let tf = rec.transition_frames.get(c).map_or(&[][..], |v| &v[..]);
         m.transitions = tf.len();
         transitions += tf.len();
+        m.corrective_steps = rec.corrective_steps.get(c).copied().unwrap_or(0);
         m.transitions_per_second = if p.seconds > 0.0 {
             tf.len() as f64 / p.seconds
         } else {
@@ -631,6 +652,16 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         source_pops_per_second: rec.source_pops_per_second,
         transitions_per_second: if all_posed.seconds > 0.0 {
             transitions as f64 / all_posed.seconds
+        } else {
+            0.0
+        },
+        corrective_steps_per_minute: if all_posed.seconds > 0.0 {
+            rec.corrective_steps.iter().sum::<usize>() as f64 * 60.0 / all_posed.seconds
+        } else {
+            0.0
+        },
+        cut_swings_per_minute: if all_posed.seconds > 0.0 {
+            rec.cut_swings.iter().sum::<usize>() as f64 * 60.0 / all_posed.seconds
         } else {
             0.0
         },

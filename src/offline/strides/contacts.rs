@@ -1,5 +1,5 @@
 //! Foot-plant detection from the footbase: height and horizontal speed with hysteresis,
-//! a majority filter, minimum durations and gap filling.
+//! an optional majority filter, minimum durations and gap filling.
 //!
 //! All thresholds are given for a human leg (0.87 m hip to ankle) and scaled by the leg's
 //! own length; speed thresholds also grow with the body's speed (a fraction of it), so
@@ -32,9 +32,11 @@ pub struct ContactOptions {
     pub relative_speed_off: f32,
     /// Half-width of the local-floor window, seconds.
     pub floor_window: f32,
-    /// Majority filter width, seconds.
+    /// Majority filter width, seconds; 0 (the default) leaves it out: hysteresis, gap
+    /// filling and the minimum duration already remove flicker, and a window wider than a
+    /// gallop's contacts (three frames at 60 fps) erases them.
     pub majority_window: f32,
-    /// Shortest plant kept, seconds.
+    /// Shortest plant kept, seconds (two frames at 60 fps, one at 30).
     pub min_duration: f32,
     /// Longest gap inside a plant that is filled, seconds.
     pub max_gap: f32,
@@ -50,8 +52,8 @@ impl Default for ContactOptions {
             relative_speed_on: 0.15,
             relative_speed_off: 0.25,
             floor_window: 0.3,
-            majority_window: 0.1,
-            min_duration: 0.05,
+            majority_window: 0.0,
+            min_duration: 0.03,
             max_gap: 0.05,
         }
     }

@@ -436,8 +436,10 @@ fn stance_pose(leg: &LegSpec, p: &Plant, t: f32) -> FootPose {
         }
         Foot::Digitigrade { paw } => {
             let rotation = yaw_quat(p.yaw);
+            let rolled =
+                p.position + p.slip * (t.clamp(p.strike, p.off) - 0.5 * (p.strike + p.off));
             FootPose {
-                ankle: p.position - rotation * paw,
+                ankle: rolled - rotation * paw,
                 rotation,
                 toe_local: Quat::IDENTITY,
                 stance: true,

@@ -34,6 +34,9 @@ pub struct Gait {
     pub duty: f32,
     /// Swing clearance, metres.
     pub clearance: f32,
+    /// How fast a planted paw rolls forward along the heading during its brief stance
+    /// (a galloping dog's paws are never quite still), m/s; 0: planted feet stay put.
+    pub slip: f32,
 }
 
 impl Gait {
@@ -179,6 +182,8 @@ pub struct Plant {
     pub position: Vec3,
     /// Foot heading during the plant.
     pub yaw: f32,
+    /// Velocity of the paw during the plant (it passes `position` mid-stance), m/s.
+    pub slip: Vec3,
 }
 
 /// Plans the plants of one foot whose nominal position relative to the root is `offset`
@@ -205,6 +210,7 @@ pub fn plan_plants(
                 off: mid + half,
                 position,
                 yaw,
+                slip: yaw_quat(yaw) * Vec3::Z * gait.slip,
             };
             match plants.last_mut() {
                 Some(last)

@@ -46,6 +46,9 @@ pub enum GaitKind {
     DogWalk,
     /// Dog trot (diagonal pairs).
     DogTrot,
+    /// Dog gallop (transverse: hind left, hind right, front left, front right; paws down
+    /// for about three frames at 60 fps and rolling forward meanwhile, a flight between).
+    DogGallop,
 }
 
 impl GaitKind {
@@ -55,6 +58,7 @@ impl GaitKind {
             period_per_speed,
             duty,
             clearance,
+            slip: 0.0,
         };
         match self {
             GaitKind::Walk => g(1.25, -0.2, 0.6, 0.07),
@@ -62,6 +66,10 @@ impl GaitKind {
             GaitKind::Sprint => g(0.7, -0.03, 0.28, 0.15),
             GaitKind::DogWalk => g(0.8, -0.06, 0.65, 0.06),
             GaitKind::DogTrot => g(0.56, -0.03, 0.45, 0.07),
+            GaitKind::DogGallop => Gait {
+                slip: 0.5,
+                ..g(0.5, -0.03, 0.14, 0.08)
+            },
         }
     }
 
@@ -72,6 +80,7 @@ impl GaitKind {
             // front_left, front_right, hind_left, hind_right
             GaitKind::DogWalk => &[0.25, 0.75, 0.0, 0.5],
             GaitKind::DogTrot => &[0.0, 0.5, 0.5, 0.0],
+            GaitKind::DogGallop => &[0.5, 0.6, 0.0, 0.1],
         }
     }
 }
@@ -124,6 +133,10 @@ pub struct TruthPlant {
     pub position: [f32; 3],
     /// Foot heading, radians (0 = +Z, positive toward +X).
     pub yaw: f32,
+    /// How fast the reference point moves during the plant, m/s (a galloping paw rolls
+    /// forward; zero for feet that stay put): it passes `position` mid-stance.
+    #[serde(default)]
+    pub slip: [f32; 3],
 }
 
 /// Ground truth for one foot.
@@ -455,6 +468,17 @@ pub fn standard_set() -> Vec<ClipSpec> {
             0.0,
             false,
         ),
+        spec(
+            "dog_gallop",
+            "dog gallops straight at 4 m/s: paws down about three frames, rolling at 0.5 m/s",
+            Quadruped,
+            DogGallop,
+            60.0,
+            4.0,
+            keys_constant(4.0, 4.0),
+            0.0,
+            false,
+        ),
     ]
 }
 
@@ -658,6 +682,7 @@ fn truth_plant(foot: Foot, p: &Plant, fps: f32, frames: usize) -> Option<TruthPl
         flat_time,
         position: p.position.to_array(),
         yaw: crate::anim::rotation::wrap_angle(p.yaw),
+        slip: p.slip.to_array(),
     })
 }
 

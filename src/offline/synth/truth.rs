@@ -18,9 +18,10 @@ pub fn read_truth(path: &Path) -> Result<Truth> {
 /// How still the planted feet of an imported clip are, against its ground truth.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StanceCheck {
-    /// Largest horizontal movement of a pivoting sole point during stance, metres: the
-    /// heel point while the heel rolls down and the foot is flat, the toe point while the
-    /// foot is flat and rolls over the toe; the paw throughout for dogs.
+    /// Largest horizontal movement of a pivoting sole point during stance beyond the
+    /// plant's own slip, metres: the heel point while the heel rolls down and the foot is
+    /// flat, the toe point while the foot is flat and rolls over the toe; the paw
+    /// throughout for dogs.
     pub max_slide: f32,
     /// Largest distance between the heel (or paw) point in a flat frame and the truth's
     /// plant position, metres.
@@ -49,28 +50,32 @@ pub fn check_stance(clip: &ImportedClip, truth: &Truth) -> Result<StanceCheck> {
                 ))
             })?;
         for p in &foot.plants {
-            let target = Vec3::from(p.position);
             let time = |f: usize| f as f32 / truth.fps;
+            // Where the reference point is at `f` (a slipping paw moves through `position`).
+            let mid = 0.5 * (p.strike_time + p.off_time);
+            let slip = Vec3::from(p.slip);
+            let target_at = |f: usize| Vec3::from(p.position) + slip * (time(f) - mid);
             let last = p.end_frame.min(clip.clip.frames().saturating_sub(1));
             // The toe point is still from the flat phase on: its first frame there is the
             // reference.
             let toe_ref = (p.start_frame..=last)
                 .find(|&f| time(f) >= p.flat_time[0])
-                .map(|f| leg.toe_tip.position(&clip.model, f));
+                .map(|f| (leg.toe_tip.position(&clip.model, f), time(f)));
             for f in p.start_frame..=last {
                 let t = time(f);
                 let heel = leg.heel.position(&clip.model, f);
+                let target = target_at(f);
                 if t <= p.flat_time[1] {
                     out.max_slide = out.max_slide.max(horizontal(heel - target));
                 }
                 if t >= p.flat_time[0] && t <= p.flat_time[1] {
                     out.max_position_error = out.max_position_error.max((heel - target).length());
                 }
-                if let Some(r) = toe_ref
+                if let Some((r, t0)) = toe_ref
                     && t >= p.flat_time[0]
                 {
                     let toe = leg.toe_tip.position(&clip.model, f);
-                    out.max_slide = out.max_slide.max(horizontal(toe - r));
+                    out.max_slide = out.max_slide.max(horizontal(toe - r - slip * (t - t0)));
                 }
                 out.frames_checked += 1;
             }

@@ -11,6 +11,7 @@ use super::{Goal, Mode, Settings};
 use crate::anim::rotation::yaw_quat;
 use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Decay, Spring};
+use glam::Vec3;
 
 /// The most legs a character has.
 const MAX_LEGS: usize = 8;
@@ -77,7 +78,7 @@ pub(super) fn update_character(
         if retargeted {
             foot_state(&ctx, &frame, foot);
             predict(&ctx, body, &frame, foot);
-            retarget(&ctx, &frame, foot);
+            retarget(&ctx, leg, &frame, foot);
         } else {
             foot.out.target = frame.anim;
             foot.out.planted = frame.planted();
@@ -107,6 +108,12 @@ pub(super) fn update_character(
             solve_leg(&ctx, pose, leg, &goals[leg], foot.out.target)
         } else {
             frames[leg].anim
+        };
+        let short = pose.world[rig.chains[leg][2]] - goals[leg].position;
+        foot.shortfall = if retargeted {
+            Vec3::new(short.x, 0.0, short.z).length()
+        } else {
+            0.0
         };
         let step = footbase.position - foot.out.footbase.position;
         foot.step = if step.is_finite() && step.length_squared() < 1.0 {

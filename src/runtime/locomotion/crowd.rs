@@ -51,11 +51,15 @@ pub struct FootstepEvent {
     /// Where it landed (world).
     pub landed: Vec3,
     /// Where it was predicted to land when it lifted off (`None` if it never lifted off
-    /// in this stride, e.g. right after a spawn or teleport).
+    /// in this stride, e.g. right after a spawn or teleport, or if a transition to a clip
+    /// with this foot planted cut its swing short and put it down where it was).
     pub predicted: Option<Vec3>,
     /// Whether a transition to another clip happened between lift-off and landing (the
     /// prediction at lift-off was made from the clip before it).
     pub interrupted: bool,
+    /// A corrective step: the foot was planted where the leg could no longer reach (the
+    /// body moved on faster than the clip's stance lasted) and stepped under the body.
+    pub corrective: bool,
 }
 
 /// What a frame did.
@@ -724,13 +728,14 @@ impl<'db> Crowd<'db> {
         self.events.clear();
         for (i, &id) in self.ids.iter().enumerate() {
             for (k, f) in self.feet[i * legs..(i + 1) * legs].iter_mut().enumerate() {
-                if let Some((landed, predicted, interrupted)) = f.event.take() {
+                if let Some(l) = f.event.take() {
                     self.events.push(FootstepEvent {
                         character: id,
                         foot: k as u8,
-                        landed,
-                        predicted,
-                        interrupted,
+                        landed: l.at,
+                        predicted: l.predicted,
+                        interrupted: l.interrupted,
+                        corrective: l.corrective,
                     });
                 }
             }

@@ -6,7 +6,7 @@ use glam::{Quat, Vec3};
 use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
 use super::motion::facing_yaw;
 use super::pose::clip_position;
-use super::state::{Body, Foot, Playback, PoseBuffers};
+use super::state::{Body, CORRECTION_TIME, Correction, Foot, Landing, Playback, PoseBuffers};
 use super::{Goal, Settings};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::{Footstep, TrajectorySample, flags as sflags, rebuild_footbase};
@@ -189,6 +189,8 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.last_yaw_turn = wrap_angle(fb.yaw - leg.anim.yaw);
         foot.lock = None;
         foot.lock_shift = Spring::default();
+        foot.shortfall = 0.0;
+        foot.correction = None;
     } else if ctx.transitioned {
         // Re-base on the new clip: the foot stays where it is in the world.
         let here = foot.out.footbase;
@@ -202,9 +204,20 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
                 yaw: here.yaw,
             };
             if foot.lifted && !foot.landed {
-                // It lands as the clip changes: where it is now.
-                foot.event = Some((rest.position, Some(foot.predicted_at_liftoff), true));
+                // It lands as the clip changes, where it is now: at the end of its swing (on
+                // its way down, within a few centimetres of the landing predicted), or cut
+                // short, when its swing predicted nothing (no prediction is reported).
+                let d = rest.position - foot.next.position;
+                let arriving = Vec3::new(d.x, 0.0, d.z).length() < ARRIVING && p.y - g < ARRIVING;
+                foot.event = Some(Landing {
+                    at: rest.position,
+                    predicted: arriving.then_some(foot.predicted_at_liftoff),
+                    interrupted: true,
+                    corrective: false,
+                });
             }
+            // The swing (if any) is over: it rests on a footstep now.
+            foot.lifted = false;
             if leg.planted_prev {
                 foot.prev = rest;
                 foot.landed = false;
@@ -221,11 +234,12 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
     } else if stride != foot.stride {
         // A new stride: the footstep it lands on is its new previous footstep.
         if !foot.landed {
-            foot.event = Some((
-                foot.next.position,
-                foot.lifted.then_some(foot.predicted_at_liftoff),
-                foot.interrupted,
-            ));
+            foot.event = Some(Landing {
+                at: foot.next.position,
+                predicted: foot.lifted.then_some(foot.predicted_at_liftoff),
+                interrupted: foot.interrupted,
+                corrective: false,
+            });
         }
         foot.prev = foot.next;
         foot.stride = stride;
@@ -233,6 +247,17 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.lifted = false;
     }
 }
+
+/// A swinging foot put down by a transition this close to its predicted landing (and the
+/// ground) was landing anyway, metres.
+const ARRIVING: f32 = 0.05;
+
+/// A planted foot whose ankle falls this far short of its goal (horizontally) makes a
+/// corrective step, metres.
+const RELEASE_SHORTFALL: f32 = 0.02;
+
+/// The height of a corrective step's arc, in leg lengths.
+const CORRECTION_CLEARANCE: f32 = 0.06;
 
 /// Footstep prediction: where the foot of a swing (or a stance about to end) lands — the
 /// remaining root-motion distance to the stride's end, scaled, along the path, the
@@ -310,11 +335,12 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
         if let Some(g) = ctx.ground_under(foot.next.position) {
             foot.next.position.y = g;
         }
-        foot.event = Some((
-            foot.next.position,
-            foot.lifted.then_some(foot.predicted_at_liftoff),
-            foot.interrupted,
-        ));
+        foot.event = Some(Landing {
+            at: foot.next.position,
+            predicted: foot.lifted.then_some(foot.predicted_at_liftoff),
+            interrupted: foot.interrupted,
+            corrective: false,
+        });
     }
 }
 
@@ -322,7 +348,7 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
 /// from the clip's trajectory samples (step height scaled with the stride-length ratio);
 /// a planted foot is exactly its footstep. Sets the foot's target, planted state and
 /// prediction outputs.
-pub(super) fn retarget(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
+pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot) {
     let settings = ctx.settings;
     let samples = &leg.samples;
     let rec = ctx.lib.stride(samples.stride);
@@ -380,10 +406,60 @@ pub(super) fn retarget(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
     } else {
         target.position += foot.blend.offset;
     }
-    foot.out.target = target;
     // Planted when both neighbouring frames rest on the same footstep (then the target is
     // exactly the locked footstep).
-    foot.out.planted = planted && fb0 == fb1;
+    let mut on_footstep = planted && fb0 == fb1;
+    if foot.correction.is_none() && on_footstep && foot.shortfall > RELEASE_SHORTFALL {
+        foot.correction = Some(Correction {
+            from: foot.out.footbase,
+            elapsed: 0.0,
+        });
+    }
+    if let Some(c) = foot.correction.as_mut() {
+        if !planted {
+            // The clip lifts the foot: its swing takes over from where the foot is.
+            foot.correction = None;
+            foot.prev = foot.out.footbase;
+            foot.blend.offset = foot.out.footbase.position - target.position;
+            foot.blend.velocity = Vec3::ZERO;
+            target.position += foot.blend.offset;
+        } else {
+            // A corrective step: to where the clip puts the foot under the body, on the
+            // ground, in an arc.
+            c.elapsed += ctx.dt;
+            let u = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
+            let mut to = leg.anim;
+            if let Some(g) = ctx.ground_under(to.position) {
+                to.position.y = g;
+            }
+            let e = u * u * (3.0 - 2.0 * u);
+            let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
+            target = lerp_footstep(c.from, to, e);
+            target.position.y += clearance * (std::f32::consts::PI * u).sin();
+            on_footstep = false;
+            if u >= 1.0 {
+                // Landed: the foot rests there for the rest of its stance.
+                if leg.planted_prev {
+                    foot.prev = to;
+                } else {
+                    foot.next = to;
+                    foot.landed = true;
+                }
+                foot.event = Some(Landing {
+                    at: to.position,
+                    predicted: None,
+                    interrupted: false,
+                    corrective: true,
+                });
+                foot.blend = Inertializer::default();
+                foot.correction = None;
+                target = to;
+                on_footstep = true;
+            }
+        }
+    }
+    foot.out.target = target;
+    foot.out.planted = on_footstep;
     foot.out.next = foot.next;
     foot.out.next_normal = foot.normal.value.normalize_or(Vec3::Y);
 }

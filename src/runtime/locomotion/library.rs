@@ -27,6 +27,8 @@ pub(crate) struct SkeletonRig {
     pub below_ankle: Vec<Vec<usize>>,
     /// Per leg: the heel and toe sole points (joint, offset in its space).
     pub soles: Vec<[(usize, Vec3); 2]>,
+    /// Per leg: hip to ankle in the rest offsets, metres.
+    pub leg_lengths: Vec<f32>,
     /// Joints without a parent.
     pub roots: Vec<usize>,
     /// Per joint: its translation is animated (or it is a root), so its bone has no rest
@@ -250,7 +252,15 @@ impl<'db> Library<'db> {
                         ]
                     })
                     .collect();
+                let leg_lengths = chains
+                    .iter()
+                    .map(|c| {
+                        let o = |j: usize| Vec3::from_array(s.joints[j].offset).length();
+                        o(c[1]) + o(c[2])
+                    })
+                    .collect();
                 SkeletonRig {
+                    leg_lengths,
                     family: 0,
                     align_from: Vec::new(),
                     roots: (0..parents.len())

@@ -30,7 +30,11 @@ pub(super) fn decide(
     let end_zone = flags & frame_flags::END_ZONE != 0
         || pb.ended
         || lib.db.frame_tags()[pb.frame as usize] & forbid_tags != 0;
-    let must = body.fresh || (end_zone && !body.arrived) || ss.waited >= settings.max_wait;
+    // A clip that must be left is left once a foot is planted (a new clip starting in the
+    // middle of a flight would put the feet down at once), or when it has ended.
+    let must = body.fresh
+        || (end_zone && !body.arrived && (planted || pb.ended))
+        || ss.waited >= settings.max_wait;
     // Steady walking stays in its clip: no new pick within `min_dwell` of the last
     // transition unless something forces it.
     let may = planted

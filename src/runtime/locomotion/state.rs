@@ -116,8 +116,12 @@ pub(super) struct Foot {
     pub(super) step: Vec3,
     /// A transition happened since lift-off.
     pub(super) interrupted: bool,
-    /// A landing this frame: where, the prediction at lift-off, interrupted.
-    pub(super) event: Option<(Vec3, Option<Vec3>, bool)>,
+    /// A landing this frame.
+    pub(super) event: Option<Landing>,
+    /// How far the ankle fell short of its goal horizontally last frame (IK), metres.
+    pub(super) shortfall: f32,
+    /// A corrective step under way.
+    pub(super) correction: Option<Correction>,
     /// Decaying offset of the ankle relative to its footbase (character space) after a
     /// transition: the foot keeps its pose on the footstep and eases into the new clip's.
     pub(super) ankle_blend: Spring<Vec3>,
@@ -132,6 +136,27 @@ pub(super) struct Foot {
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
     pub(super) lock_shift: Spring<Vec3>,
 }
+
+/// A foot landed: where, the prediction at lift-off, whether a transition interrupted its
+/// swing, whether it was a corrective step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Landing {
+    pub(super) at: Vec3,
+    pub(super) predicted: Option<Vec3>,
+    pub(super) interrupted: bool,
+    pub(super) corrective: bool,
+}
+
+/// A corrective step: a planted foot the leg cannot reach steps from `from` to where the
+/// clip puts it, over [`CORRECTION_TIME`] seconds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Correction {
+    pub(super) from: Footstep,
+    pub(super) elapsed: f32,
+}
+
+/// How long a corrective step takes, seconds.
+pub(super) const CORRECTION_TIME: f32 = 0.25;
 
 /// A planted foot's contact: which sole point (0 heel, 1 toe) and where it stays.
 #[derive(Debug, Clone, Copy, PartialEq)]
