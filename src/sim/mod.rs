@@ -263,13 +263,30 @@ pub fn run(
         write_joints: joints,
         ..Recording::default()
     };
-    for g in goals {
-        crowd.spawn(g)?;
+    // Characters with pauses walk their schedule stretch by stretch.
+    let schedules = scenario.schedules()?;
+    let mut ids = Vec::with_capacity(schedules.len());
+    for s in &schedules {
+        ids.push(crowd.spawn(s.legs[0].clone())?);
     }
+    // Per character: the stretch walked and, once arrived, how long it has stood.
+    let mut stretch = vec![0usize; schedules.len()];
+    let mut stood = vec![0.0f32; schedules.len()];
     let frames = scenario.frames();
     for frame in 0..frames {
         let t0 = Instant::now();
         let stats = crowd.update(scenario.dt, ground.as_ref(), budget);
+        for (i, s) in schedules.iter().enumerate() {
+            let k = stretch[i];
+            if k + 1 < s.legs.len() && crowd.arrived(i) {
+                stood[i] += scenario.dt;
+                if stood[i] >= s.waits[k] {
+                    stretch[i] = k + 1;
+                    stood[i] = 0.0;
+                    crowd.set_goal(ids[i], s.legs[k + 1].clone())?;
+                }
+            }
+        }
         rec.frame_seconds.push(t0.elapsed().as_secs_f64());
         rec.deferred.push(stats.deferred as u32);
         rec.requests.push(stats.requests as u32);

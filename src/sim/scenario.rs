@@ -98,6 +98,8 @@ pub enum FacingSpec {
     Path,
     /// Toward a point.
     Target([f32; 2]),
+    /// Along the path turned by this many degrees (+ to the left): 180 walks backwards.
+    PathOffsetDeg(f32),
 }
 
 /// One character of a scenario.
@@ -120,10 +122,47 @@ pub struct CharacterSpec {
     /// Stop at the path's end.
     #[serde(default)]
     pub stop_at_end: bool,
+    /// Stops on the way: `[index of a path point, seconds]`: the character stops on that
+    /// point, stands that long, and walks on (in increasing point order).
+    #[serde(default)]
+    pub pauses: Vec<[f32; 2]>,
+}
+
+/// One character's goals in order: it walks `legs[0]`, stands `waits[0]` seconds once it
+/// has arrived, walks `legs[1]`, and so on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Schedule {
+    /// The goals, one per stretch between pauses.
+    pub legs: Vec<Goal>,
+    /// How long it stands after each stretch but the last, seconds.
+    pub waits: Vec<f32>,
 }
 
 fn default_facing() -> FacingSpec {
     FacingSpec::Path
+}
+
+impl CharacterSpec {
+    /// The goal of walking `points` (character `i` of the scenario, for errors).
+    fn goal(&self, i: usize, points: &[[f32; 2]], stop_at_end: bool) -> Result<Goal> {
+        let points: Vec<Vec3> = points.iter().map(|p| Vec3::new(p[0], 0.0, p[1])).collect();
+        let path = if self.spline {
+            Path::spline(&points, 0.05)
+        } else {
+            Path::polyline(&points)
+        }
+        .map_err(|e| Error::InvalidArgument(format!("characters[{i}].path: {e}")))?;
+        Ok(Goal {
+            path,
+            facing: match self.facing {
+                FacingSpec::Path => Facing::Path,
+                FacingSpec::Target([x, z]) => Facing::Target(Vec3::new(x, 0.0, z)),
+                FacingSpec::PathOffsetDeg(deg) => Facing::PathOffset(deg.to_radians()),
+            },
+            speed: self.speed,
+            stop_at_end,
+        })
+    }
 }
 
 impl Scenario {
@@ -167,28 +206,43 @@ impl Scenario {
         (self.duration / self.dt).round() as usize
     }
 
-    /// The characters' goals.
+    /// The characters' goals: each one's whole path.
     pub fn goals(&self) -> Result<Vec<Goal>> {
         self.characters
             .iter()
             .enumerate()
+            .map(|(i, c)| c.goal(i, &c.path, c.stop_at_end))
+            .collect()
+    }
+
+    /// The characters' schedules: their paths cut at the pauses.
+    pub fn schedules(&self) -> Result<Vec<Schedule>> {
+        self.characters
+            .iter()
+            .enumerate()
             .map(|(i, c)| {
-                let points: Vec<Vec3> = c.path.iter().map(|p| Vec3::new(p[0], 0.0, p[1])).collect();
-                let path = if c.spline {
-                    Path::spline(&points, 0.05)
-                } else {
-                    Path::polyline(&points)
+                let mut legs = Vec::new();
+                let mut waits = Vec::new();
+                let mut from = 0usize;
+                for (k, &[at, wait]) in c.pauses.iter().enumerate() {
+                    let at = at as usize;
+                    if at as f32 != c.pauses[k][0] || at <= from || at + 1 >= c.path.len() {
+                        return Err(Error::InvalidArgument(format!(
+                            "characters[{i}].pauses[{k}]: a path point index after the last                              pause's and before the path's end, got {}",
+                            c.pauses[k][0]
+                        )));
+                    }
+                    if !(wait.is_finite() && (0.0..=3600.0).contains(&wait)) {
+                        return Err(Error::InvalidArgument(format!(
+                            "characters[{i}].pauses[{k}]: seconds from 0 to 3600, got {wait}"
+                        )));
+                    }
+                    legs.push(c.goal(i, &c.path[from..=at], true)?);
+                    waits.push(wait);
+                    from = at;
                 }
-                .map_err(|e| Error::InvalidArgument(format!("characters[{i}].path: {e}")))?;
-                Ok(Goal {
-                    path,
-                    facing: match c.facing {
-                        FacingSpec::Path => Facing::Path,
-                        FacingSpec::Target([x, z]) => Facing::Target(Vec3::new(x, 0.0, z)),
-                    },
-                    speed: c.speed,
-                    stop_at_end: c.stop_at_end,
-                })
+                legs.push(c.goal(i, &c.path[from..], c.stop_at_end)?);
+                Ok(Schedule { legs, waits })
             })
             .collect()
     }
@@ -223,7 +277,8 @@ impl Scenario {
                 points,
             } => {
                 let a = along(direction_deg);
-                grid(0.1, Interpolation::Bilinear, &move |x, z| {
+                // 5 cm cells: a riser in the profile stays a riser, not a ramp.
+                grid(0.05, Interpolation::Bilinear, &move |x, z| {
                     profile(&points, a(x, z))
                 })
             }

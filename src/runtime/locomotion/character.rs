@@ -11,7 +11,6 @@ use super::{Goal, Mode, Settings};
 use crate::anim::rotation::yaw_quat;
 use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Decay, Spring};
-use glam::Vec3;
 
 /// The most legs a character has.
 const MAX_LEGS: usize = 8;
@@ -110,11 +109,7 @@ pub(super) fn update_character(
             frames[leg].anim
         };
         let short = pose.world[rig.chains[leg][2]] - goals[leg].position;
-        foot.shortfall = if retargeted {
-            Vec3::new(short.x, 0.0, short.z).length()
-        } else {
-            0.0
-        };
+        foot.shortfall = if retargeted { short.length() } else { 0.0 };
         let step = footbase.position - foot.out.footbase.position;
         foot.step = if step.is_finite() && step.length_squared() < 1.0 {
             step

@@ -252,9 +252,9 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
 /// ground) was landing anyway, metres.
 const ARRIVING: f32 = 0.05;
 
-/// A planted foot whose ankle falls this far short of its goal (horizontally) makes a
-/// corrective step, metres.
-const RELEASE_SHORTFALL: f32 = 0.02;
+/// A planted foot whose ankle falls this far short of its goal makes a corrective step,
+/// metres.
+const RELEASE_SHORTFALL: f32 = 0.01;
 
 /// The height of a corrective step's arc, in leg lengths.
 const CORRECTION_CLEARANCE: f32 = 0.06;

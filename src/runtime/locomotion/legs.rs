@@ -15,6 +15,10 @@ use crate::runtime::spring::Spring;
 /// The most a foot is tilted to the ground under it, radians.
 const MAX_TILT: f32 = 0.5;
 
+/// How much further out than the clip's own ankle a goal may bring the pelvis down, in
+/// leg lengths.
+const SLACK: f32 = 0.15;
+
 /// A planted foot moves its lock to the other sole point once that is this much lower,
 /// metres.
 const LOCK_SWITCH: f32 = 0.005;
@@ -172,8 +176,8 @@ pub(super) fn ankle_goal(
     }
 }
 
-/// How far the pelvis must come down for every ankle goal to be in reach (never more than
-/// the legs are long).
+/// How far the pelvis must come down for every ankle goal to be in reach vertically (never
+/// more than 0.6 leg lengths).
 pub(super) fn pelvis_drop(
     ctx: &FrameCtx,
     body: &Body,
@@ -187,7 +191,13 @@ pub(super) fn pelvis_drop(
         let length = (k - h).length() + (a - k).length();
         longest = longest.max(length);
         let reach = length * 0.995;
-        let d = Vec3::new(g.position.x - h.x, 0.0, g.position.z - h.z).length();
+        // Only a little further out than the clip's own ankle: a goal lower than the clip's
+        // foot (a step down) brings the pelvis down; a goal far further out does not
+        // (crouching would barely reach it: the foot falls short and steps).
+        let out = Vec3::new(a.x - h.x, 0.0, a.z - h.z).length();
+        let d = Vec3::new(g.position.x - h.x, 0.0, g.position.z - h.z)
+            .length()
+            .min(out + SLACK * length);
         if d < reach {
             let top = g.position.y + (reach * reach - d * d).sqrt();
             need = need.max(h.y - top);

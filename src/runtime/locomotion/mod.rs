@@ -93,6 +93,9 @@ pub enum Facing {
     Path,
     /// Toward a point while moving along the path (strafing, walking backwards).
     Target(Vec3),
+    /// Along the path turned by this angle, radians (+ to the left): π walks backwards
+    /// along it, ±π/2 sidesteps along it.
+    PathOffset(f32),
 }
 
 /// What a character is asked to do.

@@ -30,6 +30,15 @@ pub(super) fn facing_yaw(goal: &Goal, s: f32, position: Vec3, current: f32) -> f
                 goal.path.heading(s.min(goal.path.length()))
             }
         }
+        Facing::PathOffset(offset) => {
+            if goal.path.length() < 1e-3 || !offset.is_finite() {
+                current
+            } else {
+                crate::anim::rotation::wrap_angle(
+                    goal.path.heading(s.min(goal.path.length())) + offset,
+                )
+            }
+        }
         Facing::Target(t) => {
             let d = Vec3::new(t.x - position.x, 0.0, t.z - position.z);
             if d.is_finite() && d.length_squared() > 0.0025 {

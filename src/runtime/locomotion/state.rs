@@ -118,7 +118,7 @@ pub(super) struct Foot {
     pub(super) interrupted: bool,
     /// A landing this frame.
     pub(super) event: Option<Landing>,
-    /// How far the ankle fell short of its goal horizontally last frame (IK), metres.
+    /// How far the ankle fell short of its goal last frame (IK), metres.
     pub(super) shortfall: f32,
     /// A corrective step under way.
     pub(super) correction: Option<Correction>,
