@@ -113,7 +113,7 @@ impl Default for FeatureConfig {
             times: vec![0.33, 0.67, 1.0],
             weights: GroupWeights::default(),
             end_zone: 0.25,
-            entry_lead: 0.5,
+            entry_lead: 0.8,
             stop_speed: 0.15,
             stop_hold: 0.25,
         }

@@ -93,11 +93,11 @@ pub(super) fn update_character(
             goals[leg] = ankle_goal(&ctx, body, pose, leg, &frames[leg], foot);
         }
         let need = pelvis_drop(&ctx, body, pose, &goals[..legs]);
-        body.drop.update(need, settings.blend_halflife, dt);
+        body.drop.update(need, 0.5 * settings.blend_halflife, dt);
         if !body.drop.value.is_finite() {
             body.drop = Spring::default();
         }
-        body.drop.value.max(need)
+        body.drop.value
     } else {
         0.0
     };

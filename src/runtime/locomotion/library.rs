@@ -31,6 +31,10 @@ pub(crate) struct SkeletonRig {
     pub leg_lengths: Vec<f32>,
     /// Joints without a parent.
     pub roots: Vec<usize>,
+    /// Roots that only hold animated children (a ground-level or capture-space reference
+    /// above the hips), with those children: the pose puts such a root at the character's
+    /// root.
+    pub reference_roots: Vec<(usize, Vec<usize>)>,
     /// Per joint: its translation is animated (or it is a root), so its bone has no rest
     /// length.
     pub translated: Vec<bool>,
@@ -259,7 +263,18 @@ impl<'db> Library<'db> {
                         o(c[1]) + o(c[2])
                     })
                     .collect();
+                let reference_roots = (0..parents.len())
+                    .filter(|&r| parents[r].is_none())
+                    .filter_map(|r| {
+                        let children: Vec<usize> = (0..parents.len())
+                            .filter(|&c| parents[c] == Some(r))
+                            .collect();
+                        (!children.is_empty() && children.iter().all(|&c| s.joints[c].translated))
+                            .then_some((r, children))
+                    })
+                    .collect();
                 SkeletonRig {
+                    reference_roots,
                     leg_lengths,
                     family: 0,
                     align_from: Vec::new(),

@@ -57,6 +57,18 @@ pub(super) fn sample_pose(
         pose.clip_rot[j] = inv * pose.clip_rot[j];
         pose.clip_pos[j] = inv * (pose.clip_pos[j] - root.position);
     }
+    // A reference root above an animated hips joint (a capture-space origin, metres from the
+    // body) is put at the character's own root: its animated children take over its
+    // transform, so every other joint stays where it was.
+    for (r, children) in &rig.reference_roots {
+        let (rr, rp) = (pose.clip_rot[*r], pose.clip_pos[*r]);
+        for &c in children {
+            pose.clip_pos[c] = rp + rr * pose.clip_pos[c];
+            pose.clip_rot[c] = rr * pose.clip_rot[c];
+        }
+        pose.clip_rot[*r] = Quat::IDENTITY;
+        pose.clip_pos[*r] = Vec3::ZERO;
+    }
     let old = pose.skeleton;
     let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
     pose.skeleton = Some(span.skeleton);
