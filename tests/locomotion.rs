@@ -68,7 +68,8 @@ fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summ
     sim::measure(&rec, sc, settings).expect("measure")
 }
 
-const BIPED: [&str; 8] = [
+/// Every shipped biped scenario.
+const BIPED: [&str; 14] = [
     "straight",
     "zigzag",
     "s_curve",
@@ -77,7 +78,20 @@ const BIPED: [&str; 8] = [
     "steps",
     "stop_at_goal",
     "strafe_target",
+    "slalom",
+    "corners_135",
+    "spiral",
+    "backwards_curve",
+    "stop_and_go",
+    "steps_then_slope",
 ];
+
+/// The shipped dog scenarios.
+const DOG: [&str; 2] = ["dog_trot", "dog_curvy"];
+
+/// Paths a character walks steadily (no corners, no tightening turns, no strafing):
+/// transitions should be rare on them.
+const STEADY: [&str; 5] = ["straight", "s_curve", "slope", "steps", "steps_then_slope"];
 
 /// One row of the comparison table.
 fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
@@ -110,16 +124,21 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 }
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
-/// modes, measured on the posed skeleton. Asserted: the skeleton stays rigid, planted feet
-/// stand on the ground (contact p99 within 1 cm, biped and dog), landings are on the ground
-/// under them, and stops on LAFAN1 (the database with stopping clips) arrive exactly. The
-/// other aims of the table are printed, met or not.
+/// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
+/// (bones within 1 mm), planted feet stand on the ground (contact p99 within 1 cm, never
+/// worse than the clips' own), planted soles do not slide (mean within 0.3 mm/frame, p99
+/// within 3 mm/frame), no foot goes into the ground (penetration within 0.5 % of
+/// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
+/// stay rare (at most 1.1/s on steady paths, 1.5/s on any), and stops on LAFAN1 (the
+/// database with stopping clips) arrive exactly. Pops and prediction are printed, met or
+/// not (see the README).
 #[test]
 fn every_scenario_retargeted_against_baseline() {
+    let mut failures = Vec::new();
     for (db, db_name, names) in [
         (human(), "bandai", &BIPED[..]),
         (lafan1(), "lafan1", &BIPED[..]),
-        (dog(), "dog", &["dog_trot"][..]),
+        (dog(), "dog", &DOG[..]),
     ] {
         for name in names {
             let sc = scenario(name);
@@ -134,32 +153,71 @@ fn every_scenario_retargeted_against_baseline() {
             );
             println!("{}", row(db_name, name, &r, &b));
             let at = format!("{db_name}/{name}");
-            assert!(
-                r.posed.bone_error_max_m < 1e-3,
-                "{at}: bones {}",
-                r.posed.bone_error_max_m
+            let p = &r.posed;
+            let mut check = |ok: bool, what: String| {
+                if !ok {
+                    failures.push(format!("{at}: {what}"));
+                }
+            };
+            check(
+                p.bone_error_max_m < 1e-3,
+                format!("bones {}", p.bone_error_max_m),
             );
-            assert!(r.footsteps.0 > 4, "{at}: {:?} footsteps", r.footsteps);
-            assert!(
-                r.posed.contact_p99_m <= 0.01,
-                "{at}: contact p99 {}",
-                r.posed.contact_p99_m
+            check(r.footsteps.0 > 4, format!("{:?} footsteps", r.footsteps));
+            check(
+                p.contact_p99_m <= 0.01,
+                format!("contact p99 {}", p.contact_p99_m),
             );
-            assert!(r.posed.contact_p99_m <= b.posed.contact_p99_m, "{at}");
-            assert!(
+            check(
+                p.contact_p99_m <= b.posed.contact_p99_m,
+                format!(
+                    "contact p99 {} vs baseline {}",
+                    p.contact_p99_m, b.posed.contact_p99_m
+                ),
+            );
+            check(
+                p.slide_mean_mm <= 0.3,
+                format!("slide mean {} mm", p.slide_mean_mm),
+            );
+            check(
+                p.slide_p99_mm <= 3.0,
+                format!("slide p99 {} mm", p.slide_p99_mm),
+            );
+            check(
+                p.penetration <= 0.005,
+                format!("penetration {}", p.penetration),
+            );
+            check(
                 r.landing_height_p99_m <= 0.01,
-                "{at}: landing p99 {}",
-                r.landing_height_p99_m
+                format!("landing p99 {}", r.landing_height_p99_m),
+            );
+            let most = if STEADY.contains(name) { 1.1 } else { 1.5 };
+            check(
+                r.transitions_per_second <= most,
+                format!("{} transitions/s", r.transitions_per_second),
             );
             if db_name == "lafan1"
                 && let Some(e) = r.stop_root_max_m
             {
-                assert!(r.characters.iter().all(|c| c.arrived), "{at}: not arrived");
-                assert!(e < 0.02, "{at}: stop error {e}");
+                check(r.characters.iter().all(|c| c.arrived), "not arrived".into());
+                check(e < 0.02, format!("stop error {e}"));
             }
         }
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// The scenarios the distance-vs-time comparison runs on (the first eight shipped).
+const SAMPLING: [&str; 8] = [
+    "straight",
+    "zigzag",
+    "s_curve",
+    "turn_180",
+    "slope",
+    "steps",
+    "stop_at_goal",
+    "strafe_target",
+];
 
 /// Distance-sampled queries against time-sampled ones, on both human databases: the
 /// trajectory error of the chosen frames, summed over the scenarios and databases. (Per
@@ -169,7 +227,7 @@ fn distance_samples_choose_closer_trajectories_than_time_samples() {
     let (mut d_sum, mut t_sum) = (0.0, 0.0);
     for (db, db_name) in [(human(), "bandai"), (lafan1(), "lafan1")] {
         let (mut d_db, mut t_db) = (0.0, 0.0);
-        for name in BIPED {
+        for name in SAMPLING {
             let sc = scenario(name);
             let d = run(db, &sc, &Settings::default());
             let t = run(
@@ -190,8 +248,8 @@ fn distance_samples_choose_closer_trajectories_than_time_samples() {
         }
         println!(
             "{db_name:7} mean trajectory error: distance {:.1} mm, time {:.1} mm",
-            d_db / BIPED.len() as f64 * 1e3,
-            t_db / BIPED.len() as f64 * 1e3
+            d_db / SAMPLING.len() as f64 * 1e3,
+            t_db / SAMPLING.len() as f64 * 1e3
         );
         d_sum += d_db;
         t_sum += t_db;

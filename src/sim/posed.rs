@@ -13,7 +13,9 @@ pub struct PosedSamples {
     /// (absolute), metres.
     pub contact: Vec<f64>,
     /// Per pair of consecutive planted frames of a foot: how far the sole point in contact
-    /// (the lower one) moved horizontally, metres.
+    /// moved horizontally, metres: the one that moved least of those on the ground
+    /// (within [`CONTACT_TOLERANCE`]) at both frames (a foot rolling about the point that
+    /// is down holds), else the lower one now.
     pub slide: Vec<f64>,
     /// Foot-frames.
     pub foot_frames: usize,
@@ -136,8 +138,28 @@ pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> Pose
                 out.contact.push(hh.min(ht).abs() as f64);
                 if f > 0 && planted(f - 1, k) {
                     let [ph, pt] = soles(f - 1, k);
-                    let (now, before) = if hh <= ht { (heel, ph) } else { (toe, pt) };
-                    let d = Vec3::new(now.x - before.x, 0.0, now.z - before.z).length();
+                    let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
+                    // The foot holds if a sole point on the ground (within the tolerance) at
+                    // both frames stays put: rolling from heel to toe about the point that
+                    // is down is not sliding. Without one, the lower point now.
+                    let near = |now: f32, before: Vec3| {
+                        now.abs() <= CONTACT_TOLERANCE
+                            && height(ground, before).abs() <= CONTACT_TOLERANCE
+                    };
+                    let mut d = f32::INFINITY;
+                    if near(hh, ph) {
+                        d = d.min(moved(heel, ph));
+                    }
+                    if near(ht, pt) {
+                        d = d.min(moved(toe, pt));
+                    }
+                    if !d.is_finite() {
+                        d = if hh <= ht {
+                            moved(heel, ph)
+                        } else {
+                            moved(toe, pt)
+                        };
+                    }
                     if d.is_finite() {
                         out.slide.push(d as f64);
                     }
@@ -233,6 +255,34 @@ mod tests {
         // The bone from joint 0 to 1 is 0.5 long at rest and 0.5 here.
         assert!(m.bone_error_max < 1e-6);
         assert_eq!(m.pops, 0);
+    }
+
+    #[test]
+    fn a_foot_rolling_about_its_heel_holds_and_a_sliding_one_does_not() {
+        // The heel stays on the ground at the origin; the toe, 20 cm ahead, comes down onto
+        // it and turns about the heel by 2 degrees a frame, and as it touches the heel
+        // starts to rise: the heel held, no slide (the toe's last swing is not a slide).
+        let mut rec = recording(20, |_| (Vec3::ZERO, true));
+        for f in 0..20 {
+            let a = (2.0 * f as f32).to_radians();
+            let toe = Vec3::new(0.2 * a.sin(), 0.004 * (19 - f) as f32, 0.2 * a.cos());
+            let heel = Vec3::new(0.0, if f == 19 { 0.002 } else { 0.0 }, 0.0);
+            rec.soles[f] = [heel, toe];
+        }
+        let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
+        assert!(m.slide.iter().all(|&d| d < 1e-6), "{:?}", m.slide);
+        // Both points sliding 2 mm a frame on the ground: a slide of 2 mm.
+        let mut rec = recording(20, |_| (Vec3::ZERO, true));
+        for f in 0..20 {
+            let p = Vec3::new(0.002 * f as f32, 0.0, 0.0);
+            rec.soles[f] = [p, p + Vec3::new(0.0, 0.0, 0.2)];
+        }
+        let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
+        assert!(
+            m.slide.iter().all(|&d| (d - 0.002).abs() < 1e-6),
+            "{:?}",
+            m.slide
+        );
     }
 
     #[test]

@@ -21,7 +21,7 @@ const SLACK: f32 = 0.15;
 
 /// A planted foot moves its lock to the other sole point once that is this much lower,
 /// metres.
-const LOCK_SWITCH: f32 = 0.005;
+const LOCK_SWITCH: f32 = 0.001;
 
 /// The furthest a sole lock holds a foot from where the animation puts it, in leg
 /// lengths (hip to ankle); beyond it the lock is dragged along.

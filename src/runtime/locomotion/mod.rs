@@ -196,7 +196,7 @@ impl Default for Settings {
             strategy: SearchStrategy::Batched,
             search_interval: 0.1,
             transition_cost: 0.1,
-            min_dwell: 0.8,
+            min_dwell: 0.65,
             exclude_window: 0.25,
             blend_halflife: 0.08,
             yaw_halflife: 0.12,
