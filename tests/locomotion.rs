@@ -96,7 +96,7 @@ const STEADY: [&str; 5] = ["straight", "s_curve", "slope", "steps", "steps_then_
 /// One row of the comparison table.
 fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     format!(
-        "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  transitions {:4.2}/s  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
+        "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  transitions {:4.2}/s  corrective {:4.1}/min  cut {:4.1}/min  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
         r.posed.contact_p99_m * 1e3,
         b.posed.contact_p99_m * 1e3,
         r.posed.contact_over_1cm * 100.0,
@@ -111,6 +111,8 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
         b.posed.pops_per_second,
         r.source_pops_per_second,
         r.transitions_per_second,
+        r.corrective_steps_per_minute,
+        r.cut_swings_per_minute,
         r.landing_height_p99_m * 1e3,
         r.prediction_mean_m * 1e3,
         r.prediction_p95_m * 1e3,

@@ -728,7 +728,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
 /// and the README print them.
 pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
     let both = |f: &dyn Fn(&Summary) -> f64| (f(a), f(b));
-    let rows: [(&'static str, (f64, f64)); 12] = [
+    let rows: [(&'static str, (f64, f64)); 14] = [
         ("contact p99, mm", both(&|s| s.posed.contact_p99_m * 1e3)),
         (
             "contact over 1 cm, %",
@@ -755,6 +755,11 @@ pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
             "transitions per second",
             both(&|s| s.transitions_per_second),
         ),
+        (
+            "corrective steps per minute",
+            both(&|s| s.corrective_steps_per_minute),
+        ),
+        ("cut swings per minute", both(&|s| s.cut_swings_per_minute)),
         (
             "landing height p99, mm",
             both(&|s| s.landing_height_p99_m * 1e3),
