@@ -232,7 +232,10 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.interrupted |= foot.lifted && !leg.planted_prev;
         foot.was_planted_prev = leg.planted_prev;
     } else if stride != foot.stride {
-        // A new stride: the footstep it lands on is its new previous footstep.
+        // A new stride: the footstep it lands on is its new previous footstep. (A clip
+        // whose stride changes while the foot is in the air makes the swing jump: the
+        // retargeting blends it out.)
+        foot.restrided = !planted;
         if !foot.landed {
             foot.event = Some(Landing {
                 at: foot.next.position,
@@ -279,23 +282,6 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
             position: p,
             yaw: yaw + end.yaw,
         };
-        if let Some(h) = ctx
-            .ground
-            .raycast_down(p.x, p.z, foot.height.value.max(p.y) + 50.0)
-        {
-            if foot.lifted || leg.planted_prev {
-                // Damped while the prediction moves with the body.
-                foot.height.update(h.height, settings.ground_halflife, dt);
-                foot.normal.update(h.normal, settings.ground_halflife, dt);
-            } else {
-                foot.height = Spring {
-                    value: h.height,
-                    velocity: 0.0,
-                };
-                foot.normal.value = h.normal;
-            }
-        }
-        next.position.y = foot.height.value;
         if next.position.is_finite() && next.yaw.is_finite() {
             if foot.lifted && !leg.planted_prev {
                 // In the air the goal moves at a bounded speed: a path change moves the
@@ -320,6 +306,26 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
                     foot.next.position.z + h.z,
                 );
             }
+            // The ground under the landing it will really make (not under the raw
+            // prediction, which may be far ahead of it on a slope).
+            let q = next.position;
+            if let Some(h) = ctx
+                .ground
+                .raycast_down(q.x, q.z, foot.height.value.max(q.y) + 50.0)
+            {
+                if foot.lifted || leg.planted_prev {
+                    // Damped while the prediction moves with the body.
+                    foot.height.update(h.height, settings.ground_halflife, dt);
+                    foot.normal.update(h.normal, settings.ground_halflife, dt);
+                } else {
+                    foot.height = Spring {
+                        value: h.height,
+                        velocity: 0.0,
+                    };
+                    foot.normal.value = h.normal;
+                }
+            }
+            next.position.y = foot.height.value;
             foot.next = next;
         }
     }
@@ -394,9 +400,11 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     } else {
         lerp_footstep(fb0, fb1, samples.u)
     };
-    if ctx.transitioned && !planted {
-        // Swinging through a transition: blend from where the foot would be now (it moves
-        // on by its last step, so it never stops for a frame).
+    if (ctx.transitioned || foot.restrided) && !planted {
+        // Swinging through a transition (or into a new stride without landing): blend from
+        // where the foot would be now (it moves on by its last step, so it never stops for
+        // a frame).
+        foot.restrided = false;
         let here = foot.out.footbase.position + foot.step;
         foot.blend.offset = here - target.position;
         foot.blend.velocity = Vec3::ZERO;

@@ -6,7 +6,7 @@
 use glam::{Quat, Vec3};
 
 use super::feet::{FrameCtx, LegFrame};
-use super::state::{Body, Foot, PoseBuffers, SoleLock};
+use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::Footstep;
 use crate::runtime::ik::solve_two_bone;
@@ -14,6 +14,10 @@ use crate::runtime::spring::Spring;
 
 /// The most a foot is tilted to the ground under it, radians.
 const MAX_TILT: f32 = 0.5;
+
+/// How long after lift-off and before the strike a swinging foot is eased off and onto
+/// the ground, seconds.
+const GROUND_EASE: f32 = 0.1;
 
 /// How much further out than the clip's own ankle a goal may bring the pelvis down, in
 /// leg lengths.
@@ -108,15 +112,31 @@ pub(super) fn ankle_goal(
     };
     let clearance = |p: Vec3| ctx.ground_under(p).map_or(f32::INFINITY, |g| p.y - g);
     let soles = ctx.rig.soles[leg];
+    // A planted foot stands on the ground; a swinging one is kept above it, and eased off
+    // the ground over the first GROUND_EASE seconds after lift-off and onto it over the last
+    // before the strike, so it neither jumps off the ground nor drops onto it.
+    let ease = if foot.out.planted {
+        1.0
+    } else if let Some(c) = foot.correction {
+        // A corrective step comes down onto the ground as it lands.
+        let x = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
+        x * x * (3.0 - 2.0 * x)
+    } else {
+        let rec = ctx.lib.stride(frame.samples.stride);
+        let [_, off, strike, _] = rec.events.map(|e| e.get());
+        let now = ctx.span.first as f32 + ctx.pb.time;
+        let window = GROUND_EASE * ctx.span.fps;
+        let ramp = |x: f32| {
+            let x = x.clamp(0.0, 1.0);
+            x * x * (3.0 - 2.0 * x)
+        };
+        let w = ramp(1.0 - (now - off) / window).max(ramp(1.0 - (strike - now) / window));
+        if w.is_finite() { w } else { 0.0 }
+    };
     let ground_it = |position: &mut Vec3| -> [f32; 2] {
         let c = soles.map(|(j, o)| clearance(point(*position, j, o)));
         let sole = c[0].min(c[1]);
-        // A planted foot stands on the ground; a swinging one is only kept above it.
-        let lift = if foot.out.planted {
-            -sole
-        } else {
-            (-sole).max(0.0)
-        };
+        let lift = if sole < 0.0 { -sole } else { -sole * ease };
         if lift.is_finite() {
             position.y += lift;
             c.map(|x| x + lift)

@@ -122,6 +122,8 @@ pub(super) struct Foot {
     pub(super) shortfall: f32,
     /// A corrective step under way.
     pub(super) correction: Option<Correction>,
+    /// The clip's stride changed this frame with the foot in the air.
+    pub(super) restrided: bool,
     /// Decaying offset of the ankle relative to its footbase (character space) after a
     /// transition: the foot keeps its pose on the footstep and eases into the new clip's.
     pub(super) ankle_blend: Spring<Vec3>,
