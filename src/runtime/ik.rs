@@ -29,6 +29,21 @@ pub struct TwoBoneSolution {
 /// Solves the leg with hip `h`, knee `k` and ankle `a` (world positions) for `target`.
 /// Non-finite input leaves the leg as it is (identity deltas, `reached: false`).
 pub fn solve_two_bone(h: Vec3, k: Vec3, a: Vec3, target: Vec3, pole: Vec3) -> TwoBoneSolution {
+    solve_two_bone_soft(h, k, a, target, pole, 0.0)
+}
+
+/// [`solve_two_bone`] with a soft reach: over the last `softness` (a fraction of the chain's
+/// length) before full extension the reached distance eases toward it exponentially
+/// (Nicholas's soft IK), so the knee never snaps straight as a goal comes into or goes out
+/// of reach; the ankle falls short of such goals by at most `softness × length / e`.
+pub fn solve_two_bone_soft(
+    h: Vec3,
+    k: Vec3,
+    a: Vec3,
+    target: Vec3,
+    pole: Vec3,
+    softness: f32,
+) -> TwoBoneSolution {
     let unchanged = TwoBoneSolution {
         knee: k,
         ankle: a,
@@ -47,7 +62,13 @@ pub fn solve_two_bone(h: Vec3, k: Vec3, a: Vec3, target: Vec3, pole: Vec3) -> Tw
     let dist = to_target.length();
     let lo = (thigh - shin).abs() * 1.001 + 1e-6;
     let hi = (thigh + shin) * REACH;
-    let c = dist.clamp(lo, hi);
+    let soft = (softness.clamp(0.0, 0.5) * hi).max(0.0);
+    let eased = if soft > 0.0 && dist > hi - soft {
+        hi - soft + soft * (1.0 - (-(dist - (hi - soft)) / soft).exp())
+    } else {
+        dist
+    };
+    let c = eased.clamp(lo, hi);
     let u = if dist > 1e-9 {
         to_target / dist
     } else {
@@ -142,5 +163,47 @@ mod tests {
         let s = solve_two_bone(h, Vec3::new(0.0, 0.55, 0.05), a, Vec3::NAN, Vec3::Z);
         assert_eq!(s.hip_delta, Quat::IDENTITY);
         assert!(!s.reached);
+    }
+
+    #[test]
+    fn soft_reach_eases_into_full_extension() {
+        // A straight-down leg of 0.4 + 0.4 m with a slight bend; the target moves down
+        // through the soft zone (the last 6 %) and past full extension.
+        let (h, k, a) = (
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.6, 0.02),
+            Vec3::new(0.0, 0.2, 0.0),
+        );
+        let length = 0.8 * REACH;
+        let soft = 0.06;
+        let mut last: Option<f32> = None;
+        for i in 0..200 {
+            let d = 0.6 + 0.3 * i as f32 / 199.0;
+            let t = h - Vec3::Y * d;
+            let s = solve_two_bone_soft(h, k, a, t, Vec3::Z, soft);
+            let reached = (s.ankle - h).length();
+            // Inside the un-eased zone the goal is reached exactly, as without softness.
+            if d < length * (1.0 - soft) {
+                assert!((reached - d).abs() < 1e-4, "{d}: {reached}");
+                let hard = solve_two_bone(h, k, a, t, Vec3::Z);
+                assert!((hard.ankle - s.ankle).length() < 1e-5);
+            }
+            // Never further than the leg, short by at most softness × length / e at full
+            // extension, and continuous: no step between neighbouring targets.
+            assert!(reached <= length + 1e-5);
+            if (d - length).abs() < 1e-3 {
+                assert!(
+                    d - reached <= soft * length / std::f32::consts::E + 1e-3,
+                    "{d}: {reached}"
+                );
+            }
+            if let Some(l) = last {
+                assert!(
+                    (reached - l).abs() < 0.3 / 199.0 + 1e-5,
+                    "{d}: {l} -> {reached}"
+                );
+            }
+            last = Some(reached);
+        }
     }
 }

@@ -400,6 +400,40 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     } else {
         lerp_footstep(fb0, fb1, samples.u)
     };
+    // In the air, between clip frames, a cubic through the frames either side: a clip at
+    // 30 fps played at 60 Hz turns its foot's velocity at every clip frame otherwise.
+    let (g0, g1, _) = ctx.span.frames_at(ctx.pb.time);
+    let swinging =
+        |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
+    if !planted
+        && samples.u > 1e-4
+        && g1 == g0 + 1
+        && g0 > ctx.span.first
+        && g1 + 1 < ctx.span.first + ctx.span.frames
+        && samples.stride1 == samples.stride
+        && swinging(&samples.sample)
+        && swinging(&samples.sample1)
+    {
+        let (sm, before) = read_sample(ctx.lib, k, g0 - 1);
+        let (sp, after) = read_sample(ctx.lib, k, g1 + 1);
+        if sm == samples.stride && sp == samples.stride && swinging(&before) && swinging(&after) {
+            let (pm, p0, p1, pp) = (
+                at(&before).position,
+                fb0.position,
+                fb1.position,
+                at(&after).position,
+            );
+            let u = samples.u;
+            let cubic = 0.5
+                * (2.0 * p0
+                    + (p1 - pm) * u
+                    + (2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp) * (u * u)
+                    + (3.0 * p0 - pm - 3.0 * p1 + pp) * (u * u * u));
+            if cubic.is_finite() {
+                target.position = cubic;
+            }
+        }
+    }
     if (ctx.transitioned || foot.restrided) && !planted {
         // Swinging through a transition (or into a new stride without landing): blend from
         // where the foot would be now (it moves on by its last step, so it never stops for

@@ -9,11 +9,14 @@ use super::feet::{FrameCtx, LegFrame};
 use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::Footstep;
-use crate::runtime::ik::solve_two_bone;
+use crate::runtime::ik::solve_two_bone_soft;
 use crate::runtime::spring::Spring;
 
 /// The most a foot is tilted to the ground under it, radians.
 const MAX_TILT: f32 = 0.5;
+
+/// The part of a leg's length over which IK eases into full extension (soft IK).
+const SOFT_REACH: f32 = 0.06;
 
 /// How long after lift-off and before the strike a swinging foot is eased off and onto
 /// the ground, seconds.
@@ -210,7 +213,7 @@ pub(super) fn pelvis_drop(
         let [h, k, a] = ctx.rig.chains[leg].map(|j| animated(ctx, body, pose, j));
         let length = (k - h).length() + (a - k).length();
         longest = longest.max(length);
-        let reach = length * 0.995;
+        let reach = length * (crate::runtime::ik::REACH - SOFT_REACH);
         // Only a little further out than the clip's own ankle: a goal lower than the clip's
         // foot (a step down) brings the pelvis down; a goal far further out does not
         // (crouching would barely reach it: the foot falls short and steps).
@@ -257,7 +260,7 @@ pub(super) fn solve_leg(
     let [hip, knee, ankle] = ctx.rig.chains[leg];
     let (h, k, a) = (pose.world[hip], pose.world[knee], pose.world[ankle]);
     let forward = ctx.facing * Vec3::Z;
-    let sol = solve_two_bone(h, k, a, goal.position, forward);
+    let sol = solve_two_bone_soft(h, k, a, goal.position, forward, SOFT_REACH);
     pose.world_rot[hip] = sol.hip_delta * pose.world_rot[hip];
     pose.world_rot[knee] = sol.knee_delta * sol.hip_delta * pose.world_rot[knee];
     pose.world[knee] = sol.knee;
