@@ -129,7 +129,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
 /// (bones within 1 mm), planted feet stand on the ground (contact p99 within 1 cm, never
 /// worse than the clips' own), planted soles do not slide (mean within 0.3 mm/frame, p99
-/// within 3 mm/frame), no foot goes into the ground (penetration within 0.5 % of
+/// within 2 mm/frame), no foot goes into the ground (penetration within 0.5 % of
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
 /// stay rare (at most 1.1/s on steady paths, 1.5/s on any), and stops on LAFAN1 (the
 /// database with stopping clips) arrive exactly. Pops and prediction are printed, met or
@@ -182,7 +182,7 @@ fn every_scenario_retargeted_against_baseline() {
                 format!("slide mean {} mm", p.slide_mean_mm),
             );
             check(
-                p.slide_p99_mm <= 3.0,
+                p.slide_p99_mm <= 2.0,
                 format!("slide p99 {} mm", p.slide_p99_mm),
             );
             check(
