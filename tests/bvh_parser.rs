@@ -16,6 +16,10 @@ use proptest::prelude::*;
 // Helpers
 // ---------------------------------------------------------------------------------------
 
+/// What the parser expects of the frame time and the frame count.
+const FRAME_TIME: &str = "a frame time from 0.0001 to 10 seconds (10 000 to 0.1 frames per second)";
+const FRAME_COUNT: &str = "a frame count (a whole number up to 10 000 000)";
+
 fn parse(text: &str) -> Clip {
     parse_bvh(text, "<test>").unwrap_or_else(|e| panic!("{e}\n--- text ---\n{text}"))
 }
@@ -637,27 +641,35 @@ fn error_nan_and_inf() {
     let text = base_with_line(8, Some("\t\tOFFSET 0 NaN 0"));
     assert_error(&text, 8, 12, "an OFFSET y value (a number)", "`NaN`");
     let text = base_with_line(18, Some("Frame Time: inf"));
-    assert_error(&text, 18, 13, "a positive frame time in seconds", "`inf`");
+    assert_error(&text, 18, 13, FRAME_TIME, "`inf`");
 }
 
 #[test]
-fn error_negative_or_zero_frame_time() {
-    for bad in ["-0.0333333", "0", "0.0", "-0"] {
+fn error_negative_zero_or_out_of_range_frame_time() {
+    // 1e-20 used to overflow a smoothing kernel's capacity, 1e-10 to allocate 12 GB, 1e-8
+    // to hang; a frame time of a minute is no animation either.
+    for bad in [
+        "-0.0333333",
+        "0",
+        "0.0",
+        "-0",
+        "1e-20",
+        "1e-10",
+        "1e-8",
+        "0.00009",
+        "60",
+    ] {
         let text = base_with_line(18, Some(&format!("Frame Time: {bad}")));
-        assert_error(
-            &text,
-            18,
-            13,
-            "a positive frame time in seconds",
-            &format!("`{bad}`"),
-        );
+        assert_error(&text, 18, 13, FRAME_TIME, &format!("`{bad}`"));
     }
 }
 
 #[test]
 fn error_bad_frames_header() {
     let text = base_with_line(17, Some("Frames: -2"));
-    assert_error(&text, 17, 9, "a frame count (a whole number)", "`-2`");
+    assert_error(&text, 17, 9, FRAME_COUNT, "`-2`");
+    let text = base_with_line(17, Some("Frames: 10000001"));
+    assert_error(&text, 17, 9, FRAME_COUNT, "`10000001`");
     let text = base_with_line(17, Some("Frame: 2"));
     assert_error(&text, 17, 1, "`Frames:`", "`Frame:`");
     let text = base_with_line(18, Some("Frame Time: 0.0333333 1 2 3"));

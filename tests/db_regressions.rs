@@ -147,3 +147,52 @@ fn section_sizes_whose_counts_overflow_are_refused() {
         .to_string();
     assert!(err.contains("section `features`"), "{err}");
 }
+
+/// A file written wrong (valid checksums, damaged contents) is refused when the runtime
+/// opens it for locomotion, with what is wrong, instead of an index out of bounds in the
+/// first frame: a stride index past the stride table, a joint whose parent comes after it,
+/// a non-finite root-motion value.
+#[test]
+fn locomotion_refuses_a_database_written_wrong() {
+    use footfall::runtime::locomotion::Library;
+    use footfall::search::SearchIndex;
+    let bytes = golden();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let (legs, padded) = (db.legs(), db.padded_frames());
+    let index = SearchIndex::new(&db);
+    assert!(Library::new(&db, &index).is_ok());
+    let damaged = |kind: SectionKind, change: &dyn Fn(&mut Vec<u8>)| -> String {
+        let (header, mut sections) = split(&bytes);
+        for (k, _, data) in &mut sections {
+            if *k == kind {
+                change(data);
+            }
+        }
+        let file = assemble(header, &sections);
+        let db = Database::from_bytes(&file).expect("the damage passes the checksums");
+        let index = SearchIndex::new(&db);
+        match Library::new(&db, &index) {
+            Ok(_) => panic!("{kind:?}: accepted"),
+            Err(e) => e.to_string(),
+        }
+    };
+    // Trajectories: progression, offset x y z, rotation offset, stride, flags per leg.
+    let stride_at = ((5 * legs) * padded + 3) * 4;
+    let e = damaged(SectionKind::Trajectories, &|d| {
+        d[stride_at..stride_at + 4].copy_from_slice(&262_144u32.to_le_bytes())
+    });
+    assert!(
+        e.contains("damaged database") && e.contains("stride index"),
+        "{e}"
+    );
+    let e = damaged(SectionKind::Root, &|d| {
+        d[8..12].copy_from_slice(&f32::NAN.to_le_bytes())
+    });
+    assert!(e.contains("root motion"), "{e}");
+    let e = damaged(SectionKind::Schema, &|d| {
+        let mut schema: Schema = serde_json::from_slice(d).unwrap();
+        schema.skeletons[0].joints[1].parent = Some(40);
+        *d = serde_json::to_vec(&schema).unwrap();
+    });
+    assert!(e.contains("parent"), "{e}");
+}

@@ -291,3 +291,88 @@ fn simulate_writes_the_documented_outputs() {
     assert!(!dir.join("never").exists());
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// Bad input on the command line is a clear error, never a panic: a clip without frames
+/// has no strides and is not baked; a thread count of 0 or 100 000 and settings whose
+/// limits cross are refused before anything runs.
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let dir = temp_dir("bad-input");
+    let walk = std::fs::read_to_string(repo().join("data/synth/walk.bvh")).unwrap();
+    let zero = dir.join("zero.bvh");
+    std::fs::write(
+        &zero,
+        format!(
+            "{}MOTION\nFrames: 0\nFrame Time: 0.0166667\n",
+            &walk[..walk.find("MOTION").unwrap()]
+        ),
+    )
+    .unwrap();
+    let zero = zero.to_str().unwrap();
+    let out = footfall(&["strides", zero]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("0 plants,   0 strides"), "{text}");
+    let db = dir.join("zero.ffdb");
+    let out = footfall(&["bake", "--out", db.to_str().unwrap(), zero]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("no motion frames"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(!db.exists());
+    // Threads and settings (on the bundled demo database the main job bakes).
+    let demo = repo().join("target/footfall-demo/synth-biped.ffdb");
+    if !demo.exists() {
+        assert!(footfall(&["demo"]).status.success());
+    }
+    let demo = demo.to_str().unwrap();
+    let out_dir = dir.join("out");
+    let sim = |extra: &[&str]| {
+        let mut args = vec![
+            "simulate",
+            "--db",
+            demo,
+            "--scenario",
+            "data/scenarios/straight.json",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        footfall(&args)
+    };
+    for threads in ["0", "100000"] {
+        let out = sim(&["--threads", threads]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains("--threads"),
+            "{threads}: {err}"
+        );
+    }
+    for (settings, field) in [
+        (r#"{"max_speed_scale": 0.3}"#, "max_speed_scale"),
+        (r#"{"min_speed_scale": -1}"#, "min_speed_scale"),
+        (r#"{"min_stop_scale": 0}"#, "min_stop_scale"),
+        (r#"{"blend_halflife": -0.1}"#, "blend_halflife"),
+        (
+            r#"{"prediction_follow_speed": -1}"#,
+            "prediction_follow_speed",
+        ),
+    ] {
+        let file = dir.join("settings.json");
+        std::fs::write(&file, settings).unwrap();
+        let out = sim(&["--settings", file.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && err.contains(field),
+            "{settings}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}

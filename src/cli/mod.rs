@@ -149,9 +149,9 @@ enum Command {
         /// Also write world joint positions (joints.csv).
         #[arg(long)]
         joints: bool,
-        /// Worker threads.
-        #[arg(long, default_value_t = 2)]
-        threads: usize,
+        /// Worker threads (1 to 256).
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
+        threads: u16,
         /// Settings (JSON, any subset of the fields of `runtime::locomotion::Settings`).
         #[arg(long)]
         settings: Option<PathBuf>,
@@ -260,7 +260,7 @@ pub fn run(args: Args) -> Result<()> {
             baseline,
             time_samples,
             joints,
-            threads,
+            threads: threads.into(),
             settings: settings.as_deref(),
             html: html.as_deref(),
         }),

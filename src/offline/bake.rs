@@ -235,6 +235,12 @@ struct Imported {
 /// Imports one file (and its mirror image if configured).
 fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
     let clip = import_bvh(path, &ImportOptions::default())?;
+    if clip.clip.frames() == 0 {
+        return Err(Error::InvalidArgument(format!(
+            "{}: no motion frames (`Frames: 0`): nothing to bake",
+            path.display()
+        )));
+    }
     let tags = clip_tags(path, &clip.clip.name)?;
     with_mirror(clip, tags, config)
 }
@@ -357,6 +363,12 @@ pub fn bake_imported(
     let imported: Vec<Vec<Imported>> = clips
         .into_par_iter()
         .map(|c| {
+            if c.clip.frames() == 0 {
+                return Err(Error::InvalidArgument(format!(
+                    "{}: no motion frames: nothing to bake",
+                    c.clip.name
+                )));
+            }
             let tags = clip_tags(Path::new(""), &c.clip.name)?;
             with_mirror(c, tags, config)
         })

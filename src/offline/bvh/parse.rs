@@ -226,6 +226,13 @@ impl<'a> Cursor<'a> {
     }
 }
 
+/// The shortest frame time a BVH file may give, seconds (10 000 frames per second).
+pub const MIN_FRAME_TIME: f64 = 1e-4;
+/// The longest, seconds (0.1 frames per second).
+pub const MAX_FRAME_TIME: f64 = 10.0;
+/// The most frames a BVH file may hold.
+pub const MAX_FRAMES: usize = 10_000_000;
+
 fn error_at(
     file: &str,
     line: usize,
@@ -464,7 +471,9 @@ fn parse_motion_header(cur: &mut Cursor<'_>) -> Result<(usize, usize, f64), BvhE
     let frames: usize = count_tok
         .text
         .parse()
-        .map_err(|_| cur.error(count_tok, "a frame count (a whole number)"))?;
+        .ok()
+        .filter(|&n: &usize| n <= MAX_FRAMES)
+        .ok_or_else(|| cur.error(count_tok, "a frame count (a whole number up to 10 000 000)"))?;
     let frames_line = count_tok.line;
 
     cur.expect_keyword("Frame")?;
@@ -488,8 +497,13 @@ fn parse_motion_header(cur: &mut Cursor<'_>) -> Result<(usize, usize, f64), BvhE
         .text
         .parse()
         .ok()
-        .filter(|v: &f64| v.is_finite() && *v > 0.0)
-        .ok_or_else(|| cur.error(time_tok, "a positive frame time in seconds"))?;
+        .filter(|v: &f64| (MIN_FRAME_TIME..=MAX_FRAME_TIME).contains(v))
+        .ok_or_else(|| {
+            cur.error(
+                time_tok,
+                "a frame time from 0.0001 to 10 seconds (10 000 to 0.1 frames per second)",
+            )
+        })?;
     Ok((frames, frames_line, frame_time))
 }
 

@@ -328,6 +328,10 @@ fn foot_strides(
     traj: &mut FootTrajectories,
 ) {
     let n = track.frames();
+    if n == 0 {
+        // A clip without frames has no strides.
+        return;
+    }
     let at = |f: usize| Footstep {
         position: track.position[f],
         yaw: track.yaw[f],

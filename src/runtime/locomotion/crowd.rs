@@ -177,6 +177,13 @@ impl<'db> Crowd<'db> {
         threads: usize,
         capacity: usize,
     ) -> Result<Crowd<'db>> {
+        settings.validate()?;
+        if !(1..=super::MAX_THREADS).contains(&threads) {
+            return Err(Error::InvalidArgument(format!(
+                "threads must be from 1 to {}, got {threads}",
+                super::MAX_THREADS
+            )));
+        }
         let tags = (
             lib.tag_mask(&settings.require_tags, true)?,
             lib.tag_mask(&settings.forbid_tags, false)?,

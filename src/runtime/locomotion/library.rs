@@ -166,6 +166,7 @@ impl<'db> Library<'db> {
     /// Reads what the runtime needs from `db` (and checks the database has it: the
     /// trajectory groups, at least one leg, at most 8 legs).
     pub fn new(db: &'db Database, index: &'db SearchIndex) -> Result<Library<'db>> {
+        validate(db)?;
         let schema = db.schema();
         let group = |name: &str| -> Result<Range<usize>> {
             schema
@@ -601,4 +602,108 @@ pub(crate) struct RootSample {
     pub position: Vec3,
     pub yaw: f32,
     pub distance: f32,
+}
+
+/// Checks what the frame loop reads from a database before it reads it: every index in
+/// range and every value it computes with finite, so a damaged file is an error here and
+/// never a panic or a NaN later (checksums, `Database::verify`, catch damage too; this
+/// catches what a checksum cannot, a file written wrong).
+fn validate(db: &Database) -> Result<()> {
+    let bad = |what: String| Err(Error::InvalidArgument(format!("damaged database: {what}")));
+    let schema = db.schema();
+    let frames = db.frames();
+    for (s, sk) in schema.skeletons.iter().enumerate() {
+        let n = sk.joints.len();
+        if n == 0 {
+            return bad(format!("skeleton {s} has no joints"));
+        }
+        for (j, joint) in sk.joints.iter().enumerate() {
+            if joint.parent.is_some_and(|p| p >= j) {
+                return bad(format!(
+                    "skeleton {s} joint {j}: parent {:?} does not come first",
+                    joint.parent
+                ));
+            }
+            if !joint.offset.iter().all(|v| v.is_finite()) {
+                return bad(format!("skeleton {s} joint {j}: offset {:?}", joint.offset));
+            }
+        }
+        for (l, leg) in sk.legs.iter().enumerate() {
+            let joints = leg
+                .chain
+                .iter()
+                .copied()
+                .chain(leg.toe)
+                .chain([leg.heel.joint, leg.toe_tip.joint]);
+            for j in joints {
+                if j >= n {
+                    return bad(format!("skeleton {s} leg {l}: joint {j} of {n}"));
+                }
+            }
+            let points = leg.heel.offset.iter().chain(&leg.toe_tip.offset);
+            if !points.copied().all(f32::is_finite) || !leg.foot_length.is_finite() {
+                return bad(format!("skeleton {s} leg {l}: sole points not finite"));
+            }
+        }
+    }
+    let mut covered = 0usize;
+    for (c, clip) in db.clips().iter().enumerate() {
+        let (first, n) = (clip.first_frame.get() as usize, clip.frames.get() as usize);
+        if n == 0 || first != covered || first + n > frames {
+            return bad(format!(
+                "clip {c}: frames {first}..{} of {frames}",
+                first + n
+            ));
+        }
+        covered = first + n;
+        if clip.skeleton.get() as usize >= schema.skeletons.len() {
+            return bad(format!("clip {c}: skeleton {}", clip.skeleton.get()));
+        }
+        let fps = clip.fps.get();
+        if !(fps.is_finite() && fps > 0.0 && fps <= 10_000.0) {
+            return bad(format!("clip {c}: {fps} frames per second"));
+        }
+    }
+    if covered != frames {
+        return bad(format!("the clips cover {covered} of {frames} frames"));
+    }
+    for c in 0..4 {
+        if let Some(f) = db.root_column(c)[..frames]
+            .iter()
+            .position(|v| !v.is_finite())
+        {
+            return bad(format!("root motion column {c} at frame {f}"));
+        }
+    }
+    let strides = db.strides();
+    for (i, st) in strides.iter().enumerate() {
+        let values = st
+            .prev
+            .iter()
+            .chain(&st.next)
+            .chain(&st.end_offset)
+            .chain(&st.events)
+            .map(|v| v.get())
+            .chain([st.length.get(), st.duration.get()]);
+        if st.foot.get() as usize >= db.legs() || !values.clone().all(f32::is_finite) {
+            return bad(format!("stride {i}"));
+        }
+    }
+    for leg in 0..db.legs() {
+        if let Some(f) = db.trajectory_strides(leg)[..frames]
+            .iter()
+            .position(|&s| s as usize >= strides.len())
+        {
+            return bad(format!("leg {leg} frame {f}: stride index out of range"));
+        }
+        for col in 0..5 {
+            if let Some(f) = db.trajectory_column(col, leg)[..frames]
+                .iter()
+                .position(|v| !v.is_finite())
+            {
+                return bad(format!("leg {leg} frame {f}: trajectory column {col}"));
+            }
+        }
+    }
+    Ok(())
 }

@@ -188,6 +188,92 @@ pub struct Settings {
     pub forbid_tags: Vec<String>,
 }
 
+/// The most worker threads a crowd or searcher takes.
+pub const MAX_THREADS: usize = 256;
+
+impl Settings {
+    /// Checks every field: finite, in its range, lower limits not above upper ones. The
+    /// error names the field and the range.
+    pub fn validate(&self) -> Result<(), crate::error::Error> {
+        let bad = |field: &str, v: f32, range: &str| {
+            Err(crate::error::Error::InvalidArgument(format!(
+                "settings.{field} must be {range}, got {v}"
+            )))
+        };
+        let seconds: [(&str, f32); 8] = [
+            ("search_interval", self.search_interval),
+            ("min_dwell", self.min_dwell),
+            ("exclude_window", self.exclude_window),
+            ("blend_halflife", self.blend_halflife),
+            ("yaw_halflife", self.yaw_halflife),
+            ("ground_halflife", self.ground_halflife),
+            ("scale_halflife", self.scale_halflife),
+            ("corner_lookahead", self.corner_lookahead),
+        ];
+        for (field, v) in seconds {
+            if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
+                return bad(field, v, "from 0 to 60");
+            }
+        }
+        let fractions: [(&str, f32); 6] = [
+            ("transition_cost", self.transition_cost),
+            ("slope_slowdown", self.slope_slowdown),
+            ("corner_slowdown", self.corner_slowdown),
+            ("step_height_increase", self.step_height_increase),
+            ("step_height_decrease", self.step_height_decrease),
+            ("stop_radius", self.stop_radius),
+        ];
+        for (field, v) in fractions {
+            if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+                return bad(field, v, "from 0 to 1000");
+            }
+        }
+        for (field, v) in [
+            ("prediction_follow_speed", self.prediction_follow_speed),
+            (
+                "prediction_follow_speed_after_transition",
+                self.prediction_follow_speed_after_transition,
+            ),
+        ] {
+            if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
+                return bad(field, v, "a speed from 0 to 100 m/s");
+            }
+        }
+        for (lo_name, lo, hi_name, hi) in [
+            (
+                "min_speed_scale",
+                self.min_speed_scale,
+                "max_speed_scale",
+                self.max_speed_scale,
+            ),
+            (
+                "min_stop_scale",
+                self.min_stop_scale,
+                "max_stop_scale",
+                self.max_stop_scale,
+            ),
+        ] {
+            for (field, v) in [(lo_name, lo), (hi_name, hi)] {
+                if !(v.is_finite() && v > 0.0 && v <= 100.0) {
+                    return bad(field, v, "above 0 and at most 100");
+                }
+            }
+            if lo > hi {
+                return Err(crate::error::Error::InvalidArgument(format!(
+                    "settings.{lo_name} ({lo}) must not be above settings.{hi_name} ({hi})"
+                )));
+            }
+        }
+        if self.max_wait > 1000 {
+            return Err(crate::error::Error::InvalidArgument(format!(
+                "settings.max_wait must be at most 1000 frames, got {}",
+                self.max_wait
+            )));
+        }
+        Ok(())
+    }
+}
+
 impl Default for Settings {
     fn default() -> Self {
         Settings {
