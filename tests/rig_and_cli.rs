@@ -374,5 +374,41 @@ fn bad_input_is_an_error_not_a_panic() {
         );
         assert!(!err.contains("panicked"), "{err}");
     }
+    // A damaged database is caught before a run: simulate and search verify checksums.
+    let mut bytes = std::fs::read(demo).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x40;
+    let damaged = dir.join("damaged.ffdb");
+    std::fs::write(&damaged, &bytes).unwrap();
+    let out = footfall(&[
+        "simulate",
+        "--db",
+        damaged.to_str().unwrap(),
+        "--scenario",
+        "data/scenarios/straight.json",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("checksum"), "{err}");
+    // Outputs never replace an input or anything but a regular file.
+    let walk = repo().join("data/synth/walk.bvh");
+    let copy = dir.join("walk.bvh");
+    std::fs::copy(&walk, &copy).unwrap();
+    let c = copy.to_str().unwrap();
+    for args in [
+        vec!["strides", c, "--csv", c],
+        vec!["bake", "--out", c, c],
+        vec!["bake", "--out", "/dev/null", c],
+    ] {
+        let out = footfall(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success()
+                && (err.contains("is an input") || err.contains("not a regular file")),
+            "{args:?}: {err}"
+        );
+    }
+    assert_eq!(std::fs::read(&copy).unwrap(), std::fs::read(&walk).unwrap());
     std::fs::remove_dir_all(dir).ok();
 }

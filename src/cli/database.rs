@@ -14,6 +14,8 @@ pub fn bake(out: &Path, config: Option<&Path>, inputs: &[PathBuf]) -> Result<()>
         None => BakeConfig::default(),
     };
     let files = collect_inputs(inputs)?;
+    let given: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+    footfall::offline::refuse_overwriting_input(out, &given)?;
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template("baking {bar:40} {pos}/{len} clips {elapsed}")
@@ -165,6 +167,8 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
 /// Writes the feature matrix (frames × dims, float32, C order) as `.npy`, with a sidecar
 /// `.json` naming the columns and mapping frames to clips.
 pub fn export_features(path: &Path, out: &Path) -> Result<()> {
+    footfall::offline::refuse_overwriting_input(out, &[path])?;
+    footfall::offline::refuse_overwriting_input(&out.with_extension("json"), &[path])?;
     let db = Database::open(path)?;
     let (frames, dims) = (db.frames(), db.dims());
     let mut header =

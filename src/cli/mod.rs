@@ -96,6 +96,9 @@ enum Command {
         /// Kernel: scalar, sse2, avx2, avx512 (default: the fastest available).
         #[arg(long)]
         kernel: Option<String>,
+        /// Skip verifying the database's checksums first (they cost about 1 ms per 10 MB).
+        #[arg(long)]
+        no_verify: bool,
     },
     /// Measure search speed on a database: brute force, pruned, batches, budget.
     BenchSearch {
@@ -155,6 +158,9 @@ enum Command {
         /// Settings (JSON, any subset of the fields of `runtime::locomotion::Settings`).
         #[arg(long)]
         settings: Option<PathBuf>,
+        /// Skip verifying the database's checksums first (they cost about 1 ms per 10 MB).
+        #[arg(long)]
+        no_verify: bool,
         /// Also write a viewer (one HTML file) with this run and the other mode beside it.
         #[arg(long)]
         html: Option<PathBuf>,
@@ -196,6 +202,7 @@ pub fn run(args: Args) -> Result<()> {
             brute_force,
             transitions,
             kernel,
+            no_verify,
         }) => search::search_file(
             &db,
             &queries,
@@ -203,6 +210,7 @@ pub fn run(args: Args) -> Result<()> {
             brute_force,
             transitions,
             kernel.as_deref(),
+            !no_verify,
         ),
         Some(Command::BenchSearch { db }) => search::bench(&db),
         Some(Command::Strides {
@@ -252,6 +260,7 @@ pub fn run(args: Args) -> Result<()> {
             joints,
             threads,
             settings,
+            no_verify,
             html,
         }) => simulate::run(&simulate::Options {
             db: &db,
@@ -262,6 +271,7 @@ pub fn run(args: Args) -> Result<()> {
             joints,
             threads: threads.into(),
             settings: settings.as_deref(),
+            verify: !no_verify,
             html: html.as_deref(),
         }),
         Some(Command::Demo { data }) => demo::run(&data.unwrap_or_else(demo::default_data_dir)),

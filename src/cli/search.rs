@@ -90,8 +90,13 @@ pub fn search_file(
     brute: bool,
     transitions: bool,
     kernel: Option<&str>,
+    verify: bool,
 ) -> Result<()> {
+    footfall::offline::refuse_overwriting_input(out, &[db_path, queries])?;
     let db = Database::open(db_path)?;
+    if verify {
+        db.verify()?;
+    }
     let (rows, cols, values) = read_npy(queries)?;
     if cols != db.dims() {
         return Err(Error::InvalidArgument(format!(

@@ -18,11 +18,16 @@ pub struct Options<'a> {
     pub joints: bool,
     pub threads: usize,
     pub settings: Option<&'a Path>,
+    /// Verify the database's checksums first.
+    pub verify: bool,
     pub html: Option<&'a Path>,
 }
 
 pub fn run(o: &Options) -> Result<()> {
     let db = Database::open(o.db)?;
+    if o.verify {
+        db.verify()?;
+    }
     let index = SearchIndex::new(&db);
     let scenario = Scenario::read(o.scenario)?;
     let base = match o.settings {

@@ -17,6 +17,9 @@ pub struct Options {
 }
 
 pub fn run(file: &Path, o: Options) -> Result<()> {
+    for out in o.csv.iter().chain(&o.svg) {
+        footfall::offline::refuse_overwriting_input(out, &[file])?;
+    }
     let clip = import_bvh(
         file,
         &ImportOptions {

@@ -878,6 +878,13 @@ pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result
         .map_err(io("footsteps.csv"))?;
     }
     w.flush().map_err(io("footsteps.csv"))?;
+    if !rec.write_joints || rec.joints.is_empty() {
+        // An earlier run's joints must not pass for this run's.
+        let stale = dir.join("joints.csv");
+        if std::fs::metadata(&stale).is_ok_and(|m| m.is_file()) {
+            std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+        }
+    }
     if rec.write_joints && !rec.joints.is_empty() {
         let mut w = create(dir, "joints.csv")?;
         writeln!(w, "frame,time,character,joint,x,y,z").map_err(io("joints.csv"))?;
