@@ -90,6 +90,15 @@ pub enum GroundSpec {
     },
 }
 
+/// The most frames a scenario may run.
+pub const MAX_FRAMES: usize = 1_000_000;
+/// The most characters in a scenario.
+pub const MAX_CHARACTERS: usize = 100_000;
+/// How far from the origin a path point or target may be, metres.
+pub const MAX_COORDINATE: f32 = 1e6;
+/// The fastest a character may be asked to move, m/s.
+pub const MAX_SPEED: f32 = 50.0;
+
 /// Facing in a scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -193,9 +202,101 @@ impl Scenario {
                 self.duration
             ));
         }
+        if self.frames() > MAX_FRAMES {
+            return Err(format!(
+                "duration / dt gives {} frames, at most {MAX_FRAMES} (a longer run: several files)",
+                self.frames()
+            ));
+        }
+        if self.characters.len() > MAX_CHARACTERS {
+            return Err(format!(
+                "{} characters, at most {MAX_CHARACTERS}",
+                self.characters.len()
+            ));
+        }
+        let coordinate = |v: f32| v.is_finite() && v.abs() <= MAX_COORDINATE;
         for (i, c) in self.characters.iter().enumerate() {
-            if !(c.speed.is_finite() && c.speed >= 0.0) {
-                return Err(format!("characters[{i}].speed must be >= 0"));
+            if !(c.speed.is_finite() && (0.0..=MAX_SPEED).contains(&c.speed)) {
+                return Err(format!(
+                    "characters[{i}].speed must be from 0 to {MAX_SPEED} m/s, got {}",
+                    c.speed
+                ));
+            }
+            if c.path.is_empty() {
+                return Err(format!("characters[{i}].path has no points"));
+            }
+            if let Some(k) = c
+                .path
+                .iter()
+                .position(|p| !p.iter().all(|&v| coordinate(v)))
+            {
+                return Err(format!(
+                    "characters[{i}].path[{k}] must be finite and within {MAX_COORDINATE} m of the origin, got {:?}",
+                    c.path[k]
+                ));
+            }
+            match c.facing {
+                FacingSpec::Target(t) if !t.iter().all(|&v| coordinate(v)) => {
+                    return Err(format!(
+                        "characters[{i}].facing.target must be finite and within {MAX_COORDINATE} m of the origin, got {t:?}"
+                    ));
+                }
+                FacingSpec::PathOffsetDeg(d) if !(d.is_finite() && d.abs() <= 360.0) => {
+                    return Err(format!(
+                        "characters[{i}].facing.path_offset_deg must be from -360 to 360, got {d}"
+                    ));
+                }
+                _ => {}
+            }
+        }
+        let finite = |name: &str, v: f32, lo: f32, hi: f32| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("ground.{name} must be from {lo} to {hi}, got {v}"))
+            }
+        };
+        match &self.ground {
+            GroundSpec::Flat { height } => finite("flat.height", *height, -1e4, 1e4)?,
+            GroundSpec::Profile {
+                direction_deg,
+                points,
+            } => {
+                finite("profile.direction_deg", *direction_deg, -360.0, 360.0)?;
+                for p in points {
+                    finite(
+                        "profile.points (along)",
+                        p[0],
+                        -MAX_COORDINATE,
+                        MAX_COORDINATE,
+                    )?;
+                    finite("profile.points (height)", p[1], -1e4, 1e4)?;
+                }
+            }
+            GroundSpec::Steps {
+                direction_deg,
+                start,
+                rise,
+                run,
+                count,
+            } => {
+                finite("steps.direction_deg", *direction_deg, -360.0, 360.0)?;
+                finite("steps.start", *start, -MAX_COORDINATE, MAX_COORDINATE)?;
+                finite("steps.rise", *rise, -10.0, 10.0)?;
+                finite("steps.run", *run, 0.05, 100.0)?;
+                if *count > 10_000 {
+                    return Err(format!(
+                        "ground.steps.count must be at most 10000, got {count}"
+                    ));
+                }
+            }
+            GroundSpec::Terrain {
+                amplitude,
+                wavelength,
+                ..
+            } => {
+                finite("terrain.amplitude", *amplitude, 0.0, 1e3)?;
+                finite("terrain.wavelength", *wavelength, 0.5, 1e5)?;
             }
         }
         Ok(())
@@ -337,6 +438,80 @@ fn profile(points: &[[f32; 2]], u: f32) -> f32 {
                 }
             }
             points[points.len() - 1][1]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> Scenario {
+        serde_json::from_str(
+            r#"{"name": "t", "dt": 0.0166667, "duration": 5, "ground": {"flat": {"height": 0}},
+                "characters": [{"path": [[0, 0], [0, 5]], "speed": 1.0}]}"#,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn every_number_of_a_scenario_is_checked_and_named() {
+        assert!(base().validate().is_ok());
+        type Change = fn(&mut Scenario);
+        let cases: [(Change, &str); 12] = [
+            (|s| s.dt = 1e-9, "frames"),
+            (|s| s.duration = 1e9, "duration"),
+            (|s| s.characters[0].speed = f32::NAN, "characters[0].speed"),
+            (|s| s.characters[0].speed = 1e4, "characters[0].speed"),
+            (
+                |s| s.characters[0].path[1] = [2e6, 0.0],
+                "characters[0].path[1]",
+            ),
+            (|s| s.characters[0].path.clear(), "characters[0].path"),
+            (
+                |s| s.characters[0].facing = FacingSpec::Target([f32::INFINITY, 0.0]),
+                "facing.target",
+            ),
+            (
+                |s| s.characters[0].facing = FacingSpec::PathOffsetDeg(f32::NAN),
+                "path_offset_deg",
+            ),
+            (
+                |s| s.ground = GroundSpec::Flat { height: f32::NAN },
+                "flat.height",
+            ),
+            (
+                |s| {
+                    s.ground = GroundSpec::Steps {
+                        direction_deg: 0.0,
+                        start: 1.0,
+                        rise: 0.1,
+                        run: 0.0,
+                        count: 3,
+                    }
+                },
+                "steps.run",
+            ),
+            (
+                |s| {
+                    s.ground = GroundSpec::Terrain {
+                        amplitude: 1.0,
+                        wavelength: f32::INFINITY,
+                        seed: 0,
+                    }
+                },
+                "terrain.wavelength",
+            ),
+            (
+                |s| s.characters = vec![s.characters[0].clone(); MAX_CHARACTERS + 1],
+                "characters",
+            ),
+        ];
+        for (change, field) in cases {
+            let mut s = base();
+            change(&mut s);
+            let e = s.validate().expect_err(field);
+            assert!(e.contains(field), "{field}: {e}");
         }
     }
 }
