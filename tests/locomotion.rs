@@ -459,3 +459,19 @@ fn a_simulated_hour_keeps_going_without_drift_or_growth() {
     assert!(laps < 400, "every half lap is walked: {laps}");
     assert!(worst_off_path < 0.3, "no drift: {worst_off_path}");
 }
+
+/// Asked for speed 0, a character stands where it is (it used to walk its path at the
+/// clip's pace): over 4 s it moves less than 15 cm and its feet stay finite and planted.
+#[test]
+fn speed_zero_stands() {
+    let mut g = goal(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0)]);
+    g.speed = 0.0;
+    let mut crowd = crowd_with(lafan1(), vec![g]);
+    let ground = FlatGround { height: 0.0 };
+    for _ in 0..240 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+    }
+    assert!(all_finite(&crowd));
+    let p = crowd.position(0);
+    assert!(Vec3::new(p.x, 0.0, p.z).length() < 0.15, "moved to {p}");
+}

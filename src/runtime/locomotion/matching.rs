@@ -158,7 +158,12 @@ pub(super) fn continuing(
     let f = pb.frame as usize;
     let speed = lib.db.speed()[f];
     let v = goal.speed;
-    let pace_ok = v <= 0.0 || (speed >= 0.5 * v && speed <= 2.0 * v + 0.3);
+    // Asked to stand (speed 0), only a standing clip may go on.
+    let pace_ok = if v <= 0.0 {
+        speed <= lib.stop_speed.max(0.05) * 2.0
+    } else {
+        speed >= 0.5 * v && speed <= 2.0 * v + 0.3
+    };
     let ending = pb.ended
         || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0
         || lib.db.frame_tags()[f] & forbid_tags != 0;

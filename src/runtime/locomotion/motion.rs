@@ -120,7 +120,9 @@ pub(super) fn advance(
         && stop_before.is_finite()
         && stop_before > 1e-3
         && (settings.min_stop_scale..=settings.max_stop_scale).contains(&stop_scale);
-    let mut k_goal = 1.0;
+    // Asked to stand (speed 0), the character does not move along its path whatever its
+    // clip does (the feet's strides shrink to nothing).
+    let mut k_goal = if goal.speed > 0.0 { 1.0 } else { 0.0 };
     let v = body.clip_speed.value;
     if v > 0.05 && goal.speed > 0.0 {
         k_goal = (goal.speed / v).clamp(settings.min_speed_scale, settings.max_speed_scale);
