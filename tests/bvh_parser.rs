@@ -885,8 +885,13 @@ fn build_skeleton(specs: &[JointSpec], sites: &[(usize, [f32; 3])]) -> Skeleton 
                 .iter()
                 .map(|&a| Channel::Rotation(a)),
         );
+        // Joint names are unique in a BVH file (the parser refuses a repeated one).
+        let mut name = spec.name.clone();
+        while joints.iter().any(|j: &Joint| j.name == name) {
+            name = format!("{name}_{i}");
+        }
         joints.push(Joint {
-            name: spec.name.clone(),
+            name,
             parent,
             offset: Vec3::from_array(spec.offset),
             channels,
@@ -1076,5 +1081,27 @@ fn every_corpus_file_parses_writes_and_parses_back_the_same() {
         failures.len(),
         files.len(),
         failures.join("\n")
+    );
+}
+
+#[test]
+fn error_repeated_joint_name_or_channel() {
+    // Line 6 is `\tJOINT Spine`: named like the root.
+    let text = base_with_line(6, Some("\tJOINT Hips"));
+    assert_error(
+        &text,
+        6,
+        2,
+        "a joint name not used before",
+        "`Hips` again (joint 0, opened on line 2)",
+    );
+    // Line 9 is the Spine's CHANNELS: Zrotation twice.
+    let text = base_with_line(9, Some("\t\tCHANNELS 3 Zrotation Xrotation Zrotation"));
+    assert_error(
+        &text,
+        9,
+        34,
+        "a channel this joint does not have yet",
+        "`Zrotation`",
     );
 }

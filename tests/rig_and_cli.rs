@@ -410,5 +410,15 @@ fn bad_input_is_an_error_not_a_panic() {
         );
     }
     assert_eq!(std::fs::read(&copy).unwrap(), std::fs::read(&walk).unwrap());
+    // A `.ffdb` whose first bytes are damaged is inspected as a database and said to be
+    // one, not parsed as BVH.
+    let garbage = dir.join("garbage.ffdb");
+    std::fs::write(&garbage, b"garbage").unwrap();
+    let out = footfall(&["inspect", garbage.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("invalid database"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).ok();
 }

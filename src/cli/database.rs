@@ -43,6 +43,14 @@ pub fn bake(out: &Path, config: Option<&Path>, inputs: &[PathBuf]) -> Result<()>
 
 /// Whether `path` starts with the database magic.
 pub fn is_database(path: &Path) -> bool {
+    // By name too: a database whose first bytes are damaged is still inspected as one (and
+    // said to be damaged), not parsed as BVH text.
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("ffdb"))
+    {
+        return true;
+    }
     let mut magic = [0u8; 8];
     std::fs::File::open(path)
         .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))

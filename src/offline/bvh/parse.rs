@@ -316,7 +316,20 @@ fn parse_hierarchy(cur: &mut Cursor<'_>) -> Result<Skeleton, BvhError> {
             if stack.len() >= MAX_DEPTH {
                 return Err(cur.error(t, format!("at most {MAX_DEPTH} nested joints")));
             }
+            let name_line = t.line;
             let name = parse_name(cur, "a joint name")?;
+            if let Some(k) = skeleton.joints.iter().position(|j| j.name == name) {
+                return Err(error_at(
+                    cur.file,
+                    name_line,
+                    t.column,
+                    "a joint name not used before",
+                    format!(
+                        "`{name}` again (joint {k}, opened on line {})",
+                        opened_at[k].line
+                    ),
+                ));
+            }
             skeleton.joints.push(Joint {
                 name,
                 parent,
@@ -390,6 +403,9 @@ fn parse_hierarchy(cur: &mut Cursor<'_>) -> Result<Skeleton, BvhError> {
                         "a channel name (Xposition, Yposition, Zposition, Xrotation, Yrotation or Zrotation)",
                     )
                 })?;
+                if skeleton.joints[j].channels.contains(&ch) {
+                    return Err(cur.error(ct, "a channel this joint does not have yet"));
+                }
                 skeleton.joints[j].channels.push(ch);
             }
         } else if word == "}" {
