@@ -320,6 +320,16 @@ fn bad_paths_are_errors_and_degenerate_paths_are_defined() {
     let mut bad = goal(&[Vec3::ZERO, Vec3::Z]);
     bad.speed = f32::NAN;
     assert!(crowd.spawn(bad).is_err());
+    // So is a facing that is not finite (it used to be ignored).
+    let mut bad = goal(&[Vec3::ZERO, Vec3::Z]);
+    bad.facing = Facing::Target(Vec3::new(f32::NAN, 0.0, 1.0));
+    assert!(crowd.spawn(bad.clone()).is_err());
+    let first = crowd.ids()[0];
+    assert!(crowd.set_goal(first, bad).is_err());
+    let mut bad = goal(&[Vec3::ZERO, Vec3::Z]);
+    bad.facing = Facing::PathOffset(f32::INFINITY);
+    assert!(crowd.spawn(bad).is_err());
+    assert_eq!(crowd.len(), 2);
 }
 
 #[test]

@@ -253,12 +253,7 @@ impl<'db> Crowd<'db> {
     /// Adds a character at the start of its goal's path, facing as the goal says. Its
     /// first frame searches (forced) for where to start playing.
     pub fn spawn(&mut self, goal: Goal) -> Result<CharacterId> {
-        if !goal.speed.is_finite() || goal.speed < 0.0 {
-            return Err(Error::InvalidArgument(format!(
-                "desired speed must be finite and not negative, got {}",
-                goal.speed
-            )));
-        }
+        check_goal(&goal)?;
         let id = CharacterId(self.slot_of.len() as u32);
         self.slot_of.push(self.ids.len() as u32);
         self.ids.push(id);
@@ -342,12 +337,7 @@ impl<'db> Crowd<'db> {
         let i = self
             .index_of(id)
             .ok_or_else(|| Error::InvalidArgument(format!("no character {}", id.0)))?;
-        if !goal.speed.is_finite() || goal.speed < 0.0 {
-            return Err(Error::InvalidArgument(format!(
-                "desired speed must be finite and not negative, got {}",
-                goal.speed
-            )));
-        }
+        check_goal(&goal)?;
         let b = &mut self.bodies[i];
         let here = b.position;
         let s = goal.path.closest(here);
@@ -748,5 +738,24 @@ impl<'db> Crowd<'db> {
             }
         }
         stats
+    }
+}
+
+/// A goal the frame loop can follow: a finite, non-negative speed and a finite facing.
+fn check_goal(goal: &Goal) -> Result<()> {
+    if !goal.speed.is_finite() || goal.speed < 0.0 {
+        return Err(Error::InvalidArgument(format!(
+            "desired speed must be finite and not negative, got {}",
+            goal.speed
+        )));
+    }
+    match goal.facing {
+        super::Facing::Target(t) if !t.is_finite() => Err(Error::InvalidArgument(format!(
+            "the facing target must be finite, got {t}"
+        ))),
+        super::Facing::PathOffset(a) if !a.is_finite() => Err(Error::InvalidArgument(format!(
+            "the facing offset must be finite, got {a}"
+        ))),
+        _ => Ok(()),
     }
 }
