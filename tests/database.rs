@@ -36,9 +36,17 @@ fn tiny_inputs(dir: &Path) -> Vec<PathBuf> {
     out
 }
 
+/// The bake's configuration for [`tiny_inputs`]: clips this short (0.5 s) need no entry
+/// lead, else no frame could be entered and the bake would refuse them.
+fn tiny_config() -> BakeConfig {
+    let mut c = BakeConfig::default();
+    c.features.entry_lead = 0.0;
+    c
+}
+
 fn tiny_db() -> Vec<u8> {
     let dir = temp_dir("tiny");
-    let (bytes, _) = bake_to_bytes(&tiny_inputs(&dir), &BakeConfig::default(), &|| {}).unwrap();
+    let (bytes, _) = bake_to_bytes(&tiny_inputs(&dir), &tiny_config(), &|| {}).unwrap();
     std::fs::remove_dir_all(dir).ok();
     bytes
 }
@@ -452,7 +460,7 @@ fn bake_config_and_tag_sidecars() {
     let cfg_path = dir.join("bake.toml");
     std::fs::write(
         &cfg_path,
-        "mirror = false\n[features]\ndistances = [1.0, 3.0]\ntimes = [0.5]\n[features.weights]\nfoot_velocity = 0.0\n",
+        "mirror = false\n[features]\ndistances = [1.0, 3.0]\ntimes = [0.5]\nentry_lead = 0.0\n[features.weights]\nfoot_velocity = 0.0\n",
     )
     .unwrap();
     let config = BakeConfig::read(&cfg_path).unwrap();
@@ -589,4 +597,20 @@ fn a_resting_dog_is_low_body_and_a_moving_one_is_not() {
         low_moving * 100 < moving,
         "{low_moving} of {moving} moving frames"
     );
+}
+
+/// A bake no search could ever enter (every clip shorter than its end zone and entry
+/// lead: `end_zone = 1e9` used to bake such a file silently) is refused, saying why.
+#[test]
+fn a_database_without_an_enterable_frame_is_refused() {
+    let dir = temp_dir("no-entry");
+    let e = bake_to_bytes(&tiny_inputs(&dir), &BakeConfig::default(), &|| {})
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        e.contains("may be entered by a search") && e.contains("entry_lead"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(dir).ok();
 }

@@ -845,6 +845,19 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         clip_names.push(c.clip.clip.name.clone());
         first += n;
     }
+    if !flags[..frames]
+        .iter()
+        .any(|f| f & frame_flags::TRANSITION_ALLOWED != 0)
+    {
+        // A database no search can ever pick a frame from.
+        return Err(Error::InvalidArgument(format!(
+            "no frame of the {} clips may be entered by a search (a foot planted, more than \
+             features.end_zone + features.entry_lead = {} s before a one-shot clip's end, \
+             away from tagged frames): shorten them or bake longer clips",
+            clips.len(),
+            config.features.end_zone + config.features.entry_lead
+        )));
+    }
 
     // Index: per 16-frame block and dimension, min and max over real frames.
     let blocks = padded / BLOCK;
