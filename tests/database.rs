@@ -604,10 +604,10 @@ fn a_resting_dog_is_low_body_and_a_moving_one_is_not() {
 #[test]
 fn a_database_without_an_enterable_frame_is_refused() {
     let dir = temp_dir("no-entry");
-    let e = bake_to_bytes(&tiny_inputs(&dir), &BakeConfig::default(), &|| {})
-        .err()
-        .expect("refused")
-        .to_string();
+    let e = match bake_to_bytes(&tiny_inputs(&dir), &BakeConfig::default(), &|| {}) {
+        Ok(_) => panic!("baked"),
+        Err(e) => e.to_string(),
+    };
     assert!(
         e.contains("may be entered by a search") && e.contains("entry_lead"),
         "{e}"
