@@ -410,6 +410,45 @@ fn bad_input_is_an_error_not_a_panic() {
         );
     }
     assert_eq!(std::fs::read(&copy).unwrap(), std::fs::read(&walk).unwrap());
+    // Search queries: a row that is not finite, and a shape whose size overflows.
+    let npy = |shape: &str, values: &[f32]| -> Vec<u8> {
+        let mut header =
+            format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({shape}), }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        b.extend_from_slice(header.as_bytes());
+        for v in values {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+        b
+    };
+    let dims = 39;
+    let mut row = vec![0.0f32; dims];
+    row[7] = f32::NAN;
+    let q = dir.join("q.npy");
+    let results = dir.join("r.csv");
+    for (bytes, says) in [
+        (npy(&format!("1, {dims}"), &row), "query 0 column 7"),
+        (npy("4611686018427387904, 39", &[]), "values"),
+    ] {
+        std::fs::write(&q, bytes).unwrap();
+        let out = footfall(&[
+            "search",
+            demo,
+            "--queries",
+            q.to_str().unwrap(),
+            "--out",
+            results.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{says}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    assert!(!results.exists());
     // A `.ffdb` whose first bytes are damaged is inspected as a database and said to be
     // one, not parsed as BVH.
     let garbage = dir.join("garbage.ffdb");

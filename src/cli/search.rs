@@ -50,10 +50,10 @@ pub fn read_npy(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
         _ => return Err(bad("expected a 2-D array")),
     };
     let data = &bytes[start + hlen..];
-    if data.len() != rows * cols * 4 {
+    let expected = rows.checked_mul(cols).and_then(|n| n.checked_mul(4));
+    if expected != Some(data.len()) {
         return Err(bad(&format!(
-            "expected {} values, found {} bytes",
-            rows * cols,
+            "expected {rows} × {cols} values, found {} bytes",
             data.len()
         )));
     }
@@ -103,6 +103,16 @@ pub fn search_file(
             "{}: queries have {cols} columns, the database {} dimensions",
             queries.display(),
             db.dims()
+        )));
+    }
+    // A query that is not finite has no answer: an error naming it, not a row to guess at.
+    if let Some(at) = values.iter().position(|v| !v.is_finite()) {
+        return Err(Error::InvalidArgument(format!(
+            "{}: query {} column {} is {} (every value must be finite)",
+            queries.display(),
+            at / cols.max(1),
+            at % cols.max(1),
+            values[at]
         )));
     }
     let kernel = kernel_by_name(kernel)?;
