@@ -485,3 +485,31 @@ fn speed_zero_stands() {
     let p = crowd.position(0);
     assert!(Vec3::new(p.x, 0.0, p.z).length() < 0.15, "moved to {p}");
 }
+
+/// Ground far above the path's height (a level at 100 m) is still the ground: the
+/// character walks on it with its feet on it (rays used to start 50 m above the character
+/// and miss it).
+#[test]
+fn ground_far_above_is_walked_on() {
+    let mut crowd = crowd_with(
+        lafan1(),
+        vec![goal(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 6.0)])],
+    );
+    let ground = FlatGround { height: 100.0 };
+    for _ in 0..240 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+    }
+    assert!(all_finite(&crowd));
+    assert!(
+        (crowd.position(0).y - 100.0).abs() < 0.05,
+        "{}",
+        crowd.position(0)
+    );
+    for f in crowd.feet(0) {
+        let lowest = f.soles[0].y.min(f.soles[1].y);
+        assert!((lowest - 100.0).abs() < 0.3, "foot at {lowest}");
+        if f.planted {
+            assert!((lowest - 100.0).abs() < 0.01, "planted foot at {lowest}");
+        }
+    }
+}

@@ -16,6 +16,14 @@ pub trait Ground: Sync {
     /// Casts a ray straight down at (`x`, `z`) from height `from`; `None` if no ground lies
     /// below `from` (or the input is not finite).
     fn raycast_down(&self, x: f32, z: f32, from: f32) -> Option<Hit>;
+
+    /// The ground under a point at height `y`: the first surface below `y + 50` m (a step or
+    /// a slope up ahead is found), else the highest one at (`x`, `z`), however far above:
+    /// ground 100 m up is still the ground.
+    fn ground_under(&self, x: f32, z: f32, y: f32) -> Option<Hit> {
+        self.raycast_down(x, z, y + 50.0)
+            .or_else(|| self.raycast_down(x, z, f32::MAX))
+    }
 }
 
 /// A horizontal plane.

@@ -300,7 +300,7 @@ pub fn run(
             for f in crowd.feet(i) {
                 let fb = f.footbase;
                 let g = ground
-                    .raycast_down(fb.position.x, fb.position.z, fb.position.y + 50.0)
+                    .ground_under(fb.position.x, fb.position.z, fb.position.y)
                     .map_or(0.0, |h| h.height);
                 rec.feet.push([
                     fb.position.x,
@@ -567,7 +567,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         };
         for e in rec.footsteps.iter().filter(|e| e.0 == c) {
             let h = ground
-                .raycast_down(e.3.x, e.3.z, e.3.y + 50.0)
+                .ground_under(e.3.x, e.3.z, e.3.y)
                 .map_or(0.0, |g| (e.3.y - g.height).abs() as f64);
             m.landing_height_max_m = m.landing_height_max_m.max(h);
             landing.push(h);

@@ -99,7 +99,7 @@ impl PosedFigures {
 
 fn height(ground: &dyn Ground, p: Vec3) -> f32 {
     ground
-        .raycast_down(p.x, p.z, p.y + 50.0)
+        .ground_under(p.x, p.z, p.y)
         .map_or(f32::INFINITY, |h| p.y - h.height)
 }
 

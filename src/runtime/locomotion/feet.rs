@@ -96,9 +96,7 @@ impl FrameCtx<'_, '_> {
     /// The ground height under `p` (cast from above it), if there is ground.
     #[inline]
     pub(super) fn ground_under(&self, p: Vec3) -> Option<f32> {
-        self.ground
-            .raycast_down(p.x, p.z, p.y + 50.0)
-            .map(|h| h.height)
+        self.ground.ground_under(p.x, p.z, p.y).map(|h| h.height)
     }
 }
 
@@ -163,7 +161,7 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         // Start from the clip's feet, put on the ground.
         let mut fb = leg.anim;
         let p = fb.position;
-        if let Some(h) = ctx.ground.raycast_down(p.x, p.z, p.y + 50.0) {
+        if let Some(h) = ctx.ground.ground_under(p.x, p.z, p.y) {
             fb.position.y = h.height;
             foot.normal.value = h.normal;
         } else {
@@ -311,7 +309,7 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
             let q = next.position;
             if let Some(h) = ctx
                 .ground
-                .raycast_down(q.x, q.z, foot.height.value.max(q.y) + 50.0)
+                .ground_under(q.x, q.z, foot.height.value.max(q.y))
             {
                 if foot.lifted || leg.planted_prev {
                     // Damped while the prediction moves with the body.

@@ -82,11 +82,7 @@ pub(super) fn ankle_goal(
     // The ground's slope under the foot, damped, limited.
     let n = ctx
         .ground
-        .raycast_down(
-            target.position.x,
-            target.position.z,
-            target.position.y + 50.0,
-        )
+        .ground_under(target.position.x, target.position.z, target.position.y)
         .map_or(Vec3::Y, |h| h.normal);
     if !foot.tilt.value.is_finite() || foot.tilt.value == Vec3::ZERO {
         foot.tilt = Spring {

@@ -127,7 +127,7 @@ pub(super) fn advance(
     if v > 0.05 && goal.speed > 0.0 {
         k_goal = (goal.speed / v).clamp(settings.min_speed_scale, settings.max_speed_scale);
     }
-    let hit = ground.raycast_down(body.position.x, body.position.z, body.position.y + 50.0);
+    let hit = ground.ground_under(body.position.x, body.position.z, body.position.y);
     if let Some(h) = hit {
         let sin = (1.0 - h.normal.y * h.normal.y).max(0.0).sqrt();
         k_goal *= 1.0 - settings.slope_slowdown * sin;
@@ -179,7 +179,7 @@ pub(super) fn advance(
     body.offset.update(settings.blend_halflife * 2.0, dt);
     let p = goal.path.position(body.s) + body.offset.offset;
     let ground_h = ground
-        .raycast_down(p.x, p.z, body.position.y.max(p.y) + 50.0)
+        .ground_under(p.x, p.z, body.position.y.max(p.y))
         .map(|h| h.height);
     match ground_h {
         Some(h) if !body.height.value.is_finite() => body.height.value = h,
