@@ -1105,3 +1105,15 @@ fn error_repeated_joint_name_or_channel() {
         "`Zrotation`",
     );
 }
+
+#[test]
+fn error_offset_out_of_range() {
+    // Finite but absurd: a -1e38 OFFSET used to turn a biped into a quadruped.
+    let text = base_with_line(8, Some("\t\tOFFSET 0 -1e38 0"));
+    let e = parse_err(&text);
+    assert_eq!(
+        (e.line, e.expected.as_str()),
+        (8, "OFFSET values within ±1000000 file units"),
+        "{e}"
+    );
+}

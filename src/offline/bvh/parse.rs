@@ -230,6 +230,8 @@ impl<'a> Cursor<'a> {
 pub const MIN_FRAME_TIME: f64 = 1e-4;
 /// The longest, seconds (0.1 frames per second).
 pub const MAX_FRAME_TIME: f64 = 10.0;
+/// The largest OFFSET component a BVH file may give, file units (10 km in centimetres).
+pub const MAX_OFFSET: f32 = 1e6;
 /// The most frames a BVH file may hold.
 pub const MAX_FRAMES: usize = 10_000_000;
 
@@ -365,6 +367,15 @@ fn parse_hierarchy(cur: &mut Cursor<'_>) -> Result<Skeleton, BvhError> {
                 cur.expect_number("an OFFSET y value (a number)")?,
                 cur.expect_number("an OFFSET z value (a number)")?,
             );
+            if v.abs().max_element() > MAX_OFFSET {
+                return Err(error_at(
+                    cur.file,
+                    t.line,
+                    t.column,
+                    "OFFSET values within ±1000000 file units",
+                    format!("OFFSET {} {} {}", v.x, v.y, v.z),
+                ));
+            }
             match stack.last() {
                 Some(Some(j)) => {
                     if has_offset[*j] {
