@@ -216,10 +216,11 @@ struct SoleCalibration {
 /// paw, or the ankle for the heel). The floor is y = 0, or lower where the feet go below it
 /// (the 5th percentile of the front point's height over the frames the foot stands flat:
 /// the toe joint or the paw, the point itself when `front`); the frames are the flat ones
-/// on that floor (not on a box or a step) with the whole foot down.
+/// on that floor (not on a box or a step) with the whole foot down. `flat` are the leg's
+/// [`flat_frames`].
 fn calibrate_sole(
     model: &PoseColumns,
-    frame_time: f32,
+    flat: &[usize],
     c: &LegChain,
     joint: usize,
     local: Vec3,
@@ -241,7 +242,6 @@ fn calibrate_sole(
         depth: 0.0,
         lowest,
     };
-    let flat = flat_frames(model, frame_time, c);
     if flat.len() < 3 {
         return none;
     }
@@ -250,7 +250,8 @@ fn calibrate_sole(
     let low_front = heights[heights.len() / 20];
     let floor = low_front.min(0.0);
     let on_floor: Vec<usize> = flat
-        .into_iter()
+        .iter()
+        .copied()
         .filter(|&f| front_y(f) < low_front + FLOOR_BAND)
         .collect();
     // The ankle near its lowest too: not rolling onto the heel or the toe.
@@ -478,9 +479,10 @@ pub fn build_rig(clip: &Clip, model: &PoseColumns, chains: &[LegChain]) -> Rig {
                 }
                 None => (c.ankle, limb_tip(skel, c.ankle)),
             };
+            let flat = flat_frames(model, ft, c);
             [
-                calibrate_sole(model, ft, c, c.ankle, Vec3::ZERO, false),
-                calibrate_sole(model, ft, c, front_joint, front_local, true),
+                calibrate_sole(model, &flat, c, c.ankle, Vec3::ZERO, false),
+                calibrate_sole(model, &flat, c, front_joint, front_local, true),
             ]
         })
         .collect();
