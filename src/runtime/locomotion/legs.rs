@@ -101,7 +101,7 @@ pub(super) fn ankle_goal(
     }
     let tilt = Quat::from_rotation_arc(Vec3::Y, normal);
     let turn = tilt * yaw_turn;
-    let [hip, knee, ankle] = ctx.rig.chains[leg];
+    let ankle = ctx.rig.chains[leg][2];
     let a_anim = animated(ctx, body, pose, ankle);
     let mut position = target.position + turn * (ctx.facing * foot.last_ankle_offset);
     // Where the foot's points land with the ankle at `at`.
@@ -164,10 +164,7 @@ pub(super) fn ankle_goal(
         let here = point(position, j, o);
         let mut shift = Vec3::new(lock.at.x - here.x, 0.0, lock.at.z - here.z);
         // Never further than the leg allows: a lock out of reach is dragged along.
-        let k_anim = animated(ctx, body, pose, knee);
-        let leg_length =
-            (a_anim - k_anim).length() + (k_anim - animated(ctx, body, pose, hip)).length();
-        let max = MAX_LOCK_SHIFT * leg_length;
+        let max = MAX_LOCK_SHIFT * ctx.rig.leg_lengths[leg];
         if shift.length() > max {
             shift = shift.normalize() * max;
         }
