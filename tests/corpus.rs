@@ -202,9 +202,10 @@ fn sole_points_are_alike_left_and_right_and_under_their_joints() {
             if l.side != Side::Left {
                 continue;
             }
-            let Some(r) = legs
+            let Some((rk, r)) = legs
                 .iter()
-                .find(|r| r.side == Side::Right && r.kind == l.kind)
+                .enumerate()
+                .find(|(_, r)| r.side == Side::Right && r.kind == l.kind)
             else {
                 continue;
             };
@@ -241,7 +242,6 @@ fn sole_points_are_alike_left_and_right_and_under_their_joints() {
                     ts.get(ts.len() / 2).copied().unwrap_or(0.0),
                 ]
             };
-            let rk = legs.iter().position(|x| std::ptr::eq(x, r)).unwrap();
             let (dl, dr) = (depth(i, l), depth(rk, r));
             // (The toe point hangs below the toe tip, whose height above the toe joint varies
             // with the toe's pitch: only the heel's depth is rigid.)

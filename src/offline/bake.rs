@@ -251,11 +251,9 @@ fn with_mirror(
     tags: Vec<String>,
     config: &BakeConfig,
 ) -> Result<Vec<Imported>> {
-    let mut out = Vec::new();
-    if config.mirror {
-        let m = mirror_clip(&clip.clip);
-        let mirrored = import_clip(
-            m,
+    let mirrored = if config.mirror {
+        let m = import_clip(
+            mirror_clip(&clip.clip),
             &clip.clip.name,
             clip.rig_file.clone(),
             &ImportOptions {
@@ -265,21 +263,20 @@ fn with_mirror(
         )?;
         let mut mtags = tags.clone();
         mtags.push("mirror".into());
-        out.push(Imported {
-            clip: mirrored,
+        Some(Imported {
+            clip: m,
             tags: mtags,
             mirrored: true,
-        });
-    }
-    out.insert(
-        0,
-        Imported {
-            clip,
-            tags,
-            mirrored: false,
-        },
-    );
-    Ok(out)
+        })
+    } else {
+        None
+    };
+    let original = Imported {
+        clip,
+        tags,
+        mirrored: false,
+    };
+    Ok(std::iter::once(original).chain(mirrored).collect())
 }
 
 /// Clips of one skeleton share its sole points: those of the clip with the most frames

@@ -215,7 +215,7 @@ impl Settings {
                 return bad(field, v, "from 0 to 60");
             }
         }
-        let fractions: [(&str, f32); 6] = [
+        let non_negative: [(&str, f32); 6] = [
             ("transition_cost", self.transition_cost),
             ("slope_slowdown", self.slope_slowdown),
             ("corner_slowdown", self.corner_slowdown),
@@ -223,7 +223,7 @@ impl Settings {
             ("step_height_decrease", self.step_height_decrease),
             ("stop_radius", self.stop_radius),
         ];
-        for (field, v) in fractions {
+        for (field, v) in non_negative {
             if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
                 return bad(field, v, "from 0 to 1000");
             }
