@@ -270,8 +270,9 @@ fn retargeted_strides_stay_planted_land_on_the_new_footsteps_and_keep_their_timi
                     );
                 }
             }
-            // Timing: at every swing frame the retargeted foot has covered the same
-            // fraction of its (new) stride as the original had of its own, at the same
+            // Timing: at every swing frame the retargeted foot's point on its stride is
+            // the same fraction of the way (the progression, which follows the ankle) plus
+            // the same offset along the stride in metres as the original's, at the same
             // height above the interpolated footsteps.
             for (f, r) in rebuilt.iter().enumerate() {
                 let si = a.trajectories.stride_of(foot, f);
@@ -281,13 +282,18 @@ fn retargeted_strides_stay_planted_land_on_the_new_footsteps_and_keep_their_timi
                 {
                     continue;
                 }
-                let d = next[si].position - prev[si].position;
-                let dh = Vec3::new(d.x, 0.0, d.z);
-                let e = r.position - prev[si].position;
-                let fraction = Vec3::new(e.x, 0.0, e.z).dot(dh) / dh.length_squared();
+                let along = |p: Vec3, a: Footstep, b: Footstep| {
+                    let d = b.position - a.position;
+                    let dh = Vec3::new(d.x, 0.0, d.z);
+                    let e = p - a.position;
+                    let fraction = Vec3::new(e.x, 0.0, e.z).dot(dh) / dh.length_squared();
+                    (fraction - smp.progression) * dh.length()
+                };
+                let new_along = along(r.position, prev[si], next[si]);
+                let old_along = along(original.position[f], a.strides.prev[si], a.strides.next[si]);
                 assert!(
-                    (fraction - smp.progression).abs() < 1e-4,
-                    "{name} frame {f}"
+                    (new_along - old_along).abs() < 1e-4,
+                    "{name} frame {f}: {new_along} vs {old_along}"
                 );
                 let base_y = prev[si].position.y
                     + (next[si].position.y - prev[si].position.y) * smp.progression;
@@ -555,5 +561,76 @@ fn every_paw_of_a_gallop_plants_every_stride() {
                 file.display()
             );
         }
+    }
+}
+
+/// The ankle a retargeted swing puts the foot at (the rebuilt footbase plus the clip's
+/// ankle relative to its own footbase, turned with it), per frame.
+fn retargeted_ankles(
+    a: &ClipAnalysis,
+    foot: usize,
+    prev: &[Footstep],
+    next: &[Footstep],
+) -> Vec<Vec3> {
+    let t = &a.footbase[foot];
+    (0..t.frames())
+        .map(|f| {
+            let si = a.trajectories.stride_of(foot, f);
+            let r = rebuild_footbase(&prev[si], &next[si], a.trajectories.sample(foot, f));
+            let turn = yaw_quat(r.yaw - t.yaw[f]);
+            r.position + turn * (t.swing_point[f] - t.position[f])
+        })
+        .collect()
+}
+
+/// How much longer [`retarget`] makes a stride, with a margin for its turn and rise.
+const STRETCH: f32 = 1.25;
+
+#[test]
+fn retargeted_swings_move_as_smoothly_as_the_clips_ankles() {
+    // Real captures from three sources, runs and walks: the footbase jumps back and forth in
+    // the air as the foot pitches (its heel/toe balance flips), but the progression follows
+    // the ankle, so a longer, turned, higher stride does not make the retargeted ankle jerk.
+    let corpus = repo().join("../shared/corpus");
+    for file in [
+        "bandai/dataset-1/dataset-1_run_childish_001.bvh",
+        "bandai/dataset-2/dataset-2_run_normal_003.bvh",
+        "bandai/dataset-2/dataset-2_walk_normal_001.bvh",
+        "lafan1/walk4_subject1.bvh",
+        "cmu/02_01.bvh",
+    ] {
+        let path = corpus.join(file);
+        let clip = import_bvh(&path, &ImportOptions::default()).unwrap();
+        let a = analyse(&clip, &AnalysisOptions::default());
+        let (prev, next) = retarget(&a);
+        let mut worst_extra = 0.0f32;
+        for foot in 0..a.footbase.len() {
+            let ankles = retargeted_ankles(&a, foot, &prev, &next);
+            let own = &a.footbase[foot].swing_point;
+            for f in 1..ankles.len() - 1 {
+                // Within one full (plant to plant) stride, in the air.
+                let si = a.trajectories.stride_of(foot, f);
+                let full = a.strides.flags[si] & (flags::PARTIAL_START | flags::PARTIAL_END) == 0;
+                let same = (f - 1..=f + 1).all(|g| {
+                    a.trajectories.stride_of(foot, g) == si
+                        && a.trajectories.sample(foot, g).flags
+                            & (flags::PLANTED_PREV | flags::PLANTED_NEXT)
+                            == 0
+                });
+                if !full || !same || a.strides.is_stationary(si) {
+                    continue;
+                }
+                let second = |p: &[Vec3]| (p[f + 1] - 2.0 * p[f] + p[f - 1]).length();
+                // The stride is a fifth longer: its accelerations along it scale with it.
+                worst_extra = worst_extra.max(second(&ankles) - STRETCH * second(own));
+            }
+        }
+        // At 30 fps a run's ankle turns by up to 9 cm a frame; with Johansen's footbase in
+        // the air the retargeted ankle jumped by up to 6 cm more than that.
+        assert!(worst_extra < 0.005, "{file}: {worst_extra} m");
+        println!(
+            "{file}: the retargeted ankle's second difference exceeds {STRETCH} x the clip's by at most {:.1} mm",
+            worst_extra * 1e3
+        );
     }
 }

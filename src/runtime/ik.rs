@@ -44,6 +44,29 @@ pub fn solve_two_bone_soft(
     pole: Vec3,
     softness: f32,
 ) -> TwoBoneSolution {
+    solve_two_bone_bent(h, k, a, target, knee_bend(h, k, a), pole, softness)
+}
+
+/// The animated knee's offset from the hip-ankle line: the side the knee bends to, with a
+/// length that says how bent it is (zero for a straight leg).
+pub fn knee_bend(h: Vec3, k: Vec3, a: Vec3) -> Vec3 {
+    let ha = (a - h).normalize_or_zero();
+    let v = k - h;
+    v - ha * v.dot(ha)
+}
+
+/// [`solve_two_bone_soft`] bending the knee toward `bend` (the knee plane contains the
+/// hip-target line and `bend`) instead of the animated knee's side; `pole` when `bend` is
+/// along that line or zero.
+pub fn solve_two_bone_bent(
+    h: Vec3,
+    k: Vec3,
+    a: Vec3,
+    target: Vec3,
+    bend: Vec3,
+    pole: Vec3,
+    softness: f32,
+) -> TwoBoneSolution {
     let unchanged = TwoBoneSolution {
         knee: k,
         ankle: a,
@@ -74,15 +97,15 @@ pub fn solve_two_bone_soft(
     } else {
         (a - h).normalize_or(-Vec3::Y)
     };
-    // Bend direction: the animated knee's offset from the animated hip-ankle line (so the
-    // knee plane and its side are kept), else the pole; then made perpendicular to the new
-    // hip-target line.
+    // Bend direction: `bend` (by default the animated knee's offset from the animated
+    // hip-ankle line, so the knee plane and its side are kept), else the pole; then made
+    // perpendicular to the new hip-target line.
     let side = |v: Vec3, axis: Vec3| v - axis * v.dot(axis);
-    let ha = (a - h).normalize_or(u);
-    let mut bend = side(k - h, ha);
-    if bend.length_squared() < 1e-10 * thigh * thigh {
-        bend = pole;
-    }
+    let bend = if bend.is_finite() && bend.length_squared() >= 1e-10 * thigh * thigh {
+        bend
+    } else {
+        pole
+    };
     let mut w = side(bend, u);
     if w.length_squared() < 1e-12 {
         w = side(pole, u);

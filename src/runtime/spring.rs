@@ -128,6 +128,13 @@ impl Decay {
     }
 }
 
+impl Decay {
+    /// The time step, seconds (0 for one that does not advance).
+    pub fn dt(&self) -> f32 {
+        self.dt
+    }
+}
+
 impl<T: Settle + PartialEq> Spring<T> {
     /// Decays value and velocity toward zero by one precomputed step; a spring at rest
     /// stays exactly at rest.

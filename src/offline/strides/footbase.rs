@@ -30,6 +30,9 @@ pub struct FootbaseTrack {
     pub toe_height: Vec<f32>,
     /// Heel/toe balance (0 heel lower, 1 toe lower).
     pub balance: Vec<f32>,
+    /// The point a swing's progression follows: the ankle joint (the paw for one contact
+    /// point). Unlike the footbase it moves smoothly while the foot pitches in the air.
+    pub swing_point: Vec<Vec3>,
 }
 
 impl FootbaseTrack {
@@ -48,6 +51,7 @@ pub fn footbase_track(model: &PoseColumns, leg: &Leg, root: &RootMotion) -> Foot
         heel_height: Vec::with_capacity(n),
         toe_height: Vec::with_capacity(n),
         balance: Vec::with_capacity(n),
+        swing_point: Vec::with_capacity(n),
     };
     let l = leg.foot_length;
     let mut last_dir = None;
@@ -55,6 +59,7 @@ pub fn footbase_track(model: &PoseColumns, leg: &Leg, root: &RootMotion) -> Foot
         let h = leg.heel.position(model, f);
         let toe = leg.toe_tip.position(model, f);
         let (pos, yaw, b) = if l < 1e-3 {
+            t.swing_point.push(toe);
             (toe, root.yaw.get(f).copied().unwrap_or(0.0), 1.0)
         } else {
             let b = (BALANCE_SHARPNESS * (h.y - toe.y) / l).atan() / std::f32::consts::PI + 0.5;
@@ -66,6 +71,7 @@ pub fn footbase_track(model: &PoseColumns, leg: &Leg, root: &RootMotion) -> Foot
             };
             last_dir = Some(dir);
             let p = h * (1.0 - b) + (toe - dir * l) * b;
+            t.swing_point.push(model.translation(leg.ankle, f));
             (Vec3::new(p.x, h.y.min(toe.y), p.z), heading_of(dir), b)
         };
         t.position.push(pos);

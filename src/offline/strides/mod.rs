@@ -185,7 +185,7 @@ pub fn analyse(clip: &ImportedClip, options: &AnalysisOptions) -> ClipAnalysis {
         LoopMode::Always if n >= 2 => Some(loop_info(root, n, false)),
         LoopMode::Always => None,
     };
-    let tracks: Vec<FootbaseTrack> = clip
+    let mut tracks: Vec<FootbaseTrack> = clip
         .rig
         .legs
         .iter()
@@ -228,7 +228,7 @@ pub fn analyse(clip: &ImportedClip, options: &AnalysisOptions) -> ClipAnalysis {
         foot_strides(
             foot,
             &ext_tracks[foot],
-            &tracks[foot],
+            &mut tracks[foot],
             &plants,
             &ext_root,
             fps,
@@ -296,12 +296,46 @@ fn repeat_track(t: &FootbaseTrack, lp: &LoopInfo) -> FootbaseTrack {
             );
             out.position.push(fs.position);
             out.yaw.push(fs.yaw);
+            let swing = lp.apply(
+                c,
+                Footstep {
+                    position: t.swing_point[f],
+                    yaw: 0.0,
+                },
+            );
+            out.swing_point.push(swing.position);
             out.heel_height.push(t.heel_height[f]);
             out.toe_height.push(t.toe_height[f]);
             out.balance.push(t.balance[f]);
         }
     }
     out
+}
+
+/// The footbase of sequence frame `f` in the air between `a` and `b`: the ankle plus its
+/// offset from the footbase at lift-off, blended over the swing to its offset at the
+/// strike (the yaw likewise). Johansen's footbase jumps back and forth in the air while
+/// the foot pitches (its heel/toe balance flips, and its heel-to-toe heading turns over
+/// when the foot points down): scaled and turned by a retargeted stride, those jumps would
+/// show in the foot. This footbase moves as smoothly as the ankle and meets the plants'
+/// footbases at both ends of the swing. `None` when neither end is a plant.
+fn swing_footbase(track: &FootbaseTrack, a: ChainStep, b: ChainStep, f: usize) -> Option<Footstep> {
+    let n = track.frames().min(track.swing_point.len());
+    let offset_at = |g: usize| (track.position[g] - track.swing_point[g], track.yaw[g]);
+    let (offset, yaw) = match (a.plant.map(|p| p.end), b.plant.map(|p| p.start)) {
+        (Some(off), Some(strike)) if off < strike && strike < n => {
+            let x = ((f as f32 - off as f32) / (strike - off) as f32).clamp(0.0, 1.0);
+            let w = x * x * (3.0 - 2.0 * x);
+            let (oa, ya) = offset_at(off);
+            let (ob, yb) = offset_at(strike);
+            (oa.lerp(ob, w), crate::anim::stride::lerp_angle(ya, yb, w))
+        }
+        (None, Some(strike)) if strike < n => offset_at(strike),
+        (Some(off), None) if off < n => offset_at(off),
+        _ => return None,
+    };
+    let position = *track.swing_point.get(f)? + offset;
+    (position.is_finite() && yaw.is_finite()).then_some(Footstep { position, yaw })
 }
 
 /// A footstep of the stride chain: a plant, or a virtual footstep at a clip end.
@@ -316,7 +350,7 @@ struct ChainStep {
 fn foot_strides(
     foot: usize,
     track: &FootbaseTrack,
-    clip_track: &FootbaseTrack,
+    clip_track: &mut FootbaseTrack,
     plants: &[Plant],
     root: &[Footstep],
     fps: f32,
@@ -428,11 +462,19 @@ fn foot_strides(
         let sflags = strides.flags[si] & flags::STATIONARY;
         let in_plant = |p: Option<Plant>| p.is_some_and(|p| p.start <= f && f <= p.end);
         // The clip's own footbase (for a closed loop the last frame is its own, not the
-        // next cycle's first).
-        let fb = Footstep {
+        // next cycle's first); in the air, one that moves with the ankle.
+        let mut fb = Footstep {
             position: clip_track.position[cf],
             yaw: clip_track.yaw[cf],
         };
+        if !in_plant(a.plant)
+            && !in_plant(b.plant)
+            && let Some(swing) = swing_footbase(track, a, b, f)
+        {
+            fb = swing;
+            clip_track.position[cf] = swing.position;
+            clip_track.yaw[cf] = swing.yaw;
+        }
         // The ends of a partial stride are where the foot is at the clip's first or last
         // frame, not plants: the foot there is free (it may be in the air).
         let (p, fl) = if in_plant(a.plant) {

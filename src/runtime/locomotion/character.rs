@@ -75,7 +75,7 @@ pub(super) fn update_character(
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
         let frame = read_leg(&ctx, body, pose, leg);
         if retargeted {
-            foot_state(&ctx, &frame, foot);
+            foot_state(&ctx, body, &frame, foot);
             predict(&ctx, body, &frame, foot);
             retarget(&ctx, leg, &frame, foot);
         } else {
@@ -104,7 +104,7 @@ pub(super) fn update_character(
     place_pose(&ctx, body, pose, order, drop);
     for (leg, foot) in feet.iter_mut().enumerate().take(legs) {
         let footbase = if retargeted {
-            solve_leg(&ctx, pose, leg, &goals[leg], foot.out.target)
+            solve_leg(&ctx, pose, leg, &goals[leg], foot)
         } else {
             frames[leg].anim
         };

@@ -154,11 +154,19 @@ pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usi
 
 /// Foot state: places a new foot, re-bases the footsteps on a clip change (the foot stays
 /// where it is in the world) and moves on to the next stride, with landing events.
-pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
+pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Foot) {
     let stride = leg.samples.stride as u32;
     let planted = leg.planted();
     if !foot.initialised {
-        // Start from the clip's feet, put on the ground.
+        // Start from the clip's feet, put on the ground: a planted foot on its footstep, a
+        // foot in the air between its stride's own footsteps (where the clip has them
+        // around the character), so its swing goes on as the clip plays it.
+        let on_ground = |mut fs: Footstep| {
+            if let Some(g) = ctx.ground_under(fs.position) {
+                fs.position.y = g;
+            }
+            fs
+        };
         let mut fb = leg.anim;
         let p = fb.position;
         if let Some(h) = ctx.ground.ground_under(p.x, p.z, p.y) {
@@ -167,8 +175,33 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         } else {
             foot.normal.value = Vec3::Y;
         }
-        foot.prev = fb;
-        foot.next = fb;
+        let rec = ctx.lib.stride(leg.samples.stride);
+        let around = |fs: [zerocopy::little_endian::F32; 4]| {
+            let fs = footstep(fs);
+            let cs = yaw_quat(-ctx.root.yaw) * (fs.position - ctx.root.position);
+            on_ground(Footstep {
+                position: ctx.to_world(body, 0.0, cs),
+                yaw: ctx.yaw + fs.yaw - ctx.root.yaw,
+            })
+        };
+        let (prev, next) = if leg.planted_prev {
+            (fb, around(rec.next))
+        } else if leg.planted_next {
+            (around(rec.prev), fb)
+        } else {
+            (around(rec.prev), around(rec.next))
+        };
+        // A foot in the air has been since the clip lifted it.
+        let now = ctx.span.first as f32 + ctx.pb.time;
+        let air = (now - rec.events[1].get()) / ctx.span.fps;
+        foot.air_time = if planted || !air.is_finite() {
+            0.0
+        } else {
+            air.max(0.0)
+        };
+        let usable = |fs: &Footstep| fs.position.is_finite() && fs.yaw.is_finite();
+        foot.prev = if usable(&prev) { prev } else { fb };
+        foot.next = if usable(&next) { next } else { fb };
         foot.stride = stride;
         foot.height = Spring {
             value: fb.position.y,
@@ -178,6 +211,8 @@ pub(super) fn foot_state(ctx: &FrameCtx, leg: &LegFrame, foot: &mut Foot) {
         foot.landed = leg.planted_next;
         foot.lifted = false;
         foot.blend = Inertializer::default();
+        foot.blend_window = 0.0;
+        foot.blend_scale = 1.0;
         foot.initialised = true;
         foot.out.footbase = fb;
         foot.step = Vec3::ZERO;
@@ -348,6 +383,15 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
     }
 }
 
+/// The shortest time a swing's transition offset is given to run out, seconds.
+const MIN_BLEND_WINDOW: f32 = 0.1;
+
+/// Seconds until the strike that ends the stride `rec` (negative once past it).
+fn swing_left(ctx: &FrameCtx, rec: &crate::db::format::StrideRecord) -> f32 {
+    let now = ctx.span.first as f32 + ctx.pb.time;
+    (rec.events[2].get() - now) / ctx.span.fps
+}
+
 /// Stride retargeting: the footbase between the previous footstep and the next, rebuilt
 /// from the clip's trajectory samples (step height scaled with the stride-length ratio);
 /// a planted foot is exactly its footstep. Sets the foot's target, planted state and
@@ -357,6 +401,45 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let samples = &leg.samples;
     let rec = ctx.lib.stride(samples.stride);
     foot.blend.update(settings.blend_halflife, ctx.dt);
+    let planted = leg.planted();
+    if foot.correction.is_some() && !planted {
+        // The clip lifts the foot during a corrective step: its swing takes over from
+        // where the foot is (on the ground under it), blended like a new stride.
+        foot.correction = None;
+        let mut from = foot.out.footbase;
+        if let Some(g) = ctx.ground_under(from.position) {
+            from.position.y = g;
+        }
+        foot.prev = from;
+        foot.restrided = true;
+    }
+    let offset = foot.blend.offset * foot.blend_scale;
+    if planted {
+        foot.blend_window = 0.0;
+        foot.blend_scale = 1.0;
+    }
+    if planted && (offset.x != 0.0 || offset.z != 0.0) {
+        // A swing still blending out of a transition lands where the foot is, not where
+        // the blend was taking it: the footstep moves under the foot.
+        let d = Vec3::new(offset.x, 0.0, offset.z);
+        let fs = if leg.planted_prev {
+            &mut foot.prev
+        } else {
+            &mut foot.next
+        };
+        fs.position += d;
+        if let Some(g) = ctx.ground_under(fs.position) {
+            fs.position.y = g;
+        }
+        if let Some(e) = foot.event.as_mut()
+            && !leg.planted_prev
+        {
+            e.at = fs.position;
+        }
+        foot.blend.offset = Vec3::new(0.0, offset.y, 0.0);
+        foot.blend.velocity.x = 0.0;
+        foot.blend.velocity.z = 0.0;
+    }
     let at = |s: &TrajectorySample| -> Footstep {
         if s.flags & sflags::PLANTED_PREV != 0 {
             return foot.prev;
@@ -392,7 +475,6 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     } else {
         fb0
     };
-    let planted = leg.planted();
     let mut target = if planted && fb0 == fb1 {
         fb0
     } else {
@@ -439,12 +521,27 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.restrided = false;
         let here = foot.out.footbase.position + foot.step;
         foot.blend.offset = here - target.position;
-        foot.blend.velocity = Vec3::ZERO;
+        // Its velocity too: the foot goes on at the speed it had, not the new clip's.
+        let clip_velocity = (fb1.position - fb0.position) * ctx.span.fps;
+        let velocity = foot.step / ctx.dt - clip_velocity;
+        foot.blend.velocity = if velocity.is_finite() && ctx.dt > 0.0 {
+            velocity
+        } else {
+            Vec3::ZERO
+        };
+        foot.blend_window = swing_left(ctx, rec).max(MIN_BLEND_WINDOW);
+        foot.blend_scale = 1.0;
     }
     if planted {
         target.position.y += foot.blend.offset.y;
     } else {
-        target.position += foot.blend.offset;
+        // The offset also runs out with the swing, so the foot lands on its footstep.
+        if foot.blend_window > 0.0 {
+            let x = (swing_left(ctx, rec) / foot.blend_window).clamp(0.0, 1.0);
+            let scale = x * x * (3.0 - 2.0 * x);
+            foot.blend_scale = if scale.is_finite() { scale } else { 1.0 };
+        }
+        target.position += foot.blend.offset * foot.blend_scale;
     }
     // Planted when both neighbouring frames rest on the same footstep (then the target is
     // exactly the locked footstep).
@@ -456,46 +553,37 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         });
     }
     if let Some(c) = foot.correction.as_mut() {
-        if !planted {
-            // The clip lifts the foot: its swing takes over from where the foot is.
+        // A corrective step (the foot is planted in the clip): to where the clip puts
+        // the foot under the body, on the ground, in an arc.
+        c.elapsed += ctx.dt;
+        let u = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
+        let mut to = leg.anim;
+        if let Some(g) = ctx.ground_under(to.position) {
+            to.position.y = g;
+        }
+        let e = u * u * (3.0 - 2.0 * u);
+        let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
+        target = lerp_footstep(c.from, to, e);
+        target.position.y += clearance * (std::f32::consts::PI * u).sin();
+        on_footstep = false;
+        if u >= 1.0 {
+            // Landed: the foot rests there for the rest of its stance.
+            if leg.planted_prev {
+                foot.prev = to;
+            } else {
+                foot.next = to;
+                foot.landed = true;
+            }
+            foot.event = Some(Landing {
+                at: to.position,
+                predicted: None,
+                interrupted: false,
+                corrective: true,
+            });
+            foot.blend = Inertializer::default();
             foot.correction = None;
-            foot.prev = foot.out.footbase;
-            foot.blend.offset = foot.out.footbase.position - target.position;
-            foot.blend.velocity = Vec3::ZERO;
-            target.position += foot.blend.offset;
-        } else {
-            // A corrective step: to where the clip puts the foot under the body, on the
-            // ground, in an arc.
-            c.elapsed += ctx.dt;
-            let u = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
-            let mut to = leg.anim;
-            if let Some(g) = ctx.ground_under(to.position) {
-                to.position.y = g;
-            }
-            let e = u * u * (3.0 - 2.0 * u);
-            let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
-            target = lerp_footstep(c.from, to, e);
-            target.position.y += clearance * (std::f32::consts::PI * u).sin();
-            on_footstep = false;
-            if u >= 1.0 {
-                // Landed: the foot rests there for the rest of its stance.
-                if leg.planted_prev {
-                    foot.prev = to;
-                } else {
-                    foot.next = to;
-                    foot.landed = true;
-                }
-                foot.event = Some(Landing {
-                    at: to.position,
-                    predicted: None,
-                    interrupted: false,
-                    corrective: true,
-                });
-                foot.blend = Inertializer::default();
-                foot.correction = None;
-                target = to;
-                on_footstep = true;
-            }
+            target = to;
+            on_footstep = true;
         }
     }
     foot.out.target = target;

@@ -9,7 +9,7 @@ use super::feet::{FrameCtx, LegFrame};
 use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::Footstep;
-use crate::runtime::ik::solve_two_bone_soft;
+use crate::runtime::ik::{knee_bend, solve_two_bone_bent};
 use crate::runtime::spring::Spring;
 
 /// The most a foot is tilted to the ground under it, radians.
@@ -17,6 +17,20 @@ const MAX_TILT: f32 = 0.5;
 
 /// The part of a leg's length over which IK eases into full extension (soft IK).
 const SOFT_REACH: f32 = 0.06;
+
+/// The frames ahead at which a swinging foot's sole points are checked against the
+/// ground they are about to meet.
+const CLEARANCE_LOOKAHEAD: [u32; 4] = [2, 4, 6, 8];
+
+/// The most a swinging foot is lifted ahead of ground it is about to meet, in leg lengths.
+const MAX_CLEARANCE: f32 = 0.3;
+
+/// How fast that lift follows what the sole points ahead need, seconds.
+const CLEARANCE_HALFLIFE: f32 = 0.05;
+
+/// Below this offset of the animated knee from its hip-ankle line (in thigh lengths) the
+/// knee plane leans on the side the knee last bent to.
+const KNEE_PLANE_BEND: f32 = 0.1;
 
 /// How long after lift-off and before the strike a swinging foot is eased off and onto
 /// the ground, seconds.
@@ -114,6 +128,12 @@ pub(super) fn ankle_goal(
     // A planted foot stands on the ground; a swinging one is kept above it, and eased off
     // the ground over the first GROUND_EASE seconds after lift-off and onto it over the last
     // before the strike, so it neither jumps off the ground nor drops onto it.
+    if foot.out.planted {
+        foot.air_time = 0.0;
+        foot.landing_ease = 1.0;
+    } else {
+        foot.air_time += ctx.dt;
+    }
     let ease = if foot.out.planted {
         1.0
     } else if let Some(c) = foot.correction {
@@ -122,15 +142,22 @@ pub(super) fn ankle_goal(
         x * x * (3.0 - 2.0 * x)
     } else {
         let rec = ctx.lib.stride(frame.samples.stride);
-        let [_, off, strike, _] = rec.events.map(|e| e.get());
+        let [_, _, strike, _] = rec.events.map(|e| e.get());
         let now = ctx.span.first as f32 + ctx.pb.time;
         let window = GROUND_EASE * ctx.span.fps;
         let ramp = |x: f32| {
             let x = x.clamp(0.0, 1.0);
             x * x * (3.0 - 2.0 * x)
         };
-        let w = ramp(1.0 - (now - off) / window).max(ramp(1.0 - (strike - now) / window));
-        if w.is_finite() { w } else { 0.0 }
+        // Off the ground by the foot's own time in the air (a transition does not make it
+        // lift off again); onto it by the clip's time to the strike, never faster than a
+        // landing (a transition may bring the strike closer at once).
+        let lifting = ramp(1.0 - foot.air_time / GROUND_EASE);
+        let landing = ramp(1.0 - (strike - now) / window);
+        let landing = if landing.is_finite() { landing } else { 0.0 };
+        let most = 1.5 * ctx.dt / GROUND_EASE;
+        foot.landing_ease += (landing - foot.landing_ease).clamp(-most, most);
+        lifting.max(foot.landing_ease)
     };
     let ground_it = |position: &mut Vec3| -> [f32; 2] {
         let c = soles.map(|(j, o)| clearance(point(*position, j, o)));
@@ -143,6 +170,30 @@ pub(super) fn ankle_goal(
             c
         }
     };
+    if foot.out.planted || foot.correction.is_some() {
+        foot.clearance = Spring::default();
+    } else {
+        // A swinging foot about to meet higher ground (a step's edge, a bump) lifts ahead
+        // of it, eased, instead of being pushed up in the frame a sole point crosses it:
+        // the sole points moved on by their last horizontal step a few frames ahead.
+        let mut need = 0.0f32;
+        let step = Vec3::new(foot.step.x, 0.0, foot.step.z);
+        for k in CLEARANCE_LOOKAHEAD {
+            let ahead = position + step * k as f32;
+            for (j, o) in soles {
+                need = need.max(-clearance(point(ahead, j, o)));
+            }
+        }
+        if !need.is_finite() {
+            need = 0.0;
+        }
+        foot.clearance.update(
+            need.min(MAX_CLEARANCE * ctx.rig.leg_lengths[leg]),
+            CLEARANCE_HALFLIFE,
+            ctx.dt,
+        );
+        position.y += foot.clearance.value;
+    }
     let c = ground_it(&mut position);
     // A planted foot stands still on the sole point it rests on: the lowest one, kept until
     // the other is clearly lower (the foot rolls from heel to toe about the point that is
@@ -248,12 +299,25 @@ pub(super) fn solve_leg(
     pose: &mut PoseBuffers,
     leg: usize,
     goal: &AnkleGoal,
-    target: Footstep,
+    foot: &mut Foot,
 ) -> Footstep {
+    let target = foot.out.target;
     let [hip, knee, ankle] = ctx.rig.chains[leg];
     let (h, k, a) = (pose.world[hip], pose.world[knee], pose.world[ankle]);
     let forward = ctx.facing * Vec3::Z;
-    let sol = solve_two_bone_soft(h, k, a, goal.position, forward, SOFT_REACH);
+    // The knee plane: the animated knee's side while the leg is clearly bent; as the clip's
+    // leg straightens (its knee's side is then noise, and flips from frame to frame) the
+    // side it last bent to fills in.
+    let thigh = (k - h).length();
+    let animated = knee_bend(h, k, a);
+    let last = ctx.facing * foot.knee_side;
+    let fill = (KNEE_PLANE_BEND * thigh - animated.length()).max(0.0);
+    let bend = animated + last * fill;
+    let side = ctx.facing.inverse() * bend.normalize_or_zero();
+    if side != Vec3::ZERO && side.is_finite() {
+        foot.knee_side = side;
+    }
+    let sol = solve_two_bone_bent(h, k, a, goal.position, bend, forward, SOFT_REACH);
     pose.world_rot[hip] = sol.hip_delta * pose.world_rot[hip];
     pose.world_rot[knee] = sol.knee_delta * sol.hip_delta * pose.world_rot[knee];
     pose.world[knee] = sol.knee;

@@ -21,6 +21,41 @@ fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
     if v.is_finite() { v } else { Vec3::ZERO }
 }
 
+/// Decodes the clip's frame at `time` into `rot[0]`/`pos[0]` (`rot[1]`/`pos[1]` are
+/// scratch), with the root joints in character space; returns the clip's root there.
+fn local_pose(
+    lib: &Library,
+    span: &ClipSpan,
+    clip: usize,
+    time: f32,
+    rig: &SkeletonRig,
+    rot: [&mut [Quat]; 2],
+    pos: [&mut [Vec3]; 2],
+) -> RootSample {
+    let [rot, rot_b] = rot;
+    let [pos, pos_b] = pos;
+    let root = lib.root_at(span, time);
+    let inv = yaw_quat(-root.yaw);
+    lib.pose_at(clip, span, time, rot, pos, rot_b, pos_b);
+    for &j in &rig.roots {
+        rot[j] = inv * rot[j];
+        pos[j] = inv * (pos[j] - root.position);
+    }
+    // A reference root above an animated hips joint (a capture-space origin, metres from the
+    // body) is put at the character's own root: its animated children take over its
+    // transform, so every other joint stays where it was.
+    for (r, children) in &rig.reference_roots {
+        let (rr, rp) = (rot[*r], pos[*r]);
+        for &c in children {
+            pos[c] = rp + rr * pos[c];
+            rot[c] = rr * rot[c];
+        }
+        rot[*r] = Quat::IDENTITY;
+        pos[*r] = Vec3::ZERO;
+    }
+    root
+}
+
 /// The pose phase for one character: decodes the frame at `time` of `clip`, with the root
 /// joint in character space. On a transition (`transitioned`) offsets take over the
 /// difference to the last frame's pose, within one skeleton family (another family starts
@@ -42,33 +77,15 @@ pub(super) fn sample_pose(
     decay: &Decay,
     pose: &mut PoseBuffers,
 ) -> RootSample {
-    let root = lib.root_at(span, time);
-    let inv = yaw_quat(-root.yaw);
-    lib.pose_at(
-        clip,
+    let root = local_pose(
+        lib,
         span,
+        clip,
         time,
-        &mut pose.clip_rot,
-        &mut pose.clip_pos,
-        &mut pose.scratch_rot,
-        &mut pose.scratch_pos,
+        rig,
+        [&mut pose.clip_rot, &mut pose.scratch_rot],
+        [&mut pose.clip_pos, &mut pose.scratch_pos],
     );
-    for &j in &rig.roots {
-        pose.clip_rot[j] = inv * pose.clip_rot[j];
-        pose.clip_pos[j] = inv * (pose.clip_pos[j] - root.position);
-    }
-    // A reference root above an animated hips joint (a capture-space origin, metres from the
-    // body) is put at the character's own root: its animated children take over its
-    // transform, so every other joint stays where it was.
-    for (r, children) in &rig.reference_roots {
-        let (rr, rp) = (pose.clip_rot[*r], pose.clip_pos[*r]);
-        for &c in children {
-            pose.clip_pos[c] = rp + rr * pose.clip_pos[c];
-            pose.clip_rot[c] = rr * pose.clip_rot[c];
-        }
-        pose.clip_rot[*r] = Quat::IDENTITY;
-        pose.clip_pos[*r] = Vec3::ZERO;
-    }
     let old = pose.skeleton;
     let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
     pose.skeleton = Some(span.skeleton);
@@ -109,8 +126,48 @@ pub(super) fn sample_pose(
     if transitioned && same_family {
         // Inertialization: the offsets take over from where the last pose would be now
         // had the clip not changed (the last frame moved on by its own last step), so no
-        // joint stops for a frame at the transition. Between two skeletons of the family
-        // the old rotations are first expressed in the new skeleton's joint frames.
+        // joint stops for a frame at the transition, and with the velocity that takes the
+        // new clip's frame one step earlier to the last pose, so every joint goes on at
+        // the speed it had. Between two skeletons of the family the old rotations are
+        // first expressed in the new skeleton's joint frames.
+        let dt = decay.dt();
+        let step = dt * span.fps;
+        let with_velocity = extrapolate && step > 0.0 && step.is_finite();
+        if with_velocity {
+            local_pose(
+                lib,
+                span,
+                clip,
+                (time - step).max(0.0),
+                rig,
+                [&mut pose.before_rot, &mut pose.before_global_rot],
+                [&mut pose.before_pos, &mut pose.before_cs],
+            );
+            pose_to_model(
+                &rig.parents,
+                order,
+                &pose.before_rot,
+                &pose.before_pos,
+                &mut pose.before_global_rot,
+                &mut pose.before_cs,
+            );
+        }
+        // Offsets from their value now and one frame earlier: they start now (they decay
+        // from the next frame on).
+        let start = |now: Vec3, before: Vec3| -> Spring<Vec3> {
+            let velocity = (now - before) / dt;
+            if with_velocity && velocity.is_finite() {
+                Spring {
+                    value: now,
+                    velocity,
+                }
+            } else {
+                Spring {
+                    value: now,
+                    velocity: Vec3::ZERO,
+                }
+            }
+        };
         let other = old.filter(|&o| o != span.skeleton);
         for &j in order {
             let up = rig.parents[j].map_or(Quat::IDENTITY, |p| pose.align[p]);
@@ -119,17 +176,19 @@ pub(super) fn sample_pose(
                 None => Quat::IDENTITY,
             };
             let f = pose.align[j];
-            let (last, before, to) = if rig.translated[j] {
+            let (last, before, to, to_before) = if rig.translated[j] {
                 (
                     pose.prev_global_rot[j] * f,
                     pose.global_rot[j] * f,
                     pose.scratch_rot[j],
+                    pose.before_global_rot[j],
                 )
             } else {
                 (
                     up.inverse() * pose.prev_rot[j] * f,
                     up.inverse() * pose.rot[j] * f,
                     pose.clip_rot[j],
+                    pose.before_rot[j],
                 )
             };
             let from = if extrapolate {
@@ -137,27 +196,31 @@ pub(super) fn sample_pose(
             } else {
                 last
             };
-            pose.rot_offsets[j] = Spring {
-                value: rotation_offset(from, to),
-                velocity: Vec3::ZERO,
-            };
-            pose.pos_offsets[j] = Spring {
-                value: if !rig.translated[j] {
-                    Vec3::ZERO
-                } else if extrapolate {
-                    2.0 * pose.prev_cs[j] - pose.cs[j] - pose.cs_clip[j]
-                } else {
-                    pose.prev_cs[j] - pose.cs_clip[j]
-                },
-                velocity: Vec3::ZERO,
+            // The offset's angular velocity from the turn between its rotation one frame
+            // earlier and now (not from a difference of axis-angle vectors, which jumps
+            // for large offsets).
+            let now = rotation_offset(from, to);
+            let turn = rotation_offset(from * to.inverse(), last * to_before.inverse());
+            pose.rot_offsets[j] = start(now, now - turn);
+            pose.pos_offsets[j] = if !rig.translated[j] {
+                Spring::default()
+            } else if extrapolate {
+                start(
+                    2.0 * pose.prev_cs[j] - pose.cs[j] - pose.cs_clip[j],
+                    pose.prev_cs[j] - pose.before_cs[j],
+                )
+            } else {
+                start(pose.prev_cs[j] - pose.cs_clip[j], Vec3::ZERO)
             };
         }
     }
     let mut active = false;
     for &j in order {
         let (r, p) = (&mut pose.rot_offsets[j], &mut pose.pos_offsets[j]);
-        r.decay(decay);
-        p.decay(decay);
+        if !(transitioned && same_family) {
+            r.decay(decay);
+            p.decay(decay);
+        }
         active |= r.value != Vec3::ZERO || p.value != Vec3::ZERO;
         let offset = |q: Quat| {
             if r.value == Vec3::ZERO {
@@ -227,6 +290,7 @@ mod tests {
         assert_eq!(rig_a.family, rig_b.family);
         let mut pose = PoseBuffers::new(lib.max_joints());
         let decay = Decay::new(0.08, 1.0 / 60.0);
+        let (mut total_ours, mut total_clips) = (0.0f32, 0.0f32);
         for (from, to) in [(300.0, 300.0), (1000.0, 1400.0), (2200.0, 900.0)] {
             pose.skeleton = None;
             pose.clear_offsets();
@@ -236,6 +300,7 @@ mod tests {
             }
             let n = rig_a.all.len();
             let expected: Vec<Vec3> = (0..n).map(|j| 2.0 * pose.cs[j] - pose.prev_cs[j]).collect();
+            let old_step: Vec<Vec3> = (0..n).map(|j| pose.cs[j] - pose.prev_cs[j]).collect();
             sample_pose(&lib, &sb, b, to, rig_b, &rig_b.all, true, &decay, &mut pose);
             for (j, want) in expected.iter().enumerate() {
                 let jump = (pose.cs_clip[j] - *want).length();
@@ -245,6 +310,33 @@ mod tests {
                     "{from}→{to}: joint {j} starts {off} m from where it was going (the clip is {jump} m away)"
                 );
             }
+            // And goes on at about the speed it had: its next step is nearer the old one
+            // than the new clip's own step is (summed over the transitions: at a mirror
+            // image's far-off pose the offset's own decay weighs in).
+            let at_transition: Vec<Vec3> = pose.cs[..n].to_vec();
+            let clip_at_transition: Vec<Vec3> = pose.cs_clip[..n].to_vec();
+            sample_pose(
+                &lib,
+                &sb,
+                b,
+                to + 0.5,
+                rig_b,
+                &rig_b.all,
+                false,
+                &decay,
+                &mut pose,
+            );
+            let (mut ours, mut clips) = (0.0f32, 0.0f32);
+            for j in 0..n {
+                ours += (pose.cs[j] - at_transition[j] - old_step[j]).length();
+                clips += (pose.cs_clip[j] - clip_at_transition[j] - old_step[j]).length();
+            }
+            total_ours += ours;
+            total_clips += clips;
         }
+        assert!(
+            total_ours < 0.8 * total_clips,
+            "the pose changes speed by {total_ours} m/frame (summed over joints) at the transitions, the clips by {total_clips}"
+        );
     }
 }

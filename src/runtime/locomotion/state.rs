@@ -137,6 +137,21 @@ pub(super) struct Foot {
     pub(super) lock: Option<SoleLock>,
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
     pub(super) lock_shift: Spring<Vec3>,
+    /// The side the knee last bent to (character space, unit; zero before the first IK).
+    pub(super) knee_side: Vec3,
+    /// How far a swinging foot is lifted to clear ground it is about to meet (a step's
+    /// edge, a bump), metres, eased toward what its sole points will need.
+    pub(super) clearance: Spring<f32>,
+    /// Seconds of swing that were left when [`Self::blend`] last started (0: it decays by
+    /// its half-life alone).
+    pub(super) blend_window: f32,
+    /// The share of [`Self::blend`] applied this frame: it runs out with the swing.
+    pub(super) blend_scale: f32,
+    /// Seconds since the foot was last planted.
+    pub(super) air_time: f32,
+    /// How firmly a swinging foot is eased onto the ground before it lands (1 on it, 0
+    /// free), as used last frame.
+    pub(super) landing_ease: f32,
 }
 
 /// A foot landed: where, the prediction at lift-off, whether a transition interrupted its
@@ -215,6 +230,15 @@ pub(super) struct PoseBuffers {
     /// Per joint, at a transition between two skeletons of one family: the rotation from
     /// the new skeleton's joint frame to the old one's (scratch).
     pub(super) align: Vec<Quat>,
+    /// At a transition, the new clip one frame earlier: local rotations (scratch), so the
+    /// offsets start with the velocity the old pose had.
+    pub(super) before_rot: Vec<Quat>,
+    /// Its local translations (scratch).
+    pub(super) before_pos: Vec<Vec3>,
+    /// Its character-space rotations (scratch).
+    pub(super) before_global_rot: Vec<Quat>,
+    /// Its character-space positions (scratch).
+    pub(super) before_cs: Vec<Vec3>,
 }
 
 impl PoseBuffers {
@@ -241,6 +265,10 @@ impl PoseBuffers {
             joints: 0,
             skeleton: None,
             align: vec![Quat::IDENTITY; joints],
+            before_rot: vec![Quat::IDENTITY; joints],
+            before_pos: vec![Vec3::ZERO; joints],
+            before_global_rot: vec![Quat::IDENTITY; joints],
+            before_cs: vec![Vec3::ZERO; joints],
         }
     }
 
