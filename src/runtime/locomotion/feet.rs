@@ -413,11 +413,14 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.prev = from;
         foot.restrided = true;
     }
-    let offset = foot.blend.offset * foot.blend_scale;
-    if planted {
+    if planted && foot.blend_window > 0.0 {
+        // Landed: what the swing had left of its offset decays by its half-life now.
+        foot.blend.offset *= foot.blend_scale;
+        foot.blend.velocity *= foot.blend_scale;
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;
     }
+    let offset = foot.blend.offset;
     if planted && (offset.x != 0.0 || offset.z != 0.0) {
         // A swing still blending out of a transition lands where the foot is, not where
         // the blend was taking it: the footstep moves under the foot.
@@ -529,7 +532,9 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         } else {
             Vec3::ZERO
         };
-        foot.blend_window = swing_left(ctx, rec).max(MIN_BLEND_WINDOW);
+        let left = swing_left(ctx, rec).max(MIN_BLEND_WINDOW);
+        foot.blend_window = left;
+        foot.blend_elapsed = -ctx.dt;
         foot.blend_scale = 1.0;
     }
     if planted {
@@ -537,7 +542,8 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     } else {
         // The offset also runs out with the swing, so the foot lands on its footstep.
         if foot.blend_window > 0.0 {
-            let x = (swing_left(ctx, rec) / foot.blend_window).clamp(0.0, 1.0);
+            foot.blend_elapsed += ctx.dt;
+            let x = (1.0 - foot.blend_elapsed / foot.blend_window).clamp(0.0, 1.0);
             let scale = x * x * (3.0 - 2.0 * x);
             foot.blend_scale = if scale.is_finite() { scale } else { 1.0 };
         }
@@ -546,7 +552,13 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // Planted when both neighbouring frames rest on the same footstep (then the target is
     // exactly the locked footstep).
     let mut on_footstep = planted && fb0 == fb1;
-    if foot.correction.is_none() && on_footstep && foot.shortfall > RELEASE_SHORTFALL {
+    // (Only a foot that stood on its footstep last frame as well: one landing this frame
+    // may still be above the ground.)
+    if foot.correction.is_none()
+        && on_footstep
+        && foot.out.planted
+        && foot.shortfall > RELEASE_SHORTFALL
+    {
         foot.correction = Some(Correction {
             from: foot.out.footbase,
             elapsed: 0.0,

@@ -5,10 +5,10 @@
 
 use glam::{Quat, Vec3};
 
-use super::feet::{FrameCtx, LegFrame};
+use super::feet::{FrameCtx, LegFrame, footstep, lerp_footstep, sample_at};
 use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
-use crate::anim::stride::Footstep;
+use crate::anim::stride::{Footstep, rebuild_footbase};
 use crate::runtime::ik::{knee_bend, solve_two_bone_bent};
 use crate::runtime::spring::Spring;
 
@@ -66,6 +66,23 @@ fn animated(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, j: usize) -> Vec3 {
     ctx.to_world(body, 0.0, pose.cs[j])
 }
 
+/// At a transition, the new clip's ankle relative to its footbase one frame before the
+/// playing time (character space), when the pose phase decoded that frame.
+fn new_clip_ankle_offset_before(ctx: &FrameCtx, pose: &PoseBuffers, leg: usize) -> Option<Vec3> {
+    let t = pose.before_time?;
+    let samples = sample_at(ctx.lib, &ctx.span, leg, t);
+    let rec = ctx.lib.stride(samples.stride);
+    let rec1 = ctx.lib.stride(samples.stride1);
+    let fb = lerp_footstep(
+        rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
+        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
+        samples.u,
+    );
+    let root = ctx.lib.root_at(&ctx.span, t);
+    let fb_cs = yaw_quat(-root.yaw) * (fb.position - root.position);
+    Some(pose.before_cs[ctx.rig.chains[leg][2]] - fb_cs)
+}
+
 /// The ankle goal of one leg: the footbase target plus the animated ankle offset, turned
 /// with the target's yaw and tilted to the ground; then raised so no sole point is below
 /// the ground (and a planted foot's lowest sole point is on it).
@@ -83,15 +100,31 @@ pub(super) fn ankle_goal(
     // footstep and eases into the new clip's).
     let raw_turn = wrap_angle(target.yaw - frame.anim.yaw);
     let raw = ctx.facing.inverse() * frame.ankle_offset;
+    let last_offset = foot.last_ankle_offset;
     if ctx.transitioned {
         foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + foot.last_yaw_turn - raw_turn);
         foot.ankle_blend.value += foot.last_ankle_offset - raw;
+        // The ankle goes on relative to its footbase at the speed it had: the new clip's
+        // ankle offset one frame earlier gives its own speed.
+        foot.ankle_blend.velocity = match new_clip_ankle_offset_before(ctx, pose, leg) {
+            Some(before) if ctx.dt > 0.0 => {
+                let v = foot.ankle_velocity - (raw - before) / ctx.dt;
+                if v.is_finite() { v } else { Vec3::ZERO }
+            }
+            _ => Vec3::ZERO,
+        };
     } else {
         foot.yaw_blend.decay(&ctx.decay);
         foot.ankle_blend.decay(&ctx.decay);
     }
     foot.last_yaw_turn = raw_turn + foot.yaw_blend.value;
     foot.last_ankle_offset = raw + foot.ankle_blend.value;
+    let v = (foot.last_ankle_offset - last_offset) / ctx.dt;
+    foot.ankle_velocity = if v.is_finite() && ctx.dt > 0.0 {
+        v
+    } else {
+        Vec3::ZERO
+    };
     let yaw_turn = yaw_quat(foot.last_yaw_turn);
     // The ground's slope under the foot, damped, limited.
     let n = ctx

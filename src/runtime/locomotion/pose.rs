@@ -86,6 +86,7 @@ pub(super) fn sample_pose(
         [&mut pose.clip_rot, &mut pose.scratch_rot],
         [&mut pose.clip_pos, &mut pose.scratch_pos],
     );
+    pose.before_time = None;
     let old = pose.skeleton;
     let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
     pose.skeleton = Some(span.skeleton);
@@ -133,6 +134,7 @@ pub(super) fn sample_pose(
         let dt = decay.dt();
         let step = dt * span.fps;
         let with_velocity = extrapolate && step > 0.0 && step.is_finite();
+        pose.before_time = with_velocity.then_some((time - step).max(0.0));
         if with_velocity {
             local_pose(
                 lib,

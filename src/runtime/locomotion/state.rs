@@ -137,6 +137,8 @@ pub(super) struct Foot {
     pub(super) lock: Option<SoleLock>,
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
     pub(super) lock_shift: Spring<Vec3>,
+    /// The velocity of `last_ankle_offset` (character space), metres per second.
+    pub(super) ankle_velocity: Vec3,
     /// The side the knee last bent to (character space, unit; zero before the first IK).
     pub(super) knee_side: Vec3,
     /// How far a swinging foot is lifted to clear ground it is about to meet (a step's
@@ -145,6 +147,8 @@ pub(super) struct Foot {
     /// Seconds of swing that were left when [`Self::blend`] last started (0: it decays by
     /// its half-life alone).
     pub(super) blend_window: f32,
+    /// Seconds since [`Self::blend`] last started.
+    pub(super) blend_elapsed: f32,
     /// The share of [`Self::blend`] applied this frame: it runs out with the swing.
     pub(super) blend_scale: f32,
     /// Seconds since the foot was last planted.
@@ -239,6 +243,8 @@ pub(super) struct PoseBuffers {
     pub(super) before_global_rot: Vec<Quat>,
     /// Its character-space positions (scratch).
     pub(super) before_cs: Vec<Vec3>,
+    /// The clip time the `before_*` pose is of, when it was decoded this frame.
+    pub(super) before_time: Option<f32>,
 }
 
 impl PoseBuffers {
@@ -269,6 +275,7 @@ impl PoseBuffers {
             before_pos: vec![Vec3::ZERO; joints],
             before_global_rot: vec![Quat::IDENTITY; joints],
             before_cs: vec![Vec3::ZERO; joints],
+            before_time: None,
         }
     }
 
