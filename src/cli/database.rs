@@ -58,7 +58,10 @@ pub fn is_database(path: &Path) -> bool {
 }
 
 fn stats(col: &[f32]) -> (f32, f32, f32, f32) {
-    let n = col.len().max(1) as f64;
+    if col.is_empty() {
+        return (0.0, 0.0, 0.0, 0.0);
+    }
+    let n = col.len() as f64;
     let mean = col.iter().map(|&v| v as f64).sum::<f64>() / n;
     let var = col.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n;
     let (lo, hi) = col
@@ -81,22 +84,26 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
         .iter()
         .filter(|f| **f & frame_flags::TRANSITION_ALLOWED != 0)
         .count();
+    let per_frame = |b: usize| b as f64 / frames.max(1) as f64;
     let features: Vec<serde_json::Value> = (0..db.dims())
         .map(|d| {
             let (mean, std, min, max) = stats(&db.feature_column(d)[..frames]);
-            serde_json::json!({ "name": s.columns[d], "mean": mean, "std": std, "min": min, "max": max })
+            footfall::error::check_finite(
+                [mean, std, min, max].map(|v| (s.columns[d].as_str(), v as f64)),
+            )?;
+            Ok(serde_json::json!({ "name": s.columns[d], "mean": mean, "std": std, "min": min, "max": max }))
         })
-        .collect();
+        .collect::<Result<_>>()?;
     let sections: Vec<serde_json::Value> = db
         .section_sizes()
         .into_iter()
-        .map(|(k, b)| serde_json::json!({ "name": k.name(), "bytes": b, "bytes_per_frame": b as f64 / frames as f64 }))
+        .map(|(k, b)| serde_json::json!({ "name": k.name(), "bytes": b, "bytes_per_frame": per_frame(b) }))
         .collect();
     if json {
         let v = serde_json::json!({
             "file": path.display().to_string(),
             "bytes": db.byte_len(),
-            "bytes_per_frame": db.byte_len() as f64 / frames as f64,
+            "bytes_per_frame": per_frame(db.byte_len()),
             "frames": frames,
             "clips": db.clip_count(),
             "strides": db.strides().len(),
@@ -113,7 +120,10 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
             "pose_max_error_m": s.poses.max_position_error,
             "verified": verify,
         });
-        say!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        // Every number above is finite (the feature statistics checked, an empty column's
+        // zero, sizes per frame of at least one frame).
+        footfall::error::check_finite([("pose_max_error_m", s.poses.max_position_error as f64)])?;
+        say!("{}", footfall::error::to_json_pretty(&v)?);
         return Ok(());
     }
     say!(

@@ -60,7 +60,9 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             "speed_min_mps": vmin,
             "speed_max_mps": vmax,
         });
-        say!("{}", serde_json::to_string_pretty(&v).expect("json"));
+        // Every number above comes from a parsed clip (the parser refuses NaN and
+        // infinities, frame times and offsets are bounded).
+        say!("{}", footfall::error::to_json_pretty(&v)?);
         return Ok(());
     }
     say!("{}", file.display());

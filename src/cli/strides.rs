@@ -38,7 +38,7 @@ pub fn run(file: &Path, o: Options) -> Result<()> {
     if o.json {
         say!(
             "{}",
-            serde_json::to_string_pretty(&json(file, &clip, &a)).expect("json")
+            footfall::error::to_json_pretty(&json(file, &clip, &a)?)?
         );
         return Ok(());
     }
@@ -86,7 +86,46 @@ pub fn run(file: &Path, o: Options) -> Result<()> {
     Ok(())
 }
 
-fn json(file: &Path, clip: &ImportedClip, a: &ClipAnalysis) -> serde_json::Value {
+/// Every number the JSON holds is finite (`json!` would write NaN as `null`).
+fn check_numbers(clip: &ImportedClip, a: &ClipAnalysis) -> Result<()> {
+    use footfall::error::check_finite;
+    check_finite([("fps", clip.clip.fps())])?;
+    for p in a.plants.iter().flatten() {
+        let [x, y, z] = p.position.to_array().map(f64::from);
+        check_finite([
+            ("plant position", x),
+            ("plant position", y),
+            ("plant position", z),
+        ])?;
+        check_finite([("plant yaw", p.yaw as f64)])?;
+    }
+    let s = &a.strides;
+    for i in 0..s.len() {
+        check_finite(
+            [
+                ("stride length_m", s.length[i]),
+                ("stride duration_s", s.duration[i]),
+                ("stride events", s.lift[i]),
+                ("stride events", s.off[i]),
+                ("stride events", s.strike[i]),
+                ("stride events", s.land[i]),
+            ]
+            .map(|(n, v)| (n, v as f64)),
+        )?;
+        for (name, fs) in [
+            ("stride prev", s.prev[i]),
+            ("stride next", s.next[i]),
+            ("stride end_offset", s.end_offset[i]),
+        ] {
+            let [x, y, z] = fs.position.to_array().map(f64::from);
+            check_finite([(name, x), (name, y), (name, z), (name, fs.yaw as f64)])?;
+        }
+    }
+    Ok(())
+}
+
+fn json(file: &Path, clip: &ImportedClip, a: &ClipAnalysis) -> Result<serde_json::Value> {
+    check_numbers(clip, a)?;
     let feet: Vec<serde_json::Value> = clip
         .rig
         .legs
@@ -130,13 +169,13 @@ fn json(file: &Path, clip: &ImportedClip, a: &ClipAnalysis) -> serde_json::Value
             serde_json::json!({ "name": leg.name, "plants": plants, "strides": strides })
         })
         .collect();
-    serde_json::json!({
+    Ok(serde_json::json!({
         "file": file.display().to_string(),
         "frames": clip.clip.frames(),
         "fps": clip.clip.fps(),
         "looping": a.looping.map(|l| serde_json::json!({ "period": l.period, "closed": l.closed })),
         "feet": feet,
-    })
+    }))
 }
 
 fn csv(clip: &ImportedClip, a: &ClipAnalysis) -> String {

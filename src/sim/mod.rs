@@ -905,7 +905,7 @@ pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result
         }
         w.flush().map_err(io("joints.csv"))?;
     }
-    let json = serde_json::to_string_pretty(summary).expect("serialisable");
+    let json = crate::error::to_json_pretty(summary)?;
     let p = dir.join("summary.json");
     std::fs::write(&p, json + "\n").map_err(|e| Error::io(&p, e))?;
     Ok(())

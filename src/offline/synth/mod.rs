@@ -720,7 +720,7 @@ pub fn write_standard_set(dir: &Path) -> Result<Vec<WrittenClip>> {
     for c in &clips {
         let bvh = dir.join(format!("{}.bvh", c.spec.name));
         crate::offline::bvh::write_bvh_file(&c.clip, BUNDLED_SCALE, &bvh)?;
-        let json = serde_json::to_string_pretty(&c.truth).expect("truth serialises");
+        let json = crate::error::to_json_pretty(&c.truth)?;
         crate::offline::write_atomically(
             &dir.join(format!("{}.footsteps.json", c.spec.name)),
             json.as_bytes(),
@@ -736,7 +736,7 @@ pub fn write_standard_set(dir: &Path) -> Result<Vec<WrittenClip>> {
             min_pelvis_height: c.min_pelvis_height,
         });
     }
-    let index = serde_json::to_string_pretty(&written).expect("index serialises");
+    let index = crate::error::to_json_pretty(&written)?;
     crate::offline::write_atomically(&dir.join("synth.json"), index.as_bytes())?;
     Ok(written)
 }
