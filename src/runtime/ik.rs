@@ -91,7 +91,9 @@ pub fn solve_two_bone_bent(
     } else {
         dist
     };
-    let c = eased.clamp(lo, hi);
+    // (`max` then `min`, not `clamp`: with one bone a thousandth of the other `lo`
+    // exceeds `hi`, and the leg reaches as far as it can.)
+    let c = eased.max(lo).min(hi);
     let u = if dist > 1e-9 {
         to_target / dist
     } else {
@@ -166,6 +168,22 @@ mod tests {
             if t.x == 0.0 {
                 assert!(s.knee.x.abs() < 1e-4 && s.knee.z > 0.0);
             }
+        }
+    }
+
+    #[test]
+    fn a_leg_with_a_vanishing_bone_does_not_panic() {
+        // A damaged database gave a shin of 0.1 mm under a 30 cm thigh: the reach's lower
+        // bound (the bones' difference) lies above its upper one.
+        let (h, k, a) = (
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.7, 0.01),
+            Vec3::new(0.0, 0.6999, 0.01),
+        );
+        for t in [Vec3::new(0.0, 0.5, 0.2), h, Vec3::new(0.0, -3.0, 0.0)] {
+            let s = solve_two_bone_soft(h, k, a, t, Vec3::Z, 0.06);
+            assert!(s.knee.is_finite() && s.ankle.is_finite());
+            assert!(!s.reached || (s.ankle - t).length() < 1e-3);
         }
     }
 

@@ -188,7 +188,7 @@ pub(super) fn ankle_goal(
         let lifting = ramp(1.0 - foot.air_time / GROUND_EASE);
         let landing = ramp(1.0 - (strike - now) / window);
         let landing = if landing.is_finite() { landing } else { 0.0 };
-        let most = 1.5 * ctx.dt / GROUND_EASE;
+        let most = (1.5 * ctx.dt / GROUND_EASE).max(0.0);
         foot.landing_ease += (landing - foot.landing_ease).clamp(-most, most);
         lifting.max(foot.landing_ease)
     };
@@ -304,7 +304,7 @@ pub(super) fn pelvis_drop(
         }
     }
     if need.is_finite() {
-        need.clamp(0.0, 0.6 * longest)
+        need.max(0.0).min(0.6 * longest)
     } else {
         0.0
     }
