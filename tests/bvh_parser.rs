@@ -21,14 +21,55 @@ const FRAME_TIME: &str = "a frame time from 0.0001 to 10 seconds (10 000 to 0.1 
 const FRAME_COUNT: &str = "a frame count (a whole number up to 10 000 000)";
 
 fn parse(text: &str) -> Clip {
-    parse_bvh(text, "<test>").unwrap_or_else(|e| panic!("{e}\n--- text ---\n{text}"))
+    let clip = parse_bvh(text, "<test>").unwrap_or_else(|e| panic!("{e}\n--- text ---\n{text}"));
+    // The file reader (which streams the motion) gives the same clip.
+    match parse_file(text.as_bytes()) {
+        Ok(from_file) => {
+            assert_eq!(from_file.skeleton, clip.skeleton);
+            assert_eq!(from_file.frame_time, clip.frame_time);
+            assert_eq!(
+                from_file.local, clip.local,
+                "poses read from the file differ"
+            );
+        }
+        Err(e) => panic!("the text parses, the file does not: {e}\n{text}"),
+    }
+    clip
+}
+
+/// Writes `bytes` to a file of its own and parses it with `parse_bvh_file`.
+fn parse_file(bytes: &[u8]) -> footfall::Result<Clip> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "footfall-bvh-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("test.bvh");
+    std::fs::write(&path, bytes).unwrap();
+    let r = parse_bvh_file(&path);
+    std::fs::remove_dir_all(&dir).unwrap();
+    r
 }
 
 fn parse_err(text: &str) -> BvhError {
-    match parse_bvh(text, "test.bvh") {
+    let e = match parse_bvh(text, "test.bvh") {
         Ok(_) => panic!("parsed, expected an error:\n{text}"),
         Err(e) => e,
+    };
+    // The file reader reports the same error at the same place.
+    match parse_file(text.as_bytes()) {
+        Err(footfall::Error::Bvh(f)) => assert_eq!(
+            (f.line, f.column, &f.expected, &f.found),
+            (e.line, e.column, &e.expected, &e.found),
+            "the file reader's error differs from the text parser's"
+        ),
+        Err(other) => panic!("the file reader failed otherwise: {other}"),
+        Ok(_) => panic!("the file reader parsed what the text parser refused:\n{text}"),
     }
+    e
 }
 
 /// Asserts the error's place and both halves of its message, and the Display form.
@@ -1116,4 +1157,21 @@ fn error_offset_out_of_range() {
         (8, "OFFSET values within ±1000000 file units"),
         "{e}"
     );
+}
+
+#[test]
+fn an_invalid_byte_in_the_motion_is_an_error_at_its_line_and_column() {
+    // The file reader streams the motion block line by line: a byte that is not UTF-8 there
+    // is reported where it is, as when the whole file is read.
+    let mut bytes = BASE.as_bytes().to_vec();
+    let line = BASE.lines().position(|l| l.starts_with("1 2 3")).unwrap();
+    let at = BASE.lines().take(line).map(|l| l.len() + 1).sum::<usize>() + 4;
+    bytes[at] = 0xff;
+    match parse_file(&bytes) {
+        Err(footfall::Error::Bvh(e)) => {
+            assert_eq!((e.line, e.column), (line + 1, 5), "{e}");
+            assert_eq!(e.expected, "UTF-8 (or ASCII) text");
+        }
+        other => panic!("expected a BVH error, got {other:?}"),
+    }
 }

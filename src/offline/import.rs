@@ -104,7 +104,10 @@ pub fn import_clip(
         )));
     }
     clip.scale(scale);
-    let model = clip.model_poses();
+    // The model poses scale with the lengths (their rotations do not change): no second
+    // forward-kinematics pass, and no second copy of them held.
+    let mut model = model_file_units;
+    model.scale_translations(scale);
     let rig = build_rig(&clip, &model, &chains);
     let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);
     Ok(ImportedClip {

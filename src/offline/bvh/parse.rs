@@ -11,25 +11,134 @@ use crate::anim::skeleton::{Channel, EndSite, Joint, Skeleton};
 use crate::error::{BvhError, Error, Result};
 
 /// Reads and parses a BVH file. Lengths are in file units.
+///
+/// The motion block is streamed: its lines are read one at a time and turned into poses as
+/// they come, so the file is never held in memory whole (peak memory is the clip's poses,
+/// about as large as the file's motion text). A file whose header does not end on its
+/// `Frame Time:` line, or that fails to parse, is read whole and parsed as text, for the
+/// same result and the same error.
 pub fn parse_bvh_file(path: &Path) -> Result<Clip> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let file = path.display().to_string();
-    let text = std::str::from_utf8(&bytes).map_err(|e| {
-        let (line, column) = line_col_of_byte(&bytes, e.valid_up_to());
-        BvhError {
-            file: file.clone(),
-            line,
-            column,
-            expected: "UTF-8 (or ASCII) text".into(),
-            found: "an invalid byte".into(),
+    let mut clip = match stream_bvh_file(path, &file)? {
+        Some(clip) => clip,
+        None => {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+            let text = std::str::from_utf8(&bytes).map_err(|e| {
+                let (line, column) = line_col_of_byte(&bytes, e.valid_up_to());
+                BvhError {
+                    file: file.clone(),
+                    line,
+                    column,
+                    expected: "UTF-8 (or ASCII) text".into(),
+                    found: "an invalid byte".into(),
+                }
+            })?;
+            parse_bvh(text, &file)?
         }
-    })?;
-    let mut clip = parse_bvh(text, &file)?;
+    };
     clip.name = path
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     Ok(clip)
+}
+
+/// The most header (hierarchy and motion header) text the streaming reader collects
+/// before it gives up and reads the file whole.
+const MAX_STREAMED_HEADER: usize = 16 << 20;
+
+/// Streams a BVH file: the header as text, then the motion lines one at a time. `None`
+/// when the header cannot be parsed this way (the caller parses the whole text, for the
+/// exact error).
+fn stream_bvh_file(path: &Path, file: &str) -> Result<Option<Clip>> {
+    use std::io::BufRead;
+    let io = |e| Error::io(path, e);
+    let handle = std::fs::File::open(path).map_err(io)?;
+    let size = handle.metadata().map_err(io)?.len() as usize;
+    let mut reader = std::io::BufReader::with_capacity(1 << 20, handle);
+    let mut buf = Vec::new();
+    // The header: every line up to and including the `Frame Time:` line.
+    let mut head = String::new();
+    let mut read = 0usize;
+    loop {
+        buf.clear();
+        let n = reader.read_until(b'\n', &mut buf).map_err(io)?;
+        if n == 0 || head.len() > MAX_STREAMED_HEADER {
+            return Ok(None);
+        }
+        read += n;
+        let Ok(line) = std::str::from_utf8(&buf) else {
+            return Ok(None);
+        };
+        head.push_str(line);
+        let words: Vec<&str> = line.split_ascii_whitespace().take(2).collect();
+        if words.len() == 2
+            && words[0].eq_ignore_ascii_case("frame")
+            && words[1]
+                .get(..5)
+                .is_some_and(|w| w.eq_ignore_ascii_case("time:"))
+        {
+            break;
+        }
+    }
+    let text = head.strip_prefix('\u{feff}').unwrap_or(&head);
+    let mut cur = Cursor::new(text, file);
+    let Ok(skeleton) = parse_hierarchy(&mut cur) else {
+        return Ok(None);
+    };
+    let Ok((frames, frames_line, frame_time)) = parse_motion_header(&mut cur) else {
+        return Ok(None);
+    };
+    if !cur.rest_of_line().text.is_empty() {
+        return Ok(None);
+    }
+    let mut motion = MotionReader::new(&skeleton, frames, frames_line, file, size - read.min(size));
+    // The header's last line (the frame time's) ends at its newline; the motion starts on
+    // the next line.
+    let mut line_no = cur.line + 1;
+    let mut last = String::new();
+    loop {
+        buf.clear();
+        let n = reader.read_until(b'\n', &mut buf).map_err(io)?;
+        if n == 0 {
+            break;
+        }
+        let text = match std::str::from_utf8(&buf) {
+            Ok(t) => t,
+            Err(e) => {
+                let column = String::from_utf8_lossy(&buf[..e.valid_up_to()])
+                    .chars()
+                    .count()
+                    + 1;
+                return Err(BvhError {
+                    file: file.to_string(),
+                    line: line_no,
+                    column,
+                    expected: "UTF-8 (or ASCII) text".into(),
+                    found: "an invalid byte".into(),
+                }
+                .into());
+            }
+        };
+        let ends = text.ends_with('\n');
+        let line = text.strip_suffix('\n').unwrap_or(text);
+        let line = line.strip_suffix('\r').unwrap_or(line);
+        motion.line(line_no, line)?;
+        if ends {
+            line_no += 1;
+            last.clear();
+        } else {
+            last.clear();
+            last.push_str(line);
+        }
+    }
+    let local = motion.finish(line_no, last.chars().count() + 1)?;
+    Ok(Some(Clip {
+        name: String::new(),
+        skeleton,
+        frame_time,
+        local,
+    }))
 }
 
 fn line_col_of_byte(bytes: &[u8], at: usize) -> (usize, usize) {
@@ -48,12 +157,14 @@ pub fn parse_bvh(text: &str, file: &str) -> Result<Clip, BvhError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut cur = Cursor::new(text, file);
     let skeleton = parse_hierarchy(&mut cur)?;
-    let channels = skeleton.channel_count();
     let (frames, frames_line, frame_time) = parse_motion_header(&mut cur)?;
-    let values = parse_frames(&mut cur, frames, frames_line, channels)?;
-    Ok(clip_from_channel_values(
-        skeleton, frame_time, frames, &values,
-    ))
+    let local = parse_frames(&mut cur, &skeleton, frames, frames_line)?;
+    Ok(Clip {
+        name: String::new(),
+        skeleton,
+        frame_time,
+        local,
+    })
 }
 
 /// Builds a clip from raw channel values (`frames × channel_count`, frame-major, in file
@@ -74,31 +185,41 @@ pub fn clip_from_channel_values(
         "not enough channel values"
     );
     let mut local = PoseColumns::identity(skeleton.joint_count(), frames);
-    let mut first = 0;
-    for (j, joint) in skeleton.joints.iter().enumerate() {
-        for f in 0..frames {
-            let row = &values[f * channels + first..][..joint.channels.len()];
-            let mut t = joint.offset;
-            for (c, &v) in joint.channels.iter().zip(row) {
-                if let Channel::Position(a) = *c {
-                    t[a.index()] = v;
-                }
-            }
-            let q = compose_axis_angles(joint.channels.iter().zip(row).filter_map(
-                |(c, &v)| match *c {
-                    Channel::Rotation(a) => Some((a, v)),
-                    Channel::Position(_) => None,
-                },
-            ));
-            local.set(j, f, normalize_or_identity(q), t);
-        }
-        first += joint.channels.len();
+    for f in 0..frames {
+        set_frame(
+            &skeleton,
+            &mut local,
+            f,
+            &values[f * channels..(f + 1) * channels],
+        );
     }
     Clip {
         name: String::new(),
         skeleton,
         frame_time,
         local,
+    }
+}
+
+/// Frame `f` of `local` from one frame's channel values (file order, degrees).
+fn set_frame(skeleton: &Skeleton, local: &mut PoseColumns, f: usize, row: &[f32]) {
+    let mut first = 0;
+    for (j, joint) in skeleton.joints.iter().enumerate() {
+        let values = &row[first..first + joint.channels.len()];
+        let mut t = joint.offset;
+        for (c, &v) in joint.channels.iter().zip(values) {
+            if let Channel::Position(a) = *c {
+                t[a.index()] = v;
+            }
+        }
+        let q = compose_axis_angles(joint.channels.iter().zip(values).filter_map(
+            |(c, &v)| match *c {
+                Channel::Rotation(a) => Some((a, v)),
+                Channel::Position(_) => None,
+            },
+        ));
+        local.set(j, f, normalize_or_identity(q), t);
+        first += joint.channels.len();
     }
 }
 
@@ -536,104 +657,160 @@ fn parse_motion_header(cur: &mut Cursor<'_>) -> Result<(usize, usize, f64), BvhE
 
 fn parse_frames(
     cur: &mut Cursor<'_>,
+    skeleton: &Skeleton,
     frames: usize,
     frames_line: usize,
-    channels: usize,
-) -> Result<Vec<f32>, BvhError> {
+) -> Result<PoseColumns, BvhError> {
     // Whatever follows the frame time on its line must be blank.
     let rest = cur.rest_of_line();
     if !rest.text.is_empty() {
         return Err(cur.error(rest, "the end of the `Frame Time:` line"));
     }
     let body = &cur.text[cur.pos..];
-    // Each value takes at least two bytes ("0 "), so a declared count the text cannot hold
-    // is caught before anything is allocated for it.
-    let capacity = frames
-        .checked_mul(channels)
-        .filter(|&n| n <= body.len() / 2 + 1)
-        .unwrap_or(body.len() / 2 + 1);
-    let mut values = Vec::with_capacity(capacity);
-    let mut frame = 0usize;
+    let mut motion = MotionReader::new(skeleton, frames, frames_line, cur.file, body.len());
     for (this_line, raw) in (cur.line..).zip(body.split('\n')) {
         // The first piece is the remainder of the `Frame Time:` line (blank, checked above).
-        let line = raw.strip_suffix('\r').unwrap_or(raw);
-        if line.trim().is_empty() {
-            continue;
+        motion.line(this_line, raw.strip_suffix('\r').unwrap_or(raw))?;
+    }
+    // The end of the text, where missing frames should have been.
+    let last_piece = body.rsplit('\n').next().unwrap_or("");
+    let eof_line = cur.line + body.bytes().filter(|&b| b == b'\n').count();
+    let eof_column = last_piece.trim_end_matches('\r').chars().count() + 1;
+    motion.finish(eof_line, eof_column)
+}
+
+/// Turns motion lines into poses, one line at a time, with the errors of a frame that has
+/// too many or too few values, a value that is not a number, and too many or too few
+/// frames.
+struct MotionReader<'a> {
+    skeleton: &'a Skeleton,
+    file: &'a str,
+    channels: usize,
+    frames: usize,
+    frames_line: usize,
+    frame: usize,
+    row: Vec<f32>,
+    local: PoseColumns,
+}
+
+impl<'a> MotionReader<'a> {
+    /// For `frames` frames of `skeleton` in at most `bytes` bytes of motion text: poses are
+    /// allocated for no more frames than those bytes can hold (two bytes a value, "0 "),
+    /// so a declared count the text cannot hold allocates nothing for it.
+    fn new(
+        skeleton: &'a Skeleton,
+        frames: usize,
+        frames_line: usize,
+        file: &'a str,
+        bytes: usize,
+    ) -> Self {
+        let channels = skeleton.channel_count();
+        let room = bytes / (2 * channels.max(1)) + 1;
+        MotionReader {
+            skeleton,
+            file,
+            channels,
+            frames,
+            frames_line,
+            frame: 0,
+            row: Vec::with_capacity(channels),
+            local: PoseColumns::identity(skeleton.joint_count(), frames.min(room)),
         }
-        if frame == frames {
+    }
+
+    /// One line (without its line ending).
+    fn line(&mut self, this_line: usize, line: &str) -> Result<(), BvhError> {
+        let (channels, frames) = (self.channels, self.frames);
+        if line.trim().is_empty() {
+            return Ok(());
+        }
+        if self.frame == frames {
             let col = line.len() - line.trim_start().len() + 1;
             return Err(error_at(
-                cur.file,
+                self.file,
                 this_line,
                 col,
                 format!(
-                    "end of motion data after {} (`Frames: {frames}` on line {frames_line})",
-                    count(frames, "frame")
+                    "end of motion data after {} (`Frames: {frames}` on line {})",
+                    count(frames, "frame"),
+                    self.frames_line
                 ),
                 format!("a line of values for frame {}", frames + 1),
             ));
         }
-        let mut n = 0usize;
+        self.row.clear();
         for tok in line.split_ascii_whitespace() {
             let column = tok.as_ptr() as usize - line.as_ptr() as usize + 1;
+            let n = self.row.len();
             if n == channels {
                 return Err(error_at(
-                    cur.file,
+                    self.file,
                     this_line,
                     column,
                     format!(
                         "{} in frame {} (one per channel), then the end of the line",
                         count(channels, "value"),
-                        frame + 1
+                        self.frame + 1
                     ),
                     format!("an extra value {}", describe(tok)),
                 ));
             }
             let v = parse_number(tok).ok_or_else(|| {
                 error_at(
-                    cur.file,
+                    self.file,
                     this_line,
                     column,
-                    format!("a number (value {} of frame {})", n + 1, frame + 1),
+                    format!("a number (value {} of frame {})", n + 1, self.frame + 1),
                     describe(tok),
                 )
             })?;
-            values.push(v);
-            n += 1;
+            self.row.push(v);
         }
-        if n < channels {
+        if self.row.len() < channels {
             return Err(error_at(
-                cur.file,
+                self.file,
                 this_line,
                 line.trim_end().len() + 1,
                 format!(
                     "{} in frame {} (one per channel)",
                     count(channels, "value"),
-                    frame + 1
+                    self.frame + 1
                 ),
-                format!("only {} before the end of the line", count(n, "value")),
+                format!(
+                    "only {} before the end of the line",
+                    count(self.row.len(), "value")
+                ),
             ));
         }
-        frame += 1;
+        // (A frame past the poses allocated cannot complete the declared count: the text
+        // is too short for it, and `finish` says so.)
+        if self.frame < self.local.frames() {
+            set_frame(self.skeleton, &mut self.local, self.frame, &self.row);
+        }
+        self.frame += 1;
+        Ok(())
     }
-    if frame < frames {
-        // Point at the end of the text, where the missing frames should have been.
-        let last_piece = body.rsplit('\n').next().unwrap_or("");
-        let eof_line = cur.line + body.bytes().filter(|&b| b == b'\n').count();
-        let eof_column = last_piece.trim_end_matches('\r').chars().count() + 1;
-        return Err(error_at(
-            cur.file,
-            eof_line,
-            eof_column,
-            format!(
-                "{} (`Frames: {frames}` on line {frames_line})",
-                count(frames, "frame")
-            ),
-            format!(
-                "end of file after {} (truncated motion)",
-                count(frame, "frame")
-            ),
-        ));
+
+    /// The poses, once the text ended at `eof_line`, `eof_column`.
+    fn finish(self, eof_line: usize, eof_column: usize) -> Result<PoseColumns, BvhError> {
+        if self.frame < self.frames {
+            return Err(error_at(
+                self.file,
+                eof_line,
+                eof_column,
+                format!(
+                    "{} (`Frames: {}` on line {})",
+                    count(self.frames, "frame"),
+                    self.frames,
+                    self.frames_line
+                ),
+                format!(
+                    "end of file after {} (truncated motion)",
+                    count(self.frame, "frame")
+                ),
+            ));
+        }
+        debug_assert_eq!(self.local.frames(), self.frames);
+        Ok(self.local)
     }
-    Ok(values)
 }
