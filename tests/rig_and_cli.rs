@@ -374,6 +374,33 @@ fn bad_input_is_an_error_not_a_panic() {
         );
         assert!(!err.contains("panicked"), "{err}");
     }
+    // A settings file's mode and samples hold unless a flag asks otherwise (they were
+    // silently replaced by the flags' defaults).
+    let file = dir.join("settings.json");
+    std::fs::write(&file, r#"{"mode": "baseline", "samples": "time"}"#).unwrap();
+    let summary = |extra: &[&str]| {
+        let mut args = vec!["--settings", file.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let out = sim(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out_dir.join("summary.json")).unwrap()).unwrap();
+        (
+            s["mode"].as_str().unwrap().to_string(),
+            s["samples"].as_str().unwrap().to_string(),
+        )
+    };
+    assert_eq!(summary(&[]), ("baseline".into(), "time".into()));
+    std::fs::write(&file, r#"{"min_dwell": 0.5}"#).unwrap();
+    assert_eq!(summary(&[]), ("retargeted".into(), "distance".into()));
+    assert_eq!(
+        summary(&["--baseline", "--time-samples"]),
+        ("baseline".into(), "time".into())
+    );
     // A damaged database is caught before a run: simulate and search verify checksums.
     let mut bytes = std::fs::read(demo).unwrap();
     let at = bytes.len() / 2;

@@ -143,10 +143,12 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// Feet as the clips have them: no footstep prediction, retargeting or IK.
+        /// Feet as the clips have them: no footstep prediction, retargeting or IK (else
+        /// the settings file's `mode`, retargeted by default).
         #[arg(long)]
         baseline: bool,
-        /// Query trajectory samples at times instead of distances.
+        /// Query trajectory samples at times instead of distances (else the settings
+        /// file's `samples`, distances by default).
         #[arg(long)]
         time_samples: bool,
         /// Also write world joint positions (joints.csv).

@@ -38,16 +38,18 @@ pub fn run(o: &Options) -> Result<()> {
         }
         None => Settings::default(),
     };
+    // The flags ask for the baseline or time samples; without them the settings file's
+    // `mode` and `samples` hold (retargeted and distance samples by default).
     let settings = Settings {
         mode: if o.baseline {
             Mode::Baseline
         } else {
-            Mode::Retargeted
+            base.mode
         },
         samples: if o.time_samples {
             TrajectorySamples::Time
         } else {
-            TrajectorySamples::Distance
+            base.samples
         },
         ..base
     };
