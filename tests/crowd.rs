@@ -328,3 +328,38 @@ fn world_joints_do_not_change_the_feet() {
         "the feet depend on whether joints are computed"
     );
 }
+
+#[test]
+fn joints_measured_during_the_run_match_the_joints_kept() {
+    // The run meters pops, bones and penetration frame by frame, so it need not keep the
+    // joints; measured again from kept joints, the figures are the same.
+    let (db, index) = db();
+    let scenario = footfall::sim::Scenario::read(
+        &FsPath::new(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/demo_crowd.json"),
+    )
+    .unwrap();
+    let settings = Settings::default();
+    let (rec, ground) =
+        footfall::sim::run(db, index, &scenario, &settings, 2, true, Budget::Unlimited).unwrap();
+    let mut replayed = rec.clone();
+    replayed.joint_meters.clear();
+    let (kept_none, _) =
+        footfall::sim::run(db, index, &scenario, &settings, 2, false, Budget::Unlimited).unwrap();
+    assert!(
+        kept_none.joints.is_empty(),
+        "no joints kept unless asked for"
+    );
+    for c in 0..rec.names.len() {
+        let online = footfall::sim::posed::measure_character(&rec, ground.as_ref(), c);
+        let again = footfall::sim::posed::measure_character(&replayed, ground.as_ref(), c);
+        let without = footfall::sim::posed::measure_character(&kept_none, ground.as_ref(), c);
+        for m in [&again, &without] {
+            assert_eq!(
+                (m.pops, m.penetrating, m.foot_frames),
+                (online.pops, online.penetrating, online.foot_frames)
+            );
+            assert_eq!(m.bone_error_max, online.bone_error_max);
+            assert_eq!(m.contact, online.contact);
+        }
+    }
+}

@@ -63,8 +63,12 @@ pub struct Recording {
     pub clips: Vec<(String, u32)>,
     /// Per frame, character and foot: the heel and toe sole points of the posed foot.
     pub soles: Vec<[Vec3; 2]>,
-    /// Per frame and character: skeleton index and world joint positions after IK.
+    /// Per frame and character: skeleton index and world joint positions after IK (kept
+    /// only when asked for: `joints.csv`, the viewer).
     pub joints: Vec<(usize, Vec<Vec3>)>,
+    /// Per character: pops, bone lengths and penetration, measured as the run went (empty
+    /// for a recording made otherwise: its `joints` are measured instead).
+    pub joint_meters: Vec<posed::JointMeter>,
     /// Whether `joints.csv` is wanted.
     pub write_joints: bool,
     /// Skeleton parents (for drawing), per skeleton.
@@ -263,6 +267,16 @@ pub fn run(
         write_joints: joints,
         ..Recording::default()
     };
+    rec.joint_meters = vec![posed::JointMeter::default(); goals.len()];
+    // What the joint meters read of the recording (skeleton parents, rest lengths, foot
+    // joints), apart from the frames it collects.
+    let statics = Recording {
+        dt: rec.dt,
+        parents: rec.parents.clone(),
+        rest_lengths: rec.rest_lengths.clone(),
+        foot_joints: rec.foot_joints.clone(),
+        ..Recording::default()
+    };
     // Characters with pauses walk their schedule stretch by stretch.
     let schedules = scenario.schedules()?;
     let mut ids = Vec::with_capacity(schedules.len());
@@ -314,8 +328,17 @@ pub fn run(
                 rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
                 rec.soles.push(f.soles);
             }
-            rec.joints
-                .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            let first_foot = rec.soles.len() - crowd.feet(i).len();
+            rec.joint_meters[i].frame(
+                &statics,
+                ground.as_ref(),
+                Some((crowd.skeleton(i), crowd.joints(i))),
+                &rec.soles[first_foot..],
+            );
+            if joints {
+                rec.joints
+                    .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            }
             let t = crowd.transitions(i) as usize;
             let list = &mut rec.transition_frames[i];
             while list.len() < t {

@@ -43,6 +43,81 @@ impl PosedSamples {
     }
 }
 
+/// The joint-based figures of one character, measured frame by frame as the run goes (so
+/// the joints need not be kept): pops, bone lengths and penetration.
+#[derive(Debug, Clone, Default)]
+pub struct JointMeter {
+    /// The last two frames' joints and skeletons (oldest first).
+    before: [(Option<usize>, Vec<Vec3>); 2],
+    /// Joint-frames whose acceleration exceeds [`POP_ACCELERATION`].
+    pub pops: usize,
+    /// The largest deviation of any bone from its rest length, metres.
+    pub bone_error_max: f64,
+    /// Foot-frames.
+    pub foot_frames: usize,
+    /// Foot-frames with a sole point or a foot or toe joint more than
+    /// [`CONTACT_TOLERANCE`] below the ground.
+    pub penetrating: usize,
+}
+
+impl JointMeter {
+    /// Measures one frame: the character's skeleton and world joints (`None`: not
+    /// recorded), and each foot's heel and toe sole points.
+    pub fn frame(
+        &mut self,
+        rec: &Recording,
+        ground: &dyn Ground,
+        joints: Option<(usize, &[Vec3])>,
+        soles: &[[Vec3; 2]],
+    ) {
+        let foot_joints = joints.and_then(|(s, js)| Some((js, rec.foot_joints.get(s)?)));
+        for (k, &[heel, toe]) in soles.iter().enumerate() {
+            self.foot_frames += 1;
+            let mut lowest = height(ground, heel).min(height(ground, toe));
+            if let Some((js, fj)) = foot_joints
+                && let Some(pair) = fj.get(k)
+                && js.len() > pair[0].max(pair[1])
+            {
+                lowest = lowest
+                    .min(height(ground, js[pair[0]]))
+                    .min(height(ground, js[pair[1]]));
+            }
+            if lowest < -CONTACT_TOLERANCE {
+                self.penetrating += 1;
+            }
+        }
+        let Some((s, js)) = joints else {
+            self.before = Default::default();
+            return;
+        };
+        // Bone lengths.
+        if let (Some(rest), Some(parents)) = (rec.rest_lengths.get(s), rec.parents.get(s)) {
+            for (j, (&len, &p)) in rest.iter().zip(parents).enumerate() {
+                if p < 0 || !len.is_finite() || j >= js.len() || p as usize >= js.len() {
+                    continue;
+                }
+                let d = ((js[j] - js[p as usize]).length() - len).abs() as f64;
+                self.bone_error_max = self.bone_error_max.max(d);
+            }
+        }
+        // Pops: second differences over three frames of one skeleton (the middle one's).
+        let [(s0, a), (s1, b)] = &self.before;
+        if *s0 == Some(s) && *s1 == Some(s) {
+            let limit = POP_ACCELERATION * rec.dt * rec.dt;
+            for j in 0..b.len().min(a.len()).min(js.len()) {
+                let acc = js[j] - 2.0 * b[j] + a[j];
+                self.pops += usize::from(acc.length() > limit);
+            }
+        }
+        // Keep this frame (reusing the oldest buffer: no allocation once warm).
+        self.before.swap(0, 1);
+        let (skel, buf) = &mut self.before[1];
+        *skel = Some(s);
+        buf.clear();
+        buf.extend_from_slice(js);
+    }
+}
+
 /// The figures of the posed skeleton, for one character or a whole run.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct PosedFigures {
@@ -103,37 +178,43 @@ fn height(ground: &dyn Ground, p: Vec3) -> f32 {
         .map_or(f32::INFINITY, |h| p.y - h.height)
 }
 
-/// Measures character `c` of `rec` over `ground`.
+/// Measures character `c` of `rec` over `ground`: contact and slide from the recorded
+/// feet; pops, bones and penetration from the joint meter the run kept for it (or, for a
+/// recording that holds the joints instead, by metering them now).
 pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> PosedSamples {
     let n = rec.names.len();
     let legs = rec.legs;
     let frames = rec.frames;
+    let soles = |f: usize, k: usize| rec.soles[(f * n + c) * legs + k];
+    let meter = match rec.joint_meters.get(c) {
+        Some(m) => m.clone(),
+        None => {
+            let mut m = JointMeter::default();
+            for f in 0..frames {
+                let joints = rec.joints.get(f * n + c).map(|(s, js)| (*s, &js[..]));
+                m.frame(
+                    rec,
+                    ground,
+                    joints,
+                    &rec.soles[(f * n + c) * legs..][..legs],
+                );
+            }
+            m
+        }
+    };
     let mut out = PosedSamples {
         seconds: frames as f64 * rec.dt as f64,
+        foot_frames: meter.foot_frames,
+        penetrating: meter.penetrating,
+        bone_error_max: meter.bone_error_max,
+        pops: meter.pops,
         ..PosedSamples::default()
     };
     let planted = |f: usize, k: usize| rec.feet[(f * n + c) * legs + k][4] > 0.5;
-    let soles = |f: usize, k: usize| rec.soles[(f * n + c) * legs + k];
-    let joints = |f: usize| rec.joints.get(f * n + c);
     for f in 0..frames {
-        // The ankle and toe joints of each foot, when the joints were recorded.
-        let foot_joints = joints(f).and_then(|(s, js)| Some((js, rec.foot_joints.get(*s)?)));
         for k in 0..legs {
             let [heel, toe] = soles(f, k);
             let (hh, ht) = (height(ground, heel), height(ground, toe));
-            out.foot_frames += 1;
-            let mut lowest = hh.min(ht);
-            if let Some((js, fj)) = foot_joints
-                && let Some(pair) = fj.get(k)
-                && js.len() > pair[0].max(pair[1])
-            {
-                lowest = lowest
-                    .min(height(ground, js[pair[0]]))
-                    .min(height(ground, js[pair[1]]));
-            }
-            if lowest < -CONTACT_TOLERANCE {
-                out.penetrating += 1;
-            }
             if planted(f, k) {
                 out.contact.push(hh.min(ht).abs() as f64);
                 if f > 0 && planted(f - 1, k) {
@@ -164,32 +245,6 @@ pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> Pose
                         out.slide.push(d as f64);
                     }
                 }
-            }
-        }
-        // Bone lengths.
-        if let Some((s, js)) = joints(f)
-            && let (Some(rest), Some(parents)) = (rec.rest_lengths.get(*s), rec.parents.get(*s))
-        {
-            for (j, (&len, &p)) in rest.iter().zip(parents).enumerate() {
-                if p < 0 || !len.is_finite() || j >= js.len() {
-                    continue;
-                }
-                let d = ((js[j] - js[p as usize]).length() - len).abs() as f64;
-                out.bone_error_max = out.bone_error_max.max(d);
-            }
-        }
-        // Pops: second differences over three frames of one skeleton.
-        if f >= 1
-            && f + 1 < frames
-            && let (Some((s0, a)), Some((s1, b)), Some((s2, cc))) =
-                (joints(f - 1), joints(f), joints(f + 1))
-            && s0 == s1
-            && s1 == s2
-        {
-            let limit = POP_ACCELERATION * rec.dt * rec.dt;
-            for j in 0..b.len().min(a.len()).min(cc.len()) {
-                let acc = cc[j] - 2.0 * b[j] + a[j];
-                out.pops += usize::from(acc.length() > limit);
             }
         }
     }
