@@ -203,8 +203,12 @@ fn the_viewer_draws_in_a_headless_browser() {
     )
     .unwrap();
     let settings = Settings::default();
+    let keep = footfall::sim::Output {
+        keep: true,
+        ..footfall::sim::Output::default()
+    };
     let (rec, ground) =
-        footfall::sim::run(db, index, &scenario, &settings, 2, true, Budget::Unlimited).unwrap();
+        footfall::sim::run(db, index, &scenario, &settings, 2, &keep, Budget::Unlimited).unwrap();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer-test");
     std::fs::create_dir_all(&out).unwrap();
     let html = out.join("viewer.html");
@@ -339,12 +343,24 @@ fn joints_measured_during_the_run_match_the_joints_kept() {
     )
     .unwrap();
     let settings = Settings::default();
+    let keep = footfall::sim::Output {
+        keep: true,
+        ..footfall::sim::Output::default()
+    };
     let (rec, ground) =
-        footfall::sim::run(db, index, &scenario, &settings, 2, true, Budget::Unlimited).unwrap();
+        footfall::sim::run(db, index, &scenario, &settings, 2, &keep, Budget::Unlimited).unwrap();
     let mut replayed = rec.clone();
-    replayed.joint_meters.clear();
-    let (kept_none, _) =
-        footfall::sim::run(db, index, &scenario, &settings, 2, false, Budget::Unlimited).unwrap();
+    replayed.meters.clear();
+    let (kept_none, _) = footfall::sim::run(
+        db,
+        index,
+        &scenario,
+        &settings,
+        2,
+        &footfall::sim::Output::default(),
+        Budget::Unlimited,
+    )
+    .unwrap();
     assert!(
         kept_none.joints.is_empty(),
         "no joints kept unless asked for"

@@ -58,7 +58,16 @@ fn scenario(name: &str) -> Scenario {
 }
 
 fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summary {
-    let (rec, _) = sim::run(&db.0, &db.1, sc, settings, 2, false, Budget::Unlimited).expect("run");
+    let (rec, _) = sim::run(
+        &db.0,
+        &db.1,
+        sc,
+        settings,
+        2,
+        &sim::Output::default(),
+        Budget::Unlimited,
+    )
+    .expect("run");
     for r in &rec.root {
         assert!(r.iter().all(|v| v.is_finite()), "{}: root {r:?}", sc.name);
     }

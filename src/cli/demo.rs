@@ -247,16 +247,28 @@ fn crowd(
         mode: Mode::Baseline,
         ..Settings::default()
     };
-    let (rec, ground) = sim::run(db, index, &scenario, &retargeted, 2, true, budget)?;
-    let (rec_b, _) = sim::run(db, index, &scenario, &baseline, 2, true, budget)?;
+    let output = |dir| sim::Output {
+        dir: Some(dir),
+        joints: true,
+        keep: true,
+    };
+    let (dir_a, dir_b) = (out_dir.join("retargeted"), out_dir.join("baseline"));
+    let (rec, ground) = sim::run(
+        db,
+        index,
+        &scenario,
+        &retargeted,
+        2,
+        &output(&dir_a),
+        budget,
+    )?;
+    let (rec_b, _) = sim::run(db, index, &scenario, &baseline, 2, &output(&dir_b), budget)?;
     let a = sim::measure(&rec, &scenario, &retargeted)?;
     let b = sim::measure(&rec_b, &scenario, &baseline)?;
     let budget_ms = DEMO_BUDGET.as_secs_f64() * 1e3;
     let times: Vec<f64> = rec.frame_seconds.iter().map(|s| s * 1e3).collect();
     let over = times.iter().filter(|&&t| t > budget_ms).count();
-    let deferred: u32 = rec.deferred.iter().sum();
-    let requests: u32 = rec.requests.iter().sum();
-    let longest = rec.longest_wait.iter().copied().max().unwrap_or(0);
+    let (deferred, requests, longest) = (rec.deferred, rec.requests, rec.longest_wait);
     say!(
         "\nSimulated {} characters for {:.0} s at {:.0} Hz on rolling terrain ({}): paths, stops at goals, strafing, walking backwards.",
         scenario.characters.len(),
@@ -292,8 +304,8 @@ fn crowd(
         a.prediction_uninterrupted_mean_m * 1e3,
         a.footsteps.1
     );
-    sim::write_outputs(&out_dir.join("retargeted"), &rec, &a)?;
-    sim::write_outputs(&out_dir.join("baseline"), &rec_b, &b)?;
+    sim::write_summary(&dir_a, &a)?;
+    sim::write_summary(&dir_b, &b)?;
     sim::viewer::write_viewer(
         &out_dir.join("viewer.html"),
         &scenario.name,

@@ -59,11 +59,15 @@ pub fn run(o: &Options) -> Result<()> {
         &scenario,
         &settings,
         o.threads,
-        o.joints || o.html.is_some(),
+        &sim::Output {
+            dir: Some(o.out),
+            joints: o.joints,
+            keep: o.html.is_some(),
+        },
         Budget::Unlimited,
     )?;
     let summary = sim::measure(&rec, &scenario, &settings)?;
-    sim::write_outputs(o.out, &rec, &summary)?;
+    sim::write_summary(o.out, &summary)?;
     if let Some(html) = o.html {
         // The other mode beside it.
         let other = Settings {
@@ -79,7 +83,10 @@ pub fn run(o: &Options) -> Result<()> {
             &scenario,
             &other,
             o.threads,
-            true,
+            &sim::Output {
+                keep: true,
+                ..sim::Output::default()
+            },
             Budget::Unlimited,
         )?;
         let (a, b) = if settings.mode == Mode::Retargeted {

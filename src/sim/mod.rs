@@ -15,6 +15,7 @@
 //!   chosen frames' future root positions lie from the path's — the measure that compares
 //!   distance-sampled and time-sampled queries.
 
+pub mod meter;
 pub mod plots;
 pub mod posed;
 pub mod scenario;
@@ -38,7 +39,10 @@ pub use scenario::Scenario;
 /// Height below which a foot counts for skating, metres.
 pub const SKATE_HEIGHT: f32 = 0.033;
 
-/// Everything a run produced, frame by frame.
+/// What a run produced. The per-frame vectors (`root`, `feet`, `targets`, `played`,
+/// `soles`, `joints`) are filled only when [`Output::keep`] asks for them (the viewer
+/// draws them); the figures are metered as the run goes ([`Recording::meters`]) and the
+/// CSV files written as it goes, so memory stays flat however long the run.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
     /// Time step.
@@ -63,14 +67,11 @@ pub struct Recording {
     pub clips: Vec<(String, u32)>,
     /// Per frame, character and foot: the heel and toe sole points of the posed foot.
     pub soles: Vec<[Vec3; 2]>,
-    /// Per frame and character: skeleton index and world joint positions after IK (kept
-    /// only when asked for: `joints.csv`, the viewer).
+    /// Per frame and character: skeleton index and world joint positions after IK.
     pub joints: Vec<(usize, Vec<Vec3>)>,
-    /// Per character: pops, bone lengths and penetration, measured as the run went (empty
-    /// for a recording made otherwise: its `joints` are measured instead).
-    pub joint_meters: Vec<posed::JointMeter>,
-    /// Whether `joints.csv` is wanted.
-    pub write_joints: bool,
+    /// Per character: the figures metered as the run went (empty for a recording made
+    /// otherwise: its frames are measured instead).
+    pub meters: Vec<meter::CharacterMeter>,
     /// Skeleton parents (for drawing), per skeleton.
     pub parents: Vec<Vec<i32>>,
     /// Per skeleton: the rest length of every joint's bone (to its parent), or NaN where
@@ -89,12 +90,14 @@ pub struct Recording {
     pub source_pops_per_second: f64,
     /// Seconds per update.
     pub frame_seconds: Vec<f64>,
-    /// Searches deferred per frame.
-    pub deferred: Vec<u32>,
-    /// Searches requested per frame.
-    pub requests: Vec<u32>,
-    /// The longest wait of a request per frame.
-    pub longest_wait: Vec<u32>,
+    /// Searches deferred, over the run.
+    pub deferred: u64,
+    /// Searches requested, over the run.
+    pub requests: u64,
+    /// The longest a request waited, frames.
+    pub longest_wait: u32,
+    /// The database clips the characters played (sorted).
+    pub played_clips: Vec<usize>,
     /// The paths' points (ground plane).
     pub paths: Vec<Vec<Vec3>>,
     /// Mean trajectory error and searches per character.
@@ -178,15 +181,92 @@ pub fn source_pops_per_second(db: &Database, dt: f32, clips: &[usize]) -> f64 {
     }
 }
 
-/// Runs `scenario` on `db` and records it (world joint positions included, for the pose
-/// metrics); `joints` asks for `joints.csv` too.
+/// Where a run's CSV files go and what it keeps in memory.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Output<'a> {
+    /// The folder `root.csv`, `feet.csv`, `footsteps.csv` (and `joints.csv`) are written
+    /// into as the run goes (`None`: no files).
+    pub dir: Option<&'a FsPath>,
+    /// Also write `joints.csv` (world joint positions after IK).
+    pub joints: bool,
+    /// Keep every frame in the [`Recording`] (for the viewer; memory grows with the run).
+    pub keep: bool,
+}
+
+/// The CSV files a run writes as it goes.
+struct CsvFiles {
+    dir: std::path::PathBuf,
+    root: std::io::BufWriter<std::fs::File>,
+    feet: std::io::BufWriter<std::fs::File>,
+    footsteps: std::io::BufWriter<std::fs::File>,
+    joints: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl CsvFiles {
+    fn create(dir: &FsPath, joints: bool) -> Result<CsvFiles> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        let stale = dir.join("joints.csv");
+        if !joints && std::fs::metadata(&stale).is_ok_and(|m| m.is_file()) {
+            // An earlier run's joints must not pass for this run's.
+            std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+        }
+        let mut files = CsvFiles {
+            dir: dir.to_path_buf(),
+            root: create(dir, "root.csv")?,
+            feet: create(dir, "feet.csv")?,
+            footsteps: create(dir, "footsteps.csv")?,
+            joints: if joints {
+                Some(create(dir, "joints.csv")?)
+            } else {
+                None
+            },
+        };
+        let e = files.io("root.csv");
+        writeln!(files.root, "frame,time,character,x,y,z,yaw,clip,clip_frame").map_err(e)?;
+        let e = files.io("feet.csv");
+        writeln!(
+            files.feet,
+            "frame,time,character,foot,x,y,z,yaw,planted,heel_x,heel_y,heel_z,toe_x,toe_y,toe_z"
+        )
+        .map_err(e)?;
+        let e = files.io("footsteps.csv");
+        writeln!(
+            files.footsteps,
+            "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
+        )
+        .map_err(e)?;
+        if let Some(w) = files.joints.as_mut() {
+            writeln!(w, "frame,time,character,joint,x,y,z")
+                .map_err(|e| Error::io(dir.join("joints.csv"), e))?;
+        }
+        Ok(files)
+    }
+
+    fn io(&self, name: &str) -> impl Fn(std::io::Error) -> Error + use<> {
+        let p = self.dir.join(name);
+        move |e| Error::io(&p, e)
+    }
+
+    fn finish(mut self) -> Result<()> {
+        self.root.flush().map_err(self.io("root.csv"))?;
+        self.feet.flush().map_err(self.io("feet.csv"))?;
+        self.footsteps.flush().map_err(self.io("footsteps.csv"))?;
+        if let Some(mut w) = self.joints.take() {
+            w.flush().map_err(self.io("joints.csv"))?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs `scenario` on `db`, metering every character as it goes, writing the CSV files
+/// `output` asks for as it goes and keeping the frames it asks to keep.
 pub fn run(
     db: &Database,
     index: &SearchIndex,
     scenario: &Scenario,
     settings: &Settings,
     threads: usize,
-    joints: bool,
+    output: &Output,
     budget: Budget,
 ) -> Result<(Recording, Box<dyn Ground>)> {
     scenario.validate().map_err(Error::InvalidArgument)?;
@@ -264,10 +344,17 @@ pub fn run(
                 )
             })
             .collect(),
-        write_joints: joints,
         ..Recording::default()
     };
-    rec.joint_meters = vec![posed::JointMeter::default(); goals.len()];
+    rec.meters = vec![meter::CharacterMeter::default(); goals.len()];
+    let mut files = match output.dir {
+        Some(dir) => Some(CsvFiles::create(dir, output.joints)?),
+        None => None,
+    };
+    let keep = output.keep;
+    let (mut feet_now, mut soles_now) = (Vec::new(), Vec::new());
+    let mut played = std::collections::BTreeSet::new();
+    let mut last_played = vec![u32::MAX; goals.len()];
     // What the joint meters read of the recording (skeleton parents, rest lengths, foot
     // joints), apart from the frames it collects.
     let statics = Recording {
@@ -302,42 +389,68 @@ pub fn run(
             }
         }
         rec.frame_seconds.push(t0.elapsed().as_secs_f64());
-        rec.deferred.push(stats.deferred as u32);
-        rec.requests.push(stats.requests as u32);
-        rec.longest_wait.push(stats.longest_wait);
+        rec.deferred += stats.deferred as u64;
+        rec.requests += stats.requests as u64;
+        rec.longest_wait = rec.longest_wait.max(stats.longest_wait);
         rec.transitions += stats.transitions;
         rec.no_match += stats.no_match;
+        let time = frame as f32 * scenario.dt;
         for i in 0..crowd.len() {
             let p = crowd.position(i);
-            rec.root.push([p.x, p.y, p.z, crowd.yaw(i)]);
-            rec.played.push(crowd.frame(i));
+            let root = [p.x, p.y, p.z, crowd.yaw(i)];
+            let g = crowd.frame(i);
+            if g != last_played[i] {
+                last_played[i] = g;
+                if let Some((clip, _)) = db.clip_of_frame(g as usize) {
+                    played.insert(clip);
+                }
+            }
+            feet_now.clear();
+            soles_now.clear();
             for f in crowd.feet(i) {
                 let fb = f.footbase;
-                let g = ground
+                let h = ground
                     .ground_under(fb.position.x, fb.position.z, fb.position.y)
                     .map_or(0.0, |h| h.height);
-                rec.feet.push([
+                feet_now.push([
                     fb.position.x,
                     fb.position.y,
                     fb.position.z,
                     fb.yaw,
                     f32::from(u8::from(f.planted)),
-                    g,
+                    h,
                 ]);
-                let (t, n) = (f.target.position, f.next.position);
-                rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
-                rec.soles.push(f.soles);
+                soles_now.push(f.soles);
+                if keep {
+                    let (t, n) = (f.target.position, f.next.position);
+                    rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
+                }
             }
-            let first_foot = rec.soles.len() - crowd.feet(i).len();
-            rec.joint_meters[i].frame(
+            let skeleton = crowd.skeleton(i);
+            let joints = crowd.joints(i);
+            rec.meters[i].frame(
                 &statics,
                 ground.as_ref(),
-                Some((crowd.skeleton(i), crowd.joints(i))),
-                &rec.soles[first_foot..],
+                &goals[i].path,
+                frames,
+                meter::CharacterFrame {
+                    root,
+                    feet: &feet_now,
+                    soles: &soles_now,
+                    joints: Some((skeleton, joints)),
+                },
             );
-            if joints {
-                rec.joints
-                    .push((crowd.skeleton(i), crowd.joints(i).to_vec()));
+            if let Some(w) = files.as_mut() {
+                write_rows(
+                    w, &rec, frame, time, i, root, g, &feet_now, &soles_now, joints,
+                )?;
+            }
+            if keep {
+                rec.root.push(root);
+                rec.played.push(g);
+                rec.feet.extend_from_slice(&feet_now);
+                rec.soles.extend_from_slice(&soles_now);
+                rec.joints.push((skeleton, joints.to_vec()));
             }
             let t = crowd.transitions(i) as usize;
             let list = &mut rec.transition_frames[i];
@@ -353,14 +466,18 @@ pub fn run(
             if e.interrupted && e.predicted.is_none() {
                 rec.cut_swings[c] += 1;
             }
-            rec.footsteps.push((
+            let step = (
                 c,
                 e.foot as usize,
                 frame,
                 e.landed,
                 e.predicted.unwrap_or(Vec3::NAN),
                 e.interrupted,
-            ));
+            );
+            if let Some(w) = files.as_mut() {
+                write_footstep(w, &rec.names, &step)?;
+            }
+            rec.footsteps.push(step);
         }
     }
     rec.frames = frames;
@@ -368,15 +485,91 @@ pub fn run(
         .map(|i| crowd.trajectory_error(i))
         .collect();
     rec.arrived = (0..crowd.len()).map(|i| crowd.arrived(i)).collect();
-    let mut played: Vec<usize> = rec
-        .played
-        .iter()
-        .filter_map(|&g| db.clip_of_frame(g as usize).map(|(clip, _)| clip))
-        .collect();
-    played.sort_unstable();
-    played.dedup();
-    rec.source_pops_per_second = source_pops_per_second(db, scenario.dt, &played);
+    rec.played_clips = played.into_iter().collect();
+    rec.source_pops_per_second = source_pops_per_second(db, scenario.dt, &rec.played_clips);
+    if let Some(f) = files {
+        f.finish()?;
+    }
     Ok((rec, ground))
+}
+
+/// One character's rows of one frame in `root.csv`, `feet.csv` and `joints.csv`.
+#[allow(clippy::too_many_arguments)]
+fn write_rows(
+    w: &mut CsvFiles,
+    rec: &Recording,
+    f: usize,
+    time: f32,
+    c: usize,
+    r: [f32; 4],
+    played: u32,
+    feet: &[[f32; 6]],
+    soles: &[[Vec3; 2]],
+    joints: &[Vec3],
+) -> Result<()> {
+    let name = &rec.names[c];
+    let k = rec
+        .clips
+        .partition_point(|c| c.1 <= played)
+        .saturating_sub(1);
+    let (clip, first) = rec.clips.get(k).map_or(("", 0), |c| (c.0.as_str(), c.1));
+    writeln!(
+        w.root,
+        "{f},{time:.5},{name},{:.5},{:.5},{:.5},{:.5},{clip},{}",
+        r[0],
+        r[1],
+        r[2],
+        r[3],
+        played.saturating_sub(first)
+    )
+    .map_err(w.io("root.csv"))?;
+    for (k, (v, [h, t])) in feet.iter().zip(soles).enumerate() {
+        writeln!(
+            w.feet,
+            "{f},{time:.5},{name},{k},{:.5},{:.5},{:.5},{:.5},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
+            v[0], v[1], v[2], v[3], v[4] as u8, h.x, h.y, h.z, t.x, t.y, t.z
+        )
+        .map_err(w.io("feet.csv"))?;
+    }
+    if let Some(out) = w.joints.as_mut() {
+        let p = w.dir.join("joints.csv");
+        for (j, p3) in joints.iter().enumerate() {
+            writeln!(
+                out,
+                "{f},{time:.5},{name},{j},{:.5},{:.5},{:.5}",
+                p3.x, p3.y, p3.z
+            )
+            .map_err(|e| Error::io(&p, e))?;
+        }
+    }
+    Ok(())
+}
+
+/// One landed footstep's row in `footsteps.csv`.
+fn write_footstep(
+    w: &mut CsvFiles,
+    names: &[String],
+    (c, k, f, l, p, _): &(usize, usize, usize, Vec3, Vec3, bool),
+) -> Result<()> {
+    let opt = |v: f32| {
+        if v.is_finite() {
+            format!("{v:.5}")
+        } else {
+            String::new()
+        }
+    };
+    writeln!(
+        w.footsteps,
+        "{},{k},{f},{:.5},{:.5},{:.5},{},{},{}",
+        names[*c],
+        l.x,
+        l.y,
+        l.z,
+        opt(p.x),
+        opt(p.y),
+        opt(p.z)
+    )
+    .map_err(w.io("footsteps.csv"))
 }
 
 /// Metrics of one character.
@@ -511,7 +704,6 @@ pub struct Summary {
 /// Measures a recording.
 pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Result<Summary> {
     let n = rec.names.len();
-    let legs = rec.legs;
     let goals = scenario.goals()?;
     let frames = rec.frames;
     let mut chars = Vec::with_capacity(n);
@@ -531,27 +723,8 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
             arrived: rec.arrived.get(c).copied().unwrap_or(false),
             ..CharacterMetrics::default()
         };
-        let foot = |f: usize, k: usize| rec.feet[(f * n + c) * legs + k];
-        let (mut s, mut cnt) = (0.0f64, 0usize);
-        let (mut sp, mut cp) = (0.0f64, 0usize);
-        for f in 1..frames {
-            for k in 0..legs {
-                let (a, b) = (foot(f - 1, k), foot(f, k));
-                let h = 0.5 * ((a[1] - a[5]) + (b[1] - b[5]));
-                let disp = ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
-                let mut v = 0.0;
-                if h < SKATE_HEIGHT && disp.is_finite() {
-                    let w = 2.0 - 2f32.powf(h.max(0.0) / SKATE_HEIGHT);
-                    v = (disp * w) as f64;
-                }
-                s += v;
-                cnt += 1;
-                if a[4] > 0.5 && b[4] > 0.5 {
-                    sp += v;
-                    cp += 1;
-                }
-            }
-        }
+        let meter = rec.meters.get(c).cloned().unwrap_or_default();
+        let ((s, cnt), (sp, cp)) = (meter.skate, meter.skate_planted);
         m.skate_weighted_planted_mm_per_frame = if cp > 0 { sp / cp as f64 * 1000.0 } else { 0.0 };
         m.skate_weighted_mm_per_frame = if cnt > 0 {
             s / cnt as f64 * 1000.0
@@ -562,13 +735,12 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         skate_count += cnt;
         skate_planted_sum += sp;
         skate_planted_count += cp;
-
         // The posed skeleton against the ground.
-        let mut p = posed::measure_character(rec, ground.as_ref(), c);
-        m.planted_foot_frames = p.contact.len();
-        m.posed = posed::PosedFigures::of(&mut p.clone());
+        let p = posed::measure_character(rec, ground.as_ref(), c);
+        m.planted_foot_frames = p.contact.count() as usize;
+        m.posed = posed::PosedFigures::of(&p);
         let seconds_c = p.seconds;
-        all_posed.append(&mut p);
+        all_posed.append(&p);
         let tf = rec.transition_frames.get(c).map_or(&[][..], |v| &v[..]);
         m.transitions = tf.len();
         transitions += tf.len();
@@ -623,47 +795,28 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
             m.prediction_p95_m = posed::quantile(&mut errs, 0.95);
         }
         let path = &goals[c].path;
-        let (mut sq, mut mx) = (0.0f64, 0.0f64);
-        for f in 0..frames {
-            let r = rec.root[f * n + c];
-            let p = Vec3::new(r[0], 0.0, r[2]);
-            let q = path.position(path.closest(p));
-            let d = Vec3::new(p.x - q.x, 0.0, p.z - q.z).length() as f64;
-            sq += d * d;
-            mx = mx.max(d);
-        }
-        m.path_rms_m = if frames > 0 {
-            (sq / frames as f64).sqrt()
+        let (sq, metered, mx) = meter.path;
+        m.path_rms_m = if metered > 0 {
+            (sq / metered as f64).sqrt()
         } else {
             0.0
         };
         m.path_max_m = mx;
         path_sq += sq;
-        path_count += frames;
+        path_count += metered;
         path_max = path_max.max(mx);
-        if goals[c].stop_at_end && frames > 0 {
+        if goals[c].stop_at_end && meter.frames > 0 {
             let end = path.position(path.length());
-            let r = rec.root[(frames - 1) * n + c];
+            let r = meter.last_root;
             m.stop_root_m = Some(((r[0] - end.x).powi(2) + (r[2] - end.z).powi(2)).sqrt() as f64);
-            let mid = (0..legs)
-                .map(|k| {
-                    let f = foot(frames - 1, k);
-                    Vec3::new(f[0], 0.0, f[2])
-                })
+            let feet = &meter.last_feet;
+            let mid = feet
+                .iter()
+                .map(|f| Vec3::new(f[0], 0.0, f[2]))
                 .sum::<Vec3>()
-                / legs as f32;
+                / feet.len().max(1) as f32;
             m.stop_feet_m = Some(Vec3::new(mid.x - end.x, 0.0, mid.z - end.z).length() as f64);
-            let window = ((0.25 / rec.dt).round() as usize).max(1).min(frames - 1);
-            let mut v = 0.0f64;
-            for f in frames - window..frames {
-                for k in 0..legs {
-                    let (a, b) = (foot(f - 1, k), foot(f, k));
-                    let d = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2))
-                        .sqrt();
-                    v = v.max((d / rec.dt) as f64);
-                }
-            }
-            m.feet_speed_at_end = Some(v);
+            m.feet_speed_at_end = Some(meter.feet_speed_at_end);
         }
         let (e, k) = rec.trajectory_error.get(c).copied().unwrap_or((0.0, 0));
         m.trajectory_error_m = e;
@@ -688,7 +841,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         } else {
             0.0
         },
-        posed: posed::PosedFigures::of(&mut all_posed),
+        posed: posed::PosedFigures::of(&all_posed),
         source_pops_per_second: rec.source_pops_per_second,
         transitions_per_second: if all_posed.seconds > 0.0 {
             transitions as f64 / all_posed.seconds
@@ -807,127 +960,9 @@ fn create(dir: &FsPath, name: &str) -> Result<std::io::BufWriter<std::fs::File>>
         .map_err(|e| Error::io(&p, e))
 }
 
-/// Writes `root.csv`, `feet.csv`, `footsteps.csv`, `joints.csv` (when recorded) and
-/// `summary.json` into `dir`.
-pub fn write_outputs(dir: &FsPath, rec: &Recording, summary: &Summary) -> Result<()> {
+/// Writes `summary.json` into `dir` (the run wrote its CSV files there as it went).
+pub fn write_summary(dir: &FsPath, summary: &Summary) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let n = rec.names.len();
-    let legs = rec.legs;
-    let io = |p: &str| {
-        let p = dir.join(p);
-        move |e: std::io::Error| Error::io(&p, e)
-    };
-    let mut w = create(dir, "root.csv")?;
-    writeln!(w, "frame,time,character,x,y,z,yaw,clip,clip_frame").map_err(io("root.csv"))?;
-    for f in 0..rec.frames {
-        for c in 0..n {
-            let r = rec.root[f * n + c];
-            let g = rec.played.get(f * n + c).copied().unwrap_or(0);
-            let k = rec.clips.partition_point(|c| c.1 <= g).saturating_sub(1);
-            let (clip, first) = rec.clips.get(k).map_or(("", 0), |c| (c.0.as_str(), c.1));
-            writeln!(
-                w,
-                "{f},{:.5},{},{:.5},{:.5},{:.5},{:.5},{clip},{}",
-                f as f32 * rec.dt,
-                rec.names[c],
-                r[0],
-                r[1],
-                r[2],
-                r[3],
-                g - first
-            )
-            .map_err(io("root.csv"))?;
-        }
-    }
-    w.flush().map_err(io("root.csv"))?;
-    let mut w = create(dir, "feet.csv")?;
-    writeln!(
-        w,
-        "frame,time,character,foot,x,y,z,yaw,planted,heel_x,heel_y,heel_z,toe_x,toe_y,toe_z"
-    )
-    .map_err(io("feet.csv"))?;
-    for f in 0..rec.frames {
-        for c in 0..n {
-            for k in 0..legs {
-                let v = rec.feet[(f * n + c) * legs + k];
-                let [h, t] = rec.soles[(f * n + c) * legs + k];
-                writeln!(
-                    w,
-                    "{f},{:.5},{},{k},{:.5},{:.5},{:.5},{:.5},{},{:.5},{:.5},{:.5},{:.5},{:.5},{:.5}",
-                    f as f32 * rec.dt,
-                    rec.names[c],
-                    v[0],
-                    v[1],
-                    v[2],
-                    v[3],
-                    v[4] as u8,
-                    h.x,
-                    h.y,
-                    h.z,
-                    t.x,
-                    t.y,
-                    t.z
-                )
-                .map_err(io("feet.csv"))?;
-            }
-        }
-    }
-    w.flush().map_err(io("feet.csv"))?;
-    let mut w = create(dir, "footsteps.csv")?;
-    writeln!(
-        w,
-        "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
-    )
-    .map_err(io("footsteps.csv"))?;
-    for (c, k, f, l, p, _) in &rec.footsteps {
-        let opt = |v: f32| {
-            if v.is_finite() {
-                format!("{v:.5}")
-            } else {
-                String::new()
-            }
-        };
-        writeln!(
-            w,
-            "{},{k},{f},{:.5},{:.5},{:.5},{},{},{}",
-            rec.names[*c],
-            l.x,
-            l.y,
-            l.z,
-            opt(p.x),
-            opt(p.y),
-            opt(p.z)
-        )
-        .map_err(io("footsteps.csv"))?;
-    }
-    w.flush().map_err(io("footsteps.csv"))?;
-    if !rec.write_joints || rec.joints.is_empty() {
-        // An earlier run's joints must not pass for this run's.
-        let stale = dir.join("joints.csv");
-        if std::fs::metadata(&stale).is_ok_and(|m| m.is_file()) {
-            std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
-        }
-    }
-    if rec.write_joints && !rec.joints.is_empty() {
-        let mut w = create(dir, "joints.csv")?;
-        writeln!(w, "frame,time,character,joint,x,y,z").map_err(io("joints.csv"))?;
-        for (i, (_, js)) in rec.joints.iter().enumerate() {
-            let (f, c) = (i / n, i % n);
-            for (j, p) in js.iter().enumerate() {
-                writeln!(
-                    w,
-                    "{f},{:.5},{},{j},{:.5},{:.5},{:.5}",
-                    f as f32 * rec.dt,
-                    rec.names[c],
-                    p.x,
-                    p.y,
-                    p.z
-                )
-                .map_err(io("joints.csv"))?;
-            }
-        }
-        w.flush().map_err(io("joints.csv"))?;
-    }
     let json = crate::error::to_json_pretty(summary)?;
     let p = dir.join("summary.json");
     std::fs::write(&p, json + "\n").map_err(|e| Error::io(&p, e))?;

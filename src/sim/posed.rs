@@ -6,17 +6,130 @@ use glam::Vec3;
 use super::{CONTACT_TOLERANCE, POP_ACCELERATION, Recording};
 use crate::runtime::ground::Ground;
 
-/// The raw samples of one character (kept for percentiles over many characters).
+/// A distribution of non-negative values (metres) kept in logarithmic bins 0.5 % wide:
+/// the count, sum, smallest and largest exactly, quantiles to within half a bin. Memory
+/// grows with the spread of the values, not their number, so a run of any length meters
+/// in the same space.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Distribution {
+    bins: std::collections::BTreeMap<i32, u64>,
+    count: u64,
+    sum: f64,
+    min: f64,
+    max: f64,
+}
+
+/// Values at or below this share the lowest bin, metres.
+const DISTRIBUTION_FLOOR: f64 = 1e-9;
+/// The bins' relative width.
+const DISTRIBUTION_STEP: f64 = 0.005;
+
+impl Distribution {
+    /// Adds `v` (negative counts as 0; NaN is ignored).
+    pub fn push(&mut self, v: f64) {
+        if v.is_nan() {
+            return;
+        }
+        let v = v.max(0.0);
+        let bin = if v <= DISTRIBUTION_FLOOR {
+            i32::MIN
+        } else {
+            ((v / DISTRIBUTION_FLOOR).ln() / DISTRIBUTION_STEP.ln_1p()).floor() as i32
+        };
+        *self.bins.entry(bin).or_insert(0) += 1;
+        if self.count == 0 {
+            (self.min, self.max) = (v, v);
+        } else {
+            self.min = self.min.min(v);
+            self.max = self.max.max(v);
+        }
+        self.count += 1;
+        self.sum += v;
+    }
+
+    /// Adds every value of `other`.
+    pub fn merge(&mut self, other: &Distribution) {
+        if other.count == 0 {
+            return;
+        }
+        for (&b, &n) in &other.bins {
+            *self.bins.entry(b).or_insert(0) += n;
+        }
+        if self.count == 0 {
+            (self.min, self.max) = (other.min, other.max);
+        } else {
+            self.min = self.min.min(other.min);
+            self.max = self.max.max(other.max);
+        }
+        self.count += other.count;
+        self.sum += other.sum;
+    }
+
+    /// How many values.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Their mean (0 when empty).
+    pub fn mean(&self) -> f64 {
+        if self.count == 0 {
+            0.0
+        } else {
+            self.sum / self.count as f64
+        }
+    }
+
+    /// The smallest (0 when empty).
+    pub fn min(&self) -> f64 {
+        self.min
+    }
+
+    /// The largest (0 when empty).
+    pub fn max(&self) -> f64 {
+        self.max
+    }
+
+    /// The `q` quantile (nearest rank, as [`quantile`]; 0 when empty): the middle of its
+    /// bin, within the smallest and largest value.
+    pub fn quantile(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let rank = ((self.count - 1) as f64 * q.clamp(0.0, 1.0)).round() as u64;
+        let mut seen = 0u64;
+        for (&b, &n) in &self.bins {
+            seen += n;
+            if seen > rank {
+                let v = if b == i32::MIN {
+                    0.0
+                } else {
+                    DISTRIBUTION_FLOOR * (DISTRIBUTION_STEP.ln_1p() * (b as f64 + 0.5)).exp()
+                };
+                return v.clamp(self.min, self.max);
+            }
+        }
+        self.max
+    }
+}
+
+/// What the posed-skeleton figures of one character (or many) are made of.
 #[derive(Debug, Clone, Default)]
 pub struct PosedSamples {
     /// Per planted foot-frame: the lowest sole point's distance from the ground under it
     /// (absolute), metres.
-    pub contact: Vec<f64>,
+    pub contact: Distribution,
+    /// Planted foot-frames beyond [`CONTACT_TOLERANCE`].
+    pub contact_over: u64,
     /// Per pair of consecutive planted frames of a foot: how far the sole point in contact
     /// moved horizontally, metres: the one that moved least of those on the ground
     /// (within [`CONTACT_TOLERANCE`]) at both frames (a foot rolling about the point that
     /// is down holds), else the lower one now.
-    pub slide: Vec<f64>,
+    pub slide: Distribution,
     /// Foot-frames.
     pub foot_frames: usize,
     /// Foot-frames with a sole point or a foot or toe joint more than
@@ -31,15 +144,102 @@ pub struct PosedSamples {
 }
 
 impl PosedSamples {
-    /// Moves `other`'s samples into these.
-    pub fn append(&mut self, other: &mut PosedSamples) {
-        self.contact.append(&mut other.contact);
-        self.slide.append(&mut other.slide);
+    /// Adds `other`'s samples to these.
+    pub fn append(&mut self, other: &PosedSamples) {
+        self.contact.merge(&other.contact);
+        self.contact_over += other.contact_over;
+        self.slide.merge(&other.slide);
         self.foot_frames += other.foot_frames;
         self.penetrating += other.penetrating;
         self.bone_error_max = self.bone_error_max.max(other.bone_error_max);
         self.pops += other.pops;
         self.seconds += other.seconds;
+    }
+}
+
+/// The posed-skeleton figures of one character, metered frame by frame as the run goes:
+/// contact and slide from the sole points, the rest from the joints ([`JointMeter`]).
+#[derive(Debug, Clone, Default)]
+pub struct PosedMeter {
+    /// Pops, bones and penetration.
+    pub joints: JointMeter,
+    /// Contact and slide so far (with the joint meter's counts once taken by
+    /// [`PosedMeter::samples`]).
+    contact: Distribution,
+    contact_over: u64,
+    slide: Distribution,
+    /// Last frame's sole points and planted flags per foot.
+    before: Vec<([Vec3; 2], bool)>,
+    frames: usize,
+}
+
+impl PosedMeter {
+    /// Measures one frame: the character's skeleton and world joints (`None`: not
+    /// recorded), each foot's heel and toe sole points and whether it is planted.
+    pub fn frame(
+        &mut self,
+        rec: &Recording,
+        ground: &dyn Ground,
+        joints: Option<(usize, &[Vec3])>,
+        soles: &[[Vec3; 2]],
+        planted: impl Fn(usize) -> bool,
+    ) {
+        self.joints.frame(rec, ground, joints, soles);
+        let first = self.before.is_empty();
+        self.before.resize(soles.len(), ([Vec3::ZERO; 2], false));
+        for (k, &[heel, toe]) in soles.iter().enumerate() {
+            let now = planted(k);
+            let ([ph, pt], was) = self.before[k];
+            if now {
+                let (hh, ht) = (height(ground, heel), height(ground, toe));
+                let c = hh.min(ht).abs() as f64;
+                self.contact.push(c);
+                self.contact_over += u64::from(c > CONTACT_TOLERANCE as f64);
+                if !first && was {
+                    let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
+                    // The foot holds if a sole point on the ground (within the tolerance) at
+                    // both frames stays put: rolling from heel to toe about the point that
+                    // is down is not sliding. Without one, the lower point now.
+                    let near = |now: f32, before: Vec3| {
+                        now.abs() <= CONTACT_TOLERANCE
+                            && height(ground, before).abs() <= CONTACT_TOLERANCE
+                    };
+                    let mut d = f32::INFINITY;
+                    if near(hh, ph) {
+                        d = d.min(moved(heel, ph));
+                    }
+                    if near(ht, pt) {
+                        d = d.min(moved(toe, pt));
+                    }
+                    if !d.is_finite() {
+                        d = if hh <= ht {
+                            moved(heel, ph)
+                        } else {
+                            moved(toe, pt)
+                        };
+                    }
+                    if d.is_finite() {
+                        self.slide.push(d as f64);
+                    }
+                }
+            }
+            self.before[k] = ([heel, toe], now);
+        }
+        self.frames += 1;
+    }
+
+    /// The samples so far, over `dt`-second frames.
+    pub fn samples(&self, dt: f32) -> PosedSamples {
+        PosedSamples {
+            contact: self.contact.clone(),
+            contact_over: self.contact_over,
+            slide: self.slide.clone(),
+            foot_frames: self.joints.foot_frames,
+            penetrating: self.joints.penetrating,
+            bone_error_max: self.joints.bone_error_max,
+            pops: self.joints.pops,
+            seconds: self.frames as f64 * dt as f64,
+        }
     }
 }
 
@@ -142,21 +342,19 @@ pub struct PosedFigures {
 }
 
 impl PosedFigures {
-    /// The figures of `p` (sorts its samples).
-    pub fn of(p: &mut PosedSamples) -> PosedFigures {
-        let limit = CONTACT_TOLERANCE as f64;
-        let over = p.contact.iter().filter(|&&h| h > limit).count();
+    /// The figures of `p`.
+    pub fn of(p: &PosedSamples) -> PosedFigures {
         PosedFigures {
-            contact_mean_m: mean(&p.contact),
+            contact_mean_m: p.contact.mean(),
             contact_over_1cm: if p.contact.is_empty() {
                 0.0
             } else {
-                over as f64 / p.contact.len() as f64
+                p.contact_over as f64 / p.contact.count() as f64
             },
-            contact_p99_m: quantile(&mut p.contact, 0.99),
-            slide_mean_mm: mean(&p.slide) * 1e3,
-            slide_max_mm: p.slide.iter().copied().fold(0.0, f64::max) * 1e3,
-            slide_p99_mm: quantile(&mut p.slide, 0.99) * 1e3,
+            contact_p99_m: p.contact.quantile(0.99),
+            slide_mean_mm: p.slide.mean() * 1e3,
+            slide_max_mm: p.slide.max() * 1e3,
+            slide_p99_mm: p.slide.quantile(0.99) * 1e3,
             penetration: if p.foot_frames > 0 {
                 p.penetrating as f64 / p.foot_frames as f64
             } else {
@@ -178,77 +376,22 @@ fn height(ground: &dyn Ground, p: Vec3) -> f32 {
         .map_or(f32::INFINITY, |h| p.y - h.height)
 }
 
-/// Measures character `c` of `rec` over `ground`: contact and slide from the recorded
-/// feet; pops, bones and penetration from the joint meter the run kept for it (or, for a
-/// recording that holds the joints instead, by metering them now).
+/// Measures character `c` of `rec` over `ground`: the meter the run kept for it, or, for
+/// a recording that holds its frames instead, those frames metered now.
 pub fn measure_character(rec: &Recording, ground: &dyn Ground, c: usize) -> PosedSamples {
-    let n = rec.names.len();
-    let legs = rec.legs;
-    let frames = rec.frames;
-    let soles = |f: usize, k: usize| rec.soles[(f * n + c) * legs + k];
-    let meter = match rec.joint_meters.get(c) {
-        Some(m) => m.clone(),
-        None => {
-            let mut m = JointMeter::default();
-            for f in 0..frames {
-                let joints = rec.joints.get(f * n + c).map(|(s, js)| (*s, &js[..]));
-                m.frame(
-                    rec,
-                    ground,
-                    joints,
-                    &rec.soles[(f * n + c) * legs..][..legs],
-                );
-            }
-            m
-        }
-    };
-    let mut out = PosedSamples {
-        seconds: frames as f64 * rec.dt as f64,
-        foot_frames: meter.foot_frames,
-        penetrating: meter.penetrating,
-        bone_error_max: meter.bone_error_max,
-        pops: meter.pops,
-        ..PosedSamples::default()
-    };
-    let planted = |f: usize, k: usize| rec.feet[(f * n + c) * legs + k][4] > 0.5;
-    for f in 0..frames {
-        for k in 0..legs {
-            let [heel, toe] = soles(f, k);
-            let (hh, ht) = (height(ground, heel), height(ground, toe));
-            if planted(f, k) {
-                out.contact.push(hh.min(ht).abs() as f64);
-                if f > 0 && planted(f - 1, k) {
-                    let [ph, pt] = soles(f - 1, k);
-                    let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
-                    // The foot holds if a sole point on the ground (within the tolerance) at
-                    // both frames stays put: rolling from heel to toe about the point that
-                    // is down is not sliding. Without one, the lower point now.
-                    let near = |now: f32, before: Vec3| {
-                        now.abs() <= CONTACT_TOLERANCE
-                            && height(ground, before).abs() <= CONTACT_TOLERANCE
-                    };
-                    let mut d = f32::INFINITY;
-                    if near(hh, ph) {
-                        d = d.min(moved(heel, ph));
-                    }
-                    if near(ht, pt) {
-                        d = d.min(moved(toe, pt));
-                    }
-                    if !d.is_finite() {
-                        d = if hh <= ht {
-                            moved(heel, ph)
-                        } else {
-                            moved(toe, pt)
-                        };
-                    }
-                    if d.is_finite() {
-                        out.slide.push(d as f64);
-                    }
-                }
-            }
-        }
+    if let Some(m) = rec.meters.get(c) {
+        return m.posed.samples(rec.dt);
     }
-    out
+    let (n, legs) = (rec.names.len(), rec.legs);
+    let mut m = PosedMeter::default();
+    for f in 0..rec.frames {
+        let at = (f * n + c) * legs;
+        let joints = rec.joints.get(f * n + c).map(|(s, js)| (*s, &js[..]));
+        m.frame(rec, ground, joints, &rec.soles[at..at + legs], |k| {
+            rec.feet[at + k][4] > 0.5
+        });
+    }
+    m.samples(rec.dt)
 }
 
 /// The `q` quantile of `v` (nearest rank; 0 when empty). Sorts `v`.
@@ -298,14 +441,48 @@ mod tests {
     }
 
     #[test]
+    fn distributions_give_quantiles_within_half_a_bin() {
+        // Against the exact nearest-rank quantile of the same values.
+        let mut exact: Vec<f64> = (1..=10_000)
+            .map(|i| (i as f64 * 0.37).sin().abs() * 0.05)
+            .collect();
+        let mut d = Distribution::default();
+        for &v in &exact {
+            d.push(v);
+        }
+        let (mut a, mut b) = (Distribution::default(), Distribution::default());
+        for (i, &v) in exact.iter().enumerate() {
+            if i % 2 == 0 { a.push(v) } else { b.push(v) }
+        }
+        a.merge(&b);
+        assert_eq!((a.count(), a.min(), a.max()), (d.count(), d.min(), d.max()));
+        assert!((a.mean() - d.mean()).abs() < 1e-12);
+        for q in [0.01, 0.5, 0.99] {
+            assert_eq!(a.quantile(q), d.quantile(q));
+        }
+        assert_eq!(d.count(), 10_000);
+        assert!((d.mean() - mean(&exact)).abs() < 1e-12);
+        for q in [0.0, 0.1, 0.5, 0.9, 0.99, 1.0] {
+            let want = quantile(&mut exact, q);
+            let got = d.quantile(q);
+            assert!(
+                (got - want).abs() <= 0.0026 * want + 1e-9,
+                "q {q}: {got} vs {want}"
+            );
+        }
+        assert_eq!(d.quantile(1.0), d.max());
+        assert_eq!(Distribution::default().quantile(0.5), 0.0);
+    }
+
+    #[test]
     fn a_sliding_foot_in_the_air_counts_in_full() {
         // Planted, 10 cm up, sliding 1 cm a frame: the height-weighted skate would say 0.
         let rec = recording(60, |f| (Vec3::new(0.01 * f as f32, 0.1, 0.0), true));
         let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
-        assert_eq!(m.contact.len(), 60);
-        assert!(m.contact.iter().all(|&h| (h - 0.1).abs() < 1e-6));
-        assert_eq!(m.slide.len(), 59);
-        assert!(m.slide.iter().all(|&d| (d - 0.01).abs() < 1e-6));
+        assert_eq!(m.contact.count(), 60);
+        assert!((m.contact.min() - 0.1).abs() < 1e-6 && (m.contact.max() - 0.1).abs() < 1e-6);
+        assert_eq!(m.slide.count(), 59);
+        assert!((m.slide.min() - 0.01).abs() < 1e-6 && (m.slide.max() - 0.01).abs() < 1e-6);
         assert_eq!(m.penetrating, 0);
         // The bone from joint 0 to 1 is 0.5 long at rest and 0.5 here.
         assert!(m.bone_error_max < 1e-6);
@@ -325,7 +502,7 @@ mod tests {
             rec.soles[f] = [heel, toe];
         }
         let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
-        assert!(m.slide.iter().all(|&d| d < 1e-6), "{:?}", m.slide);
+        assert!(m.slide.max() < 1e-6, "{:?}", m.slide);
         // Both points sliding 2 mm a frame on the ground: a slide of 2 mm.
         let mut rec = recording(20, |_| (Vec3::ZERO, true));
         for f in 0..20 {
@@ -334,7 +511,7 @@ mod tests {
         }
         let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
         assert!(
-            m.slide.iter().all(|&d| (d - 0.002).abs() < 1e-6),
+            (m.slide.min() - 0.002).abs() < 1e-6 && (m.slide.max() - 0.002).abs() < 1e-6,
             "{:?}",
             m.slide
         );
@@ -348,6 +525,7 @@ mod tests {
         });
         let m = measure_character(&rec, &FlatGround { height: 0.0 }, 0);
         assert!(m.contact.is_empty() && m.slide.is_empty());
+        assert_eq!(m.contact_over, 0);
         assert_eq!(m.penetrating, 1);
         // A 5 cm dip for one frame is a pop of both joints at frames 14, 15 and 16.
         assert_eq!(m.pops, 6);
