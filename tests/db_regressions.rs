@@ -151,7 +151,7 @@ fn section_sizes_whose_counts_overflow_are_refused() {
 /// A file written wrong (valid checksums, damaged contents) is refused when the runtime
 /// opens it for locomotion, with what is wrong, instead of an index out of bounds in the
 /// first frame: a stride index past the stride table, a joint whose parent comes after it,
-/// a non-finite root-motion value.
+/// a non-finite root-motion value, a non-finite joint translation.
 #[test]
 fn locomotion_refuses_a_database_written_wrong() {
     use footfall::runtime::locomotion::Library;
@@ -195,4 +195,16 @@ fn locomotion_refuses_a_database_written_wrong() {
         *d = serde_json::to_vec(&schema).unwrap();
     });
     assert!(e.contains("parent"), "{e}");
+    // A NaN (or absurd) animated translation in the poses: every joint of the clip went
+    // NaN, and with them the feet (found by the locomotion_db fuzz target).
+    let clip0 = db.clips()[0];
+    let sk = &db.schema().skeletons[clip0.skeleton.get() as usize];
+    let at =
+        clip0.pose_offset.get() as usize + clip0.frames.get() as usize * sk.joints.len() * 8 + 4;
+    for bad in [f32::NAN, 5e21] {
+        let e = damaged(SectionKind::Poses, &|d| {
+            d[at..at + 4].copy_from_slice(&bad.to_le_bytes())
+        });
+        assert!(e.contains("translation"), "{e}");
+    }
 }

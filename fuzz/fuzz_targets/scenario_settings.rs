@@ -59,7 +59,7 @@ fuzz_target!(|data: &[u8]| {
         &scenario,
         &settings,
         1,
-        false,
+        &footfall::sim::Output::default(),
         Budget::Unlimited,
     ) else {
         return;

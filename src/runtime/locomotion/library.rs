@@ -608,6 +608,9 @@ pub(crate) struct RootSample {
 /// range and every value it computes with finite, so a damaged file is an error here and
 /// never a panic or a NaN later (checksums, `Database::verify`, catch damage too; this
 /// catches what a checksum cannot, a file written wrong).
+/// The largest animated joint translation a database may hold, metres.
+const MAX_TRANSLATION: f32 = 1e5;
+
 fn validate(db: &Database) -> Result<()> {
     let bad = |what: String| Err(Error::InvalidArgument(format!("damaged database: {what}")));
     let schema = db.schema();
@@ -662,6 +665,28 @@ fn validate(db: &Database) -> Result<()> {
         let fps = clip.fps.get();
         if !(fps.is_finite() && fps > 0.0 && fps <= 10_000.0) {
             return bad(format!("clip {c}: {fps} frames per second"));
+        }
+        // The animated translations (the rotations decode to unit quaternions whatever
+        // their bytes): a NaN there made every joint of the clip NaN.
+        let sk = &schema.skeletons[clip.skeleton.get() as usize];
+        if sk.translated_joints().next().is_some() {
+            let joints = sk.joints.len();
+            let (mut rot, mut pos) = (
+                vec![glam::Quat::IDENTITY; joints],
+                vec![glam::Vec3::ZERO; joints],
+            );
+            for f in 0..n {
+                db.pose(c, f, &mut rot, &mut pos)?;
+                if let Some(j) = sk
+                    .translated_joints()
+                    .find(|&j| !pos[j].is_finite() || pos[j].abs().max_element() > MAX_TRANSLATION)
+                {
+                    return bad(format!(
+                        "clip {c} frame {f}: joint {j} translation {}",
+                        pos[j]
+                    ));
+                }
+            }
         }
     }
     if covered != frames {
