@@ -80,6 +80,7 @@ pub fn check_finite<'a>(values: impl IntoIterator<Item = (&'a str, f64)>) -> Res
     }
 }
 
+#[cfg(feature = "offline")]
 /// Pretty JSON of `value`, or `Err(Error::NonFinite)` naming the field (as a path like
 /// `characters[2].speed`) of the first number that is NaN or infinite, where `serde_json`
 /// would write `null`.
@@ -99,6 +100,7 @@ pub fn to_json_pretty<T: serde::Serialize + ?Sized>(value: &T) -> Result<String>
 }
 
 /// The path of the first non-finite number in `v`.
+#[cfg(feature = "offline")]
 fn non_finite(v: &serde_value::Value, at: String) -> Option<String> {
     use serde_value::Value;
     match v {
@@ -125,7 +127,7 @@ fn non_finite(v: &serde_value::Value, at: String) -> Option<String> {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "offline"))]
 mod tests {
     use super::*;
 

@@ -15,6 +15,11 @@
 //!   rigs, root motion, strides and footbase rebuilding.
 //!
 //! Units are metres, seconds and radians; Y is up; right-handed; heading 0 faces +Z.
+//!
+//! Cargo features: `offline` (import, analysis, the bake, synthetic data, scenarios and
+//! simulation; with `toml`) and `cli` (the `footfall` tool; with `clap` and `indicatif`),
+//! both on by default. `--no-default-features` builds the runtime alone: [`db`], [`search`],
+//! [`runtime`] and [`anim`], for a game build.
 
 #![deny(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
@@ -22,9 +27,11 @@
 pub mod anim;
 pub mod db;
 pub mod error;
+#[cfg(feature = "offline")]
 pub mod offline;
 pub mod runtime;
 pub mod search;
+#[cfg(feature = "offline")]
 pub mod sim;
 
 pub use error::{BvhError, Error, Result};

@@ -4,6 +4,21 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The tags the bake sets on frames by what they show (not from names), each forbidden for
+/// ground locomotion by default (`Settings::forbid_tags`).
+pub const FRAME_TAGS: [&str; 2] = [OFF_FLOOR, LOW_BODY];
+
+/// The frame tag of frames where the body is not carried upright on its legs: the legs'
+/// hip joints, on average, lower than the bake's `LOW_BODY_HIPS` leg lengths above the
+/// floor (crawling, crouching low, kneeling, sitting, lying).
+pub const LOW_BODY: &str = "low_body";
+
+/// The frame tag of frames whose support is not the clip's floor: a foot planted well above
+/// it (standing or stepping on an obstacle, climbing), or all feet off the ground for longer
+/// than a stride's flight (a jump). Ground locomotion forbids it by default
+/// (`Settings::forbid_tags`).
+pub const OFF_FLOOR: &str = "off_floor";
+
 /// A group of feature dimensions normalised together and weighted as one.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FeatureGroup {

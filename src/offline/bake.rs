@@ -103,26 +103,12 @@ struct Prepared {
     mirrored: bool,
 }
 
-/// The tags the bake sets on frames by what they show (not from names), each forbidden for
-/// ground locomotion by default (`Settings::forbid_tags`).
-pub const FRAME_TAGS: [&str; 2] = [OFF_FLOOR, LOW_BODY];
-
-/// The frame tag of frames where the body is not carried upright on its legs: the legs'
-/// hip joints, on average, lower than [`LOW_BODY_HIPS`] leg lengths above the floor
-/// (crawling, crouching low, kneeling, sitting, lying), with [`OFF_FLOOR_MARGIN`] either
-/// side.
-pub const LOW_BODY: &str = "low_body";
+pub use crate::db::schema::{FRAME_TAGS, LOW_BODY, OFF_FLOOR};
 
 /// How low the hips may be, in leg lengths (hip to ankle at rest) above the floor, before
 /// a frame is [`LOW_BODY`].
 pub const LOW_BODY_HIPS: f32 = 0.6;
 
-/// The frame tag of frames whose support is not the clip's floor: a foot planted more than
-/// [`OFF_FLOOR_HEIGHT`] above it (standing or stepping on an obstacle, climbing), or all
-/// feet off the ground for longer than [`OFF_FLOOR_FLIGHT`] (a jump), with
-/// [`OFF_FLOOR_MARGIN`] either side. Ground locomotion forbids it by default
-/// (`Settings::forbid_tags`).
-pub const OFF_FLOOR: &str = "off_floor";
 
 /// How high above the clip's floor a plant is off it, metres.
 pub const OFF_FLOOR_HEIGHT: f32 = 0.05;

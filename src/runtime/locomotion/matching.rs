@@ -212,7 +212,7 @@ pub(super) fn trajectory_error(lib: &Library, query: &[f32], frame: u32) -> f32 
     if k > 0 { sum / k as f32 } else { 0.0 }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "offline"))]
 mod tests {
     use super::*;
     use crate::db::Database;

@@ -304,7 +304,7 @@ impl Default for Settings {
             bound_searches: true,
             joints: true,
             require_tags: Vec::new(),
-            forbid_tags: crate::offline::bake::FRAME_TAGS
+            forbid_tags: crate::db::schema::FRAME_TAGS
                 .iter()
                 .map(|t| t.to_string())
                 .collect(),

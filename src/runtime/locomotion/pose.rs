@@ -261,7 +261,7 @@ pub(super) fn clip_position(pose: &PoseBuffers, j: usize) -> Vec3 {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "offline"))]
 mod tests {
     use super::*;
     use crate::db::Database;
