@@ -71,8 +71,20 @@ fn bad(msg: impl Into<String>) -> Error {
 }
 
 impl Database {
-    /// Memory-maps and validates a database file.
-    pub fn open(path: &Path) -> Result<Database> {
+    /// Memory-maps and validates a database file (a `&str`, `String`, `Path` or
+    /// `PathBuf`). O(sections): the header, the section table and the schema are checked,
+    /// not every byte (see [`Database::verify`]).
+    ///
+    /// ```no_run
+    /// use footfall::db::Database;
+    ///
+    /// let db = Database::open("walks.ffdb")?;
+    /// db.verify()?; // every checksum, about 1 ms per 10 MB
+    /// println!("{} frames in {} clips", db.frames(), db.clip_count());
+    /// # Ok::<(), footfall::Error>(())
+    /// ```
+    pub fn open(path: impl AsRef<Path>) -> Result<Database> {
+        let path = path.as_ref();
         let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
         if len == 0 {
