@@ -32,7 +32,7 @@ impl Ground for EngineGround {
 fn main() -> footfall::Result<()> {
     // Load time (may allocate, may take a while).
     let db = match std::env::args().nth(1) {
-        Some(path) => Database::open(&PathBuf::from(path))?,
+        Some(path) => Database::open(PathBuf::from(path))?,
         None => {
             let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
             let clips: Vec<PathBuf> = [

@@ -379,3 +379,74 @@ fn joints_measured_during_the_run_match_the_joints_kept() {
         }
     }
 }
+
+#[test]
+fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
+    use glam::Quat;
+    let (db, index) = db();
+    let lib = Library::new(db, index).unwrap();
+    let max = lib.max_joints();
+    let mut crowd = Crowd::new(lib, Settings::default(), 1, 2).unwrap();
+    for x in [0.0f32, 3.0] {
+        let path = Path::polyline(&[
+            Vec3::new(x, 0.0, 0.0),
+            Vec3::new(x, 0.0, 4.0),
+            Vec3::new(x + 3.0, 0.0, 7.0),
+        ])
+        .unwrap();
+        crowd
+            .spawn(Goal {
+                path,
+                facing: Facing::Path,
+                speed: 1.4,
+                stop_at_end: true,
+            })
+            .unwrap();
+    }
+    let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
+    let (mut rot, mut pos) = (vec![Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
+    let (mut mrot, mut mpos) = (vec![Quat::IDENTITY; max], vec![Vec3::ZERO; max]);
+    for frame in 0..240 {
+        crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        if frame % 20 != 19 {
+            continue;
+        }
+        for i in 0..crowd.len() {
+            let n = crowd.local_pose(i, &mut rot, &mut pos).unwrap();
+            assert_eq!(crowd.model_pose(i, &mut mrot, &mut mpos).unwrap(), n);
+            let skel = &db.schema().skeletons[crowd.skeleton(i)];
+            // Forward kinematics of the local pose from the character's transform gives
+            // back the world joints, and the model pose is them in character space.
+            let root = (Quat::from_rotation_y(crowd.yaw(i)), crowd.position(i));
+            let (mut world_rot, mut world) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+            for j in 0..n {
+                let (pr, pp) = match skel.joints[j].parent {
+                    Some(q) => (world_rot[q], world[q]),
+                    None => root,
+                };
+                world_rot[j] = pr * rot[j];
+                world[j] = pp + pr * pos[j];
+                assert!((world[j] - crowd.joints(i)[j]).length() < 1e-4, "joint {j}");
+                let want = crowd.joint_rotations(i)[j];
+                assert!(
+                    world_rot[j].angle_between(want.normalize()) < 1e-3,
+                    "joint {j}"
+                );
+                assert!(
+                    (want.length() - 1.0).abs() < 1e-3,
+                    "joint {j}: rotation not unit"
+                );
+                let m = root.0 * mpos[j] + root.1;
+                assert!((m - crowd.joints(i)[j]).length() < 1e-4);
+                // Bones keep their rest lengths: what a skinned mesh needs.
+                if skel.joints[j].parent.is_some() && !skel.joints[j].translated {
+                    let rest = Vec3::from_array(skel.joints[j].offset).length();
+                    assert!((pos[j].length() - rest).abs() < 1e-3, "joint {j}");
+                }
+            }
+        }
+    }
+    // A bad index or short buffers are errors, not panics.
+    assert!(crowd.local_pose(7, &mut rot, &mut pos).is_err());
+    assert!(crowd.local_pose(0, &mut rot[..2], &mut pos[..2]).is_err());
+}

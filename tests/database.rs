@@ -167,7 +167,7 @@ fn regenerate_golden() {
 
 #[test]
 fn the_golden_file_opens() {
-    let db = Database::open(&repo().join(GOLDEN)).unwrap();
+    let db = Database::open(repo().join(GOLDEN)).unwrap();
     db.verify().unwrap();
     assert_eq!(db.clip_count(), 2);
     assert_eq!(db.frames(), 30 + 36);

@@ -109,7 +109,6 @@ pub use crate::db::schema::{FRAME_TAGS, LOW_BODY, OFF_FLOOR};
 /// a frame is [`LOW_BODY`].
 pub const LOW_BODY_HIPS: f32 = 0.6;
 
-
 /// How high above the clip's floor a plant is off it, metres.
 pub const OFF_FLOOR_HEIGHT: f32 = 0.05;
 

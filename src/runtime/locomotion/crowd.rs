@@ -11,6 +11,7 @@ use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
 use super::{Goal, SearchStrategy, Settings};
+use crate::anim::rotation::yaw_quat;
 use crate::anim::stride::Footstep;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
@@ -434,6 +435,81 @@ impl<'db> Crowd<'db> {
     pub fn joint_rotations(&self, i: usize) -> &[Quat] {
         let p = &self.poses[i];
         &p.world_rot[..p.joints]
+    }
+
+    /// The pose of character `i` after IK as a skinned mesh wants it, written into the
+    /// caller's buffers (at least [`Library::max_joints`] long; nothing is allocated):
+    /// per joint, in the joint order of its skeleton ([`Crowd::skeleton`], the database
+    /// schema's `skeletons[s].joints`), the rotation and translation relative to its parent
+    /// (a root joint: relative to the character, whose transform is [`Crowd::position`]
+    /// and [`Crowd::yaw`]). Metres, Y up, right-handed, the skeleton's own joint frames and
+    /// rest offsets (its bind pose is the schema's offsets with identity rotations). Returns
+    /// the joint count; an error for an index out of range, buffers too short, or a crowd
+    /// without `Settings::joints`.
+    pub fn local_pose(
+        &self,
+        i: usize,
+        rotations: &mut [Quat],
+        translations: &mut [Vec3],
+    ) -> Result<usize> {
+        let n = self.posed_joints(i, rotations.len().min(translations.len()))?;
+        let p = &self.poses[i];
+        let parents = &self.lib.skeletons[self.skeleton(i)].parents;
+        let root = yaw_quat(self.bodies[i].yaw.value);
+        let origin = self.bodies[i].position;
+        for j in 0..n {
+            let (parent_rot, parent_pos) = match parents[j] {
+                Some(q) => (p.world_rot[q], p.world[q]),
+                None => (root, origin),
+            };
+            let inv = parent_rot.inverse();
+            rotations[j] = (inv * p.world_rot[j]).normalize();
+            translations[j] = inv * (p.world[j] - parent_pos);
+        }
+        Ok(n)
+    }
+
+    /// The pose of character `i` after IK in character space (relative to
+    /// [`Crowd::position`] and [`Crowd::yaw`]): every joint's rotation and position, as
+    /// [`Crowd::local_pose`] writes them (same order, buffers, units and errors).
+    pub fn model_pose(
+        &self,
+        i: usize,
+        rotations: &mut [Quat],
+        positions: &mut [Vec3],
+    ) -> Result<usize> {
+        let n = self.posed_joints(i, rotations.len().min(positions.len()))?;
+        let p = &self.poses[i];
+        let inv = yaw_quat(self.bodies[i].yaw.value).inverse();
+        let origin = self.bodies[i].position;
+        for j in 0..n {
+            rotations[j] = (inv * p.world_rot[j]).normalize();
+            positions[j] = inv * (p.world[j] - origin);
+        }
+        Ok(n)
+    }
+
+    /// The joint count of character `i`'s pose, checked against the index, the buffers'
+    /// length and the settings.
+    fn posed_joints(&self, i: usize, room: usize) -> Result<usize> {
+        let Some(p) = self.poses.get(i) else {
+            return Err(Error::InvalidArgument(format!(
+                "no character at index {i} (the crowd has {})",
+                self.len()
+            )));
+        };
+        if !self.settings.joints || p.joints == 0 {
+            return Err(Error::InvalidArgument(
+                "the crowd computes no full pose: Settings::joints is off".into(),
+            ));
+        }
+        if room < p.joints {
+            return Err(Error::InvalidArgument(format!(
+                "pose buffers of {room} joints for a skeleton of {}",
+                p.joints
+            )));
+        }
+        Ok(p.joints)
     }
 
     /// Transitions character `i` has made since it was spawned.
