@@ -207,4 +207,16 @@ fn locomotion_refuses_a_database_written_wrong() {
         });
         assert!(e.contains("translation"), "{e}");
     }
+    // Finite but absurd values: a trajectory offset of 1e22 m or a footstep yaw of 1e25
+    // turned into NaN feet a few operations later (the locomotion_db fuzz target).
+    let offset_at = ((legs + 1) * padded + 2) * 4; // column 1 (offset x), leg 1, frame 2
+    let e = damaged(SectionKind::Trajectories, &|d| {
+        d[offset_at..offset_at + 4].copy_from_slice(&(-4.9e22f32).to_le_bytes())
+    });
+    assert!(e.contains("trajectory column 1"), "{e}");
+    let e = damaged(SectionKind::Strides, &|d| {
+        // Stride 0's previous footstep yaw (after foot, flags, start, end, prev x y z).
+        d[28..32].copy_from_slice(&(-5.6e25f32).to_le_bytes())
+    });
+    assert!(e.contains("stride 0"), "{e}");
 }

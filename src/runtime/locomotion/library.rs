@@ -611,6 +611,10 @@ pub(crate) struct RootSample {
 /// The largest animated joint translation a database may hold, metres.
 const MAX_TRANSLATION: f32 = 1e5;
 
+/// The largest value a stride record may hold: footstep positions (metres) and yaws
+/// (radians, unwrapped), event frames, length and duration.
+const MAX_STRIDE_VALUE: f32 = 1e8;
+
 fn validate(db: &Database) -> Result<()> {
     let bad = |what: String| Err(Error::InvalidArgument(format!("damaged database: {what}")));
     let schema = db.schema();
@@ -627,7 +631,11 @@ fn validate(db: &Database) -> Result<()> {
                     joint.parent
                 ));
             }
-            if !joint.offset.iter().all(|v| v.is_finite()) {
+            if !joint
+                .offset
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= MAX_TRANSLATION)
+            {
                 return bad(format!("skeleton {s} joint {j}: offset {:?}", joint.offset));
             }
         }
@@ -644,7 +652,8 @@ fn validate(db: &Database) -> Result<()> {
                 }
             }
             let points = leg.heel.offset.iter().chain(&leg.toe_tip.offset);
-            if !points.copied().all(f32::is_finite) || !leg.foot_length.is_finite() {
+            let sane = |v: f32| v.is_finite() && v.abs() <= 1e3;
+            if !points.copied().all(sane) || !sane(leg.foot_length) {
                 return bad(format!("skeleton {s} leg {l}: sole points not finite"));
             }
         }
@@ -692,10 +701,13 @@ fn validate(db: &Database) -> Result<()> {
     if covered != frames {
         return bad(format!("the clips cover {covered} of {frames} frames"));
     }
+    // Values in their domain, not only finite: a damaged byte can make a finite 1e25 that
+    // turns into NaN three operations later.
+    let within = |v: f32, limit: f32| v.is_finite() && v.abs() <= limit;
     for c in 0..4 {
         if let Some(f) = db.root_column(c)[..frames]
             .iter()
-            .position(|v| !v.is_finite())
+            .position(|&v| !within(v, MAX_TRANSLATION * 10.0))
         {
             return bad(format!("root motion column {c} at frame {f}"));
         }
@@ -710,7 +722,9 @@ fn validate(db: &Database) -> Result<()> {
             .chain(&st.events)
             .map(|v| v.get())
             .chain([st.length.get(), st.duration.get()]);
-        if st.foot.get() as usize >= db.legs() || !values.clone().all(f32::is_finite) {
+        if st.foot.get() as usize >= db.legs()
+            || !values.clone().all(|v| within(v, MAX_STRIDE_VALUE))
+        {
             return bad(format!("stride {i}"));
         }
     }
@@ -721,10 +735,11 @@ fn validate(db: &Database) -> Result<()> {
         {
             return bad(format!("leg {leg} frame {f}: stride index out of range"));
         }
-        for col in 0..5 {
+        // Progression, offset x y z (metres), rotation offset (radians).
+        for (col, limit) in [(0, 100.0), (1, 1e3), (2, 1e3), (3, 1e3), (4, 100.0)] {
             if let Some(f) = db.trajectory_column(col, leg)[..frames]
                 .iter()
-                .position(|v| !v.is_finite())
+                .position(|&v| !within(v, limit))
             {
                 return bad(format!("leg {leg} frame {f}: trajectory column {col}"));
             }
