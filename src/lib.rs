@@ -35,3 +35,15 @@ pub mod search;
 pub mod sim;
 
 pub use error::{BvhError, Error, Result};
+
+/// What a frame loop needs, in one `use footfall::prelude::*;`.
+pub mod prelude {
+    pub use crate::db::Database;
+    pub use crate::error::{Error, Result};
+    pub use crate::runtime::ground::{FlatGround, Ground, Heightfield};
+    pub use crate::runtime::locomotion::{
+        CharacterId, Crowd, Facing, FootOutput, FootstepEvent, Goal, Library, Settings,
+    };
+    pub use crate::runtime::path::Path;
+    pub use crate::search::{Budget, SearchIndex};
+}

@@ -91,6 +91,38 @@ pub struct FrameStats {
 }
 
 /// Characters of one database, stored as arrays of components, updated together.
+///
+/// ```no_run
+/// use std::time::Duration;
+/// use footfall::prelude::*;
+/// use glam::Vec3;
+///
+/// let db = Database::open("walks.ffdb")?;
+/// let index = SearchIndex::new(&db);
+/// let library = Library::new(&db, &index)?; // validates what the frame loop reads
+/// let mut crowd = Crowd::new(library, Settings::default(), 2, 100)?;
+/// let points = [Vec3::ZERO, Vec3::new(0.0, 0.0, 5.0), Vec3::new(3.0, 0.0, 8.0)];
+/// let id = crowd.spawn(Goal {
+///     path: Path::spline(&points, 0.1)?,
+///     facing: Facing::Path,
+///     speed: 1.3,
+///     stop_at_end: true,
+/// })?;
+/// let ground = FlatGround { height: 0.0 };
+/// let (mut rotations, mut translations) = (
+///     vec![glam::Quat::IDENTITY; crowd.library().max_joints()],
+///     vec![Vec3::ZERO; crowd.library().max_joints()],
+/// );
+/// for _frame in 0..600 {
+///     // No allocation, no I/O, never a panic on bad input.
+///     crowd.update(1.0 / 60.0, &ground, Budget::Time(Duration::from_micros(500)));
+///     let i = crowd.index_of(id).expect("spawned");
+///     let joints = crowd.local_pose(i, &mut rotations, &mut translations)?;
+///     for event in crowd.events() { /* a foot landed: event.landed */ }
+///     # let _ = (joints, crowd.position(i), crowd.yaw(i));
+/// }
+/// # Ok::<(), footfall::Error>(())
+/// ```
 pub struct Crowd<'db> {
     lib: Library<'db>,
     settings: Settings,
