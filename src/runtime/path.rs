@@ -10,6 +10,18 @@ use crate::anim::rotation::heading_of;
 use crate::error::{Error, Result};
 
 /// A ground path: points and the cumulative horizontal distance at each.
+///
+/// ```
+/// use footfall::runtime::path::Path;
+/// use glam::Vec3;
+///
+/// let path = Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(4.0, 0.0, 3.0)])?;
+/// assert_eq!(path.length(), 7.0);
+/// assert_eq!(path.position(5.0), Vec3::new(2.0, 0.0, 3.0));
+/// // A point that is not finite is an error, not a path that goes nowhere.
+/// assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
+/// # Ok::<(), footfall::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Path {
     points: Vec<Vec3>,

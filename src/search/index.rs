@@ -511,7 +511,20 @@ pub fn f16_up(x: f32) -> f16 {
     })
 }
 
-/// The hierarchy; `levels[0]` are the 16-frame blocks, the last level the roots.
+/// The pruned search's acceleration structure over a database's features: a hierarchy of
+/// boxes whose `levels[0]` are the 16-frame blocks and whose last level the roots. Built
+/// once per database ([`SearchIndex::new`]); the crowd's [`Library`](crate::runtime::locomotion::Library)
+/// and the search functions read it.
+///
+/// ```no_run
+/// use footfall::prelude::*;
+///
+/// let db = Database::open("walks.ffdb")?;
+/// let index = SearchIndex::new(&db); // PCA, KD order, boxes: about 0.1 s per 17 k frames
+/// let library = Library::new(&db, &index)?;
+/// # let _ = library;
+/// # Ok::<(), footfall::Error>(())
+/// ```
 #[derive(Debug, Clone)]
 pub struct SearchIndex {
     /// Principal-axis boxes for default-weighted queries (KD-tree layout only).

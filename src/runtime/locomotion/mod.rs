@@ -99,6 +99,21 @@ pub enum Facing {
 }
 
 /// What a character is asked to do.
+///
+/// ```
+/// use footfall::prelude::*;
+/// use glam::Vec3;
+///
+/// // Walk to (0, 10) looking at a point to the left (strafing), and stop there.
+/// let goal = Goal {
+///     path: Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0)])?,
+///     facing: Facing::Target(Vec3::new(-5.0, 0.0, 5.0)),
+///     speed: 1.2,
+///     stop_at_end: true,
+/// };
+/// # let _ = goal;
+/// # Ok::<(), footfall::Error>(())
+/// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct Goal {
     /// The path to follow (from its start, or from the point nearest the character when
