@@ -102,10 +102,13 @@ fn main() -> footfall::Result<()> {
         worst = worst.max(t.elapsed());
         footsteps += crowd.events().len();
         if frame % 120 == 0 {
-            let i = 0;
-            let p = crowd.position(i);
-            let feet: Vec<String> = crowd
-                .feet(i)
+            let id = crowd.ids()[0];
+            let (Some(p), Some(yaw), Some(feet)) =
+                (crowd.position(id), crowd.yaw(id), crowd.feet(id))
+            else {
+                continue;
+            };
+            let feet: Vec<String> = feet
                 .map(|f| {
                     let q = f.footbase.position;
                     format!(
@@ -122,17 +125,21 @@ fn main() -> footfall::Result<()> {
                 frame as f32 * dt,
                 p.x,
                 p.z,
-                crowd.yaw(i),
+                yaw,
                 feet.join(" "),
                 stats.requests,
                 stats.forced,
                 stats.deferred
             );
         }
-        // The engine would now copy `crowd.joints(i)` (or its own IK chain) to the skinned
-        // meshes and play a sound at every `crowd.events()` landing.
+        // The engine would now copy `crowd.local_pose(id, ..)` to the skinned meshes and
+        // play a sound at every `crowd.events()` landing.
     }
-    let arrived = (0..crowd.len()).filter(|&i| crowd.arrived(i)).count();
+    let arrived = crowd
+        .ids()
+        .iter()
+        .filter(|&&id| crowd.arrived(id) == Some(true))
+        .count();
     println!(
         "{} characters, 600 frames: {footsteps} footsteps landed, {arrived} arrived; slowest frame {:.2} ms",
         crowd.len(),

@@ -89,23 +89,24 @@ fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd<'static> {
 
 /// Every output of a frame, as bytes.
 fn snapshot(c: &Crowd, out: &mut Vec<u8>) {
-    for i in 0..c.len() {
+    for &id in c.ids() {
         out.extend(
-            c.position(i)
+            c.position(id)
+                .unwrap()
                 .to_array()
                 .map(f32::to_bits)
                 .iter()
                 .flat_map(|b| b.to_le_bytes()),
         );
-        out.extend(c.yaw(i).to_bits().to_le_bytes());
-        out.extend(c.frame(i).to_le_bytes());
-        for f in c.feet(i) {
+        out.extend(c.yaw(id).unwrap().to_bits().to_le_bytes());
+        out.extend(c.frame(id).unwrap().to_le_bytes());
+        for f in c.feet(id).unwrap() {
             for v in [f.footbase.position, f.target.position, f.next.position] {
                 out.extend(v.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
             }
             out.push(f.planted as u8);
         }
-        for j in c.joints(i) {
+        for j in c.joints(id).unwrap() {
             out.extend(j.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
         }
     }
@@ -173,7 +174,7 @@ fn a_work_budget_defers_but_serves_everyone_within_the_bound() {
     // Everyone moved: no character is starved of searches.
     for i in 0..c.len() {
         assert!(
-            c.path_distance(i) > 1.0 || c.arrived(i),
+            c.path_distance(c.ids()[i]).unwrap() > 1.0 || c.arrived(c.ids()[i]).unwrap(),
             "character {i} stuck"
         );
     }
@@ -317,14 +318,14 @@ fn world_joints_do_not_change_the_feet() {
         for _ in 0..300 {
             c.update(1.0 / 60.0, &ground, Budget::Unlimited);
             for i in 0..c.len() {
-                for f in c.feet(i) {
+                for f in c.feet(c.ids()[i]).unwrap() {
                     for v in [f.footbase.position, f.target.position] {
                         bytes.extend(v.to_array().iter().flat_map(|x| x.to_bits().to_le_bytes()));
                     }
                 }
             }
         }
-        assert_eq!(c.joints(0).is_empty(), !joints);
+        assert_eq!(c.joints(c.ids()[0]).unwrap().is_empty(), !joints);
         feet.push(bytes);
     }
     assert!(
@@ -412,12 +413,22 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
             continue;
         }
         for i in 0..crowd.len() {
-            let n = crowd.local_pose(i, &mut rot, &mut pos).unwrap();
-            assert_eq!(crowd.model_pose(i, &mut mrot, &mut mpos).unwrap(), n);
-            let skel = &db.schema().skeletons[crowd.skeleton(i)];
+            let n = crowd
+                .local_pose(crowd.ids()[i], &mut rot, &mut pos)
+                .unwrap();
+            assert_eq!(
+                crowd
+                    .model_pose(crowd.ids()[i], &mut mrot, &mut mpos)
+                    .unwrap(),
+                n
+            );
+            let skel = &db.schema().skeletons[crowd.skeleton(crowd.ids()[i]).unwrap()];
             // Forward kinematics of the local pose from the character's transform gives
             // back the world joints, and the model pose is them in character space.
-            let root = (Quat::from_rotation_y(crowd.yaw(i)), crowd.position(i));
+            let root = (
+                Quat::from_rotation_y(crowd.yaw(crowd.ids()[i]).unwrap()),
+                crowd.position(crowd.ids()[i]).unwrap(),
+            );
             let (mut world_rot, mut world) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
             for j in 0..n {
                 let (pr, pp) = match skel.joints[j].parent {
@@ -426,8 +437,11 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
                 };
                 world_rot[j] = pr * rot[j];
                 world[j] = pp + pr * pos[j];
-                assert!((world[j] - crowd.joints(i)[j]).length() < 1e-4, "joint {j}");
-                let want = crowd.joint_rotations(i)[j];
+                assert!(
+                    (world[j] - crowd.joints(crowd.ids()[i]).unwrap()[j]).length() < 1e-4,
+                    "joint {j}"
+                );
+                let want = crowd.joint_rotations(crowd.ids()[i]).unwrap()[j];
                 assert!(
                     world_rot[j].angle_between(want.normalize()) < 1e-3,
                     "joint {j}"
@@ -437,7 +451,7 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
                     "joint {j}: rotation not unit"
                 );
                 let m = root.0 * mpos[j] + root.1;
-                assert!((m - crowd.joints(i)[j]).length() < 1e-4);
+                assert!((m - crowd.joints(crowd.ids()[i]).unwrap()[j]).length() < 1e-4);
                 // Bones keep their rest lengths: what a skinned mesh needs.
                 if skel.joints[j].parent.is_some() && !skel.joints[j].translated {
                     let rest = Vec3::from_array(skel.joints[j].offset).length();
@@ -447,6 +461,15 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
         }
     }
     // A bad index or short buffers are errors, not panics.
-    assert!(crowd.local_pose(7, &mut rot, &mut pos).is_err());
-    assert!(crowd.local_pose(0, &mut rot[..2], &mut pos[..2]).is_err());
+    assert!(
+        crowd
+            .local_pose(crowd.ids()[0], &mut rot[..2], &mut pos[..2])
+            .is_err()
+    );
+    // A removed character's id is an answer (None, an error), not a panic.
+    let gone = crowd.ids()[1];
+    assert!(crowd.remove(gone));
+    assert!(crowd.local_pose(gone, &mut rot, &mut pos).is_err());
+    assert!(crowd.position(gone).is_none() && crowd.feet(gone).is_none());
+    assert!(crowd.local_pose(crowd.ids()[0], &mut rot, &mut pos).is_ok());
 }

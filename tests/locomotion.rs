@@ -291,12 +291,17 @@ fn goal(points: &[Vec3]) -> Goal {
 
 fn all_finite(crowd: &Crowd) -> bool {
     (0..crowd.len()).all(|i| {
-        crowd.position(i).is_finite()
-            && crowd.yaw(i).is_finite()
+        crowd.position(crowd.ids()[i]).unwrap().is_finite()
+            && crowd.yaw(crowd.ids()[i]).unwrap().is_finite()
             && crowd
-                .feet(i)
+                .feet(crowd.ids()[i])
+                .unwrap()
                 .all(|f| f.footbase.position.is_finite() && f.target.position.is_finite())
-            && crowd.joints(i).iter().all(|j| j.is_finite())
+            && crowd
+                .joints(crowd.ids()[i])
+                .unwrap()
+                .iter()
+                .all(|j| j.is_finite())
     })
 }
 
@@ -314,11 +319,11 @@ fn bad_paths_are_errors_and_degenerate_paths_are_defined() {
         crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
         assert!(all_finite(&crowd));
     }
-    assert!((crowd.position(0) - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-4);
-    assert!((crowd.position(1) - Vec3::new(-1.0, 0.0, 0.0)).length() < 1e-4);
+    assert!((crowd.position(crowd.ids()[0]).unwrap() - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-4);
+    assert!((crowd.position(crowd.ids()[1]).unwrap() - Vec3::new(-1.0, 0.0, 0.0)).length() < 1e-4);
     for i in 0..2 {
-        for f in crowd.feet(i) {
-            let d = f.footbase.position - crowd.position(i);
+        for f in crowd.feet(crowd.ids()[i]).unwrap() {
+            let d = f.footbase.position - crowd.position(crowd.ids()[i]).unwrap();
             assert!(
                 Vec3::new(d.x, 0.0, d.z).length() < 0.6,
                 "foot stays near: {d}"
@@ -358,7 +363,7 @@ fn teleports_repaths_and_empty_filter_results() {
     }
     assert!(no_match > 0, "the impossible speed gives empty results");
     assert!(
-        crowd.path_distance(1) > 1.0,
+        crowd.path_distance(crowd.ids()[1]).unwrap() > 1.0,
         "and the character still walks"
     );
     let id = crowd.ids()[0];
@@ -368,9 +373,9 @@ fn teleports_repaths_and_empty_filter_results() {
     assert!(crowd.teleport(id, Vec3::NAN, 0.0).is_err());
     crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
     assert!(all_finite(&crowd));
-    let p = crowd.position(0);
+    let p = crowd.position(crowd.ids()[0]).unwrap();
     assert!((p - Vec3::new(20.0, 0.0, 5.0)).length() < 0.3, "{p}");
-    for f in crowd.feet(0) {
+    for f in crowd.feet(crowd.ids()[0]).unwrap() {
         let d = f.footbase.position - p;
         assert!(
             Vec3::new(d.x, 0.0, d.z).length() < 0.7,
@@ -378,14 +383,14 @@ fn teleports_repaths_and_empty_filter_results() {
         );
     }
     // A new path from where it stands: it walks on without a jump in any frame.
-    let here = crowd.position(0);
+    let here = crowd.position(crowd.ids()[0]).unwrap();
     crowd
         .set_goal(id, goal(&[here, here + Vec3::new(0.0, 0.0, 6.0)]))
         .unwrap();
     let mut last = here;
     for _ in 0..240 {
         crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
-        let p = crowd.position(0);
+        let p = crowd.position(crowd.ids()[0]).unwrap();
         assert!((p - last).length() < 0.05, "no jump: {last} -> {p}");
         last = p;
     }
@@ -401,7 +406,7 @@ fn teleports_repaths_and_empty_filter_results() {
         crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
         assert!(all_finite(&crowd));
     }
-    assert!(crowd.position(0).x > last.x + 0.5);
+    assert!(crowd.position(crowd.ids()[0]).unwrap().x > last.x + 0.5);
     // Removing keeps the other character addressable.
     let other = crowd.ids()[1];
     assert!(crowd.remove(id));
@@ -425,7 +430,7 @@ fn odd_time_steps() {
             crowd.update(dt, &ground, Budget::Unlimited);
             assert!(all_finite(&crowd), "dt {dt}");
         }
-        let moved = crowd.path_distance(0);
+        let moved = crowd.path_distance(crowd.ids()[0]).unwrap();
         if dt.is_finite() && dt > 0.0 {
             assert!(
                 moved > 0.5 * (200.0 * dt).min(1.0),
@@ -434,7 +439,7 @@ fn odd_time_steps() {
         } else {
             assert!(moved < 0.05, "dt {dt} must not move anything: {moved}");
         }
-        for f in crowd.feet(0) {
+        for f in crowd.feet(crowd.ids()[0]).unwrap() {
             let h = ground.raycast_down(f.footbase.position.x, f.footbase.position.z, 10.0);
             let below = h.map_or(0.0, |h| h.height) - f.footbase.position.y;
             assert!(below < 0.03, "dt {dt}: foot {below} m under the ground");
@@ -463,10 +468,10 @@ fn a_simulated_hour_keeps_going_without_drift_or_growth() {
         if f % 300 == 0 {
             assert!(all_finite(&crowd), "frame {f}");
         }
-        let p = crowd.position(0);
+        let p = crowd.position(crowd.ids()[0]).unwrap();
         let r = (Vec3::new(p.x, 0.0, p.z - 4.0)).length();
         worst_off_path = worst_off_path.max((r - 4.0).abs());
-        if crowd.arrived(0) {
+        if crowd.arrived(crowd.ids()[0]).unwrap() {
             laps += 1;
             let id = crowd.ids()[0];
             crowd.set_goal(id, goal(&halves[laps % 2])).unwrap();
@@ -491,7 +496,7 @@ fn speed_zero_stands() {
         crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
     }
     assert!(all_finite(&crowd));
-    let p = crowd.position(0);
+    let p = crowd.position(crowd.ids()[0]).unwrap();
     assert!(Vec3::new(p.x, 0.0, p.z).length() < 0.15, "moved to {p}");
 }
 
@@ -510,11 +515,11 @@ fn ground_far_above_is_walked_on() {
     }
     assert!(all_finite(&crowd));
     assert!(
-        (crowd.position(0).y - 100.0).abs() < 0.05,
+        (crowd.position(crowd.ids()[0]).unwrap().y - 100.0).abs() < 0.05,
         "{}",
-        crowd.position(0)
+        crowd.position(crowd.ids()[0]).unwrap()
     );
-    for f in crowd.feet(0) {
+    for f in crowd.feet(crowd.ids()[0]).unwrap() {
         let lowest = f.soles[0].y.min(f.soles[1].y);
         assert!((lowest - 100.0).abs() < 0.3, "foot at {lowest}");
         if f.planted {

@@ -56,14 +56,11 @@ fn run(data: &[u8]) {
     for _ in 0..12 {
         crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
     }
-    for i in 0..crowd.len() {
-        assert!(
-            crowd.position(i).is_finite(),
-            "character {i} at {}",
-            crowd.position(i)
-        );
-        assert!(crowd.yaw(i).is_finite());
-        for f in crowd.feet(i) {
+    for &id in crowd.ids() {
+        let p = crowd.position(id).expect("a spawned character answers");
+        assert!(p.is_finite(), "character {id:?} at {p}");
+        assert!(crowd.yaw(id).is_some_and(f32::is_finite));
+        for f in crowd.feet(id).expect("a spawned character answers") {
             assert!(f.footbase.position.is_finite() && f.target.position.is_finite());
         }
     }

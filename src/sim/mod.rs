@@ -379,7 +379,7 @@ pub fn run(
         let stats = crowd.update(scenario.dt, ground.as_ref(), budget);
         for (i, s) in schedules.iter().enumerate() {
             let k = stretch[i];
-            if k + 1 < s.legs.len() && crowd.arrived(i) {
+            if k + 1 < s.legs.len() && crowd.arrived(ids[i]) == Some(true) {
                 stood[i] += scenario.dt;
                 if stood[i] >= s.waits[k] {
                     stretch[i] = k + 1;
@@ -395,10 +395,19 @@ pub fn run(
         rec.transitions += stats.transitions;
         rec.no_match += stats.no_match;
         let time = frame as f32 * scenario.dt;
-        for i in 0..crowd.len() {
-            let p = crowd.position(i);
-            let root = [p.x, p.y, p.z, crowd.yaw(i)];
-            let g = crowd.frame(i);
+        for (i, &id) in ids.iter().enumerate() {
+            // (No character of a scenario is ever removed: every id answers.)
+            let (Some(p), Some(yaw), Some(g), Some(skeleton), Some(joints), Some(feet)) = (
+                crowd.position(id),
+                crowd.yaw(id),
+                crowd.frame(id),
+                crowd.skeleton(id),
+                crowd.joints(id),
+                crowd.feet(id),
+            ) else {
+                continue;
+            };
+            let root = [p.x, p.y, p.z, yaw];
             if g != last_played[i] {
                 last_played[i] = g;
                 if let Some((clip, _)) = db.clip_of_frame(g as usize) {
@@ -407,7 +416,7 @@ pub fn run(
             }
             feet_now.clear();
             soles_now.clear();
-            for f in crowd.feet(i) {
+            for f in feet {
                 let fb = f.footbase;
                 let h = ground
                     .ground_under(fb.position.x, fb.position.z, fb.position.y)
@@ -426,8 +435,6 @@ pub fn run(
                     rec.targets.push([t.x, t.y, t.z, n.x, n.y, n.z]);
                 }
             }
-            let skeleton = crowd.skeleton(i);
-            let joints = crowd.joints(i);
             rec.meters[i].frame(
                 &statics,
                 ground.as_ref(),
@@ -452,7 +459,7 @@ pub fn run(
                 rec.soles.extend_from_slice(&soles_now);
                 rec.joints.push((skeleton, joints.to_vec()));
             }
-            let t = crowd.transitions(i) as usize;
+            let t = crowd.transitions(id).unwrap_or(0) as usize;
             let list = &mut rec.transition_frames[i];
             while list.len() < t {
                 list.push(frame);
@@ -481,10 +488,14 @@ pub fn run(
         }
     }
     rec.frames = frames;
-    rec.trajectory_error = (0..crowd.len())
-        .map(|i| crowd.trajectory_error(i))
+    rec.trajectory_error = ids
+        .iter()
+        .map(|&id| crowd.trajectory_error(id).unwrap_or((0.0, 0)))
         .collect();
-    rec.arrived = (0..crowd.len()).map(|i| crowd.arrived(i)).collect();
+    rec.arrived = ids
+        .iter()
+        .map(|&id| crowd.arrived(id) == Some(true))
+        .collect();
     rec.played_clips = played.into_iter().collect();
     rec.source_pops_per_second = source_pops_per_second(db, scenario.dt, &rec.played_clips);
     if let Some(f) = files {

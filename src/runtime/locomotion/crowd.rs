@@ -116,10 +116,10 @@ pub struct FrameStats {
 /// for _frame in 0..600 {
 ///     // No allocation, no I/O, never a panic on bad input.
 ///     crowd.update(1.0 / 60.0, &ground, Budget::Time(Duration::from_micros(500)));
-///     let i = crowd.index_of(id).expect("spawned");
-///     let joints = crowd.local_pose(i, &mut rotations, &mut translations)?;
+///     let joints = crowd.local_pose(id, &mut rotations, &mut translations)?;
+///     let (position, yaw) = (crowd.position(id), crowd.yaw(id)); // None once removed
 ///     for event in crowd.events() { /* a foot landed: event.landed */ }
-///     # let _ = (joints, crowd.position(i), crowd.yaw(i));
+///     # let _ = (joints, position, yaw);
 /// }
 /// # Ok::<(), footfall::Error>(())
 /// ```
@@ -421,72 +421,75 @@ impl<'db> Crowd<'db> {
         Ok(())
     }
 
-    /// Root positions (ground point under the root, world), in storage order.
-    pub fn position(&self, i: usize) -> Vec3 {
-        self.bodies[i].position
+    /// The root position of character `id` (the ground point under the root, world);
+    /// `None` for an id that was removed (or never spawned). Every per-character getter
+    /// answers a stale id so.
+    pub fn position(&self, id: CharacterId) -> Option<Vec3> {
+        Some(self.bodies[self.index_of(id)?].position)
     }
 
-    /// Facing of character `i`.
-    pub fn yaw(&self, i: usize) -> f32 {
-        self.bodies[i].yaw.value
+    /// Its facing, radians about +Y (0 faces +Z).
+    pub fn yaw(&self, id: CharacterId) -> Option<f32> {
+        Some(self.bodies[self.index_of(id)?].yaw.value)
     }
 
-    /// Distance travelled along the path by character `i`.
-    pub fn path_distance(&self, i: usize) -> f32 {
-        self.bodies[i].s
+    /// The distance it has travelled along its path.
+    pub fn path_distance(&self, id: CharacterId) -> Option<f32> {
+        Some(self.bodies[self.index_of(id)?].s)
     }
 
-    /// Whether character `i` has stopped at its path's end.
-    pub fn arrived(&self, i: usize) -> bool {
-        self.bodies[i].arrived
+    /// Whether it has stopped at its path's end.
+    pub fn arrived(&self, id: CharacterId) -> Option<bool> {
+        Some(self.bodies[self.index_of(id)?].arrived)
     }
 
-    /// The goal of character `i`.
-    pub fn goal(&self, i: usize) -> &Goal {
-        &self.goals[i]
+    /// Its goal.
+    pub fn goal(&self, id: CharacterId) -> Option<&Goal> {
+        Some(&self.goals[self.index_of(id)?])
     }
 
-    /// The frame character `i` plays (global).
-    pub fn frame(&self, i: usize) -> u32 {
-        self.playback[i].frame
+    /// The database frame it plays (global).
+    pub fn frame(&self, id: CharacterId) -> Option<u32> {
+        Some(self.playback[self.index_of(id)?].frame)
     }
 
-    /// The feet of character `i`.
-    pub fn feet(&self, i: usize) -> impl ExactSizeIterator<Item = &FootOutput> + '_ {
+    /// Its feet.
+    pub fn feet(&self, id: CharacterId) -> Option<impl ExactSizeIterator<Item = &FootOutput> + '_> {
+        let i = self.index_of(id)?;
         let legs = self.lib.legs();
-        self.feet[i * legs..(i + 1) * legs].iter().map(|f| &f.out)
+        Some(self.feet[i * legs..(i + 1) * legs].iter().map(|f| &f.out))
     }
 
-    /// World joint positions of character `i` (empty unless `Settings::joints`).
-    pub fn joints(&self, i: usize) -> &[Vec3] {
-        let p = &self.poses[i];
-        &p.world[..p.joints]
+    /// Its world joint positions after IK (empty unless `Settings::joints`).
+    pub fn joints(&self, id: CharacterId) -> Option<&[Vec3]> {
+        let p = &self.poses[self.index_of(id)?];
+        Some(&p.world[..p.joints])
     }
 
-    /// World joint rotations of character `i` after IK (empty unless `Settings::joints`).
-    pub fn joint_rotations(&self, i: usize) -> &[Quat] {
-        let p = &self.poses[i];
-        &p.world_rot[..p.joints]
+    /// Its world joint rotations after IK (empty unless `Settings::joints`).
+    pub fn joint_rotations(&self, id: CharacterId) -> Option<&[Quat]> {
+        let p = &self.poses[self.index_of(id)?];
+        Some(&p.world_rot[..p.joints])
     }
 
-    /// The pose of character `i` after IK as a skinned mesh wants it, written into the
+    /// The pose of character `id` after IK as a skinned mesh wants it, written into the
     /// caller's buffers (at least [`Library::max_joints`] long; nothing is allocated):
     /// per joint, in the joint order of its skeleton ([`Crowd::skeleton`], the database
     /// schema's `skeletons[s].joints`), the rotation and translation relative to its parent
     /// (a root joint: relative to the character, whose transform is [`Crowd::position`]
     /// and [`Crowd::yaw`]). Metres, Y up, right-handed, the skeleton's own joint frames and
     /// rest offsets (its bind pose is the schema's offsets with identity rotations). Returns
-    /// the joint count; an error for an index out of range, buffers too short, or a crowd
-    /// without `Settings::joints`.
+    /// the joint count; an error for a stale id, buffers too short, or a crowd without
+    /// `Settings::joints`.
     pub fn local_pose(
         &self,
-        i: usize,
+        id: CharacterId,
         rotations: &mut [Quat],
         translations: &mut [Vec3],
     ) -> Result<usize> {
-        let n = self.posed_joints(i, rotations.len().min(translations.len()))?;
+        let (i, n) = self.posed_joints(id, rotations.len().min(translations.len()))?;
         let p = &self.poses[i];
-        let parents = &self.lib.skeletons[self.skeleton(i)].parents;
+        let parents = &self.lib.skeletons[self.skeleton_at(i)].parents;
         let root = yaw_quat(self.bodies[i].yaw.value);
         let origin = self.bodies[i].position;
         for j in 0..n {
@@ -501,16 +504,16 @@ impl<'db> Crowd<'db> {
         Ok(n)
     }
 
-    /// The pose of character `i` after IK in character space (relative to
+    /// The pose of character `id` after IK in character space (relative to
     /// [`Crowd::position`] and [`Crowd::yaw`]): every joint's rotation and position, as
     /// [`Crowd::local_pose`] writes them (same order, buffers, units and errors).
     pub fn model_pose(
         &self,
-        i: usize,
+        id: CharacterId,
         rotations: &mut [Quat],
         positions: &mut [Vec3],
     ) -> Result<usize> {
-        let n = self.posed_joints(i, rotations.len().min(positions.len()))?;
+        let (i, n) = self.posed_joints(id, rotations.len().min(positions.len()))?;
         let p = &self.poses[i];
         let inv = yaw_quat(self.bodies[i].yaw.value).inverse();
         let origin = self.bodies[i].position;
@@ -521,15 +524,15 @@ impl<'db> Crowd<'db> {
         Ok(n)
     }
 
-    /// The joint count of character `i`'s pose, checked against the index, the buffers'
-    /// length and the settings.
-    fn posed_joints(&self, i: usize, room: usize) -> Result<usize> {
-        let Some(p) = self.poses.get(i) else {
+    /// The storage index and joint count of character `id`'s pose, checked against the
+    /// buffers' length and the settings.
+    fn posed_joints(&self, id: CharacterId, room: usize) -> Result<(usize, usize)> {
+        let Some(i) = self.index_of(id) else {
             return Err(Error::InvalidArgument(format!(
-                "no character at index {i} (the crowd has {})",
-                self.len()
+                "no character {id:?} in the crowd"
             )));
         };
+        let p = &self.poses[i];
         if !self.settings.joints || p.joints == 0 {
             return Err(Error::InvalidArgument(
                 "the crowd computes no full pose: Settings::joints is off".into(),
@@ -541,31 +544,35 @@ impl<'db> Crowd<'db> {
                 p.joints
             )));
         }
-        Ok(p.joints)
+        Ok((i, p.joints))
     }
 
-    /// Transitions character `i` has made since it was spawned.
-    pub fn transitions(&self, i: usize) -> u32 {
-        self.search[i].transitions
+    /// Transitions character `id` has made since it was spawned.
+    pub fn transitions(&self, id: CharacterId) -> Option<u32> {
+        Some(self.search[self.index_of(id)?].transitions)
     }
 
-    /// The skeleton (index into the schema) character `i` is drawn with now.
-    pub fn skeleton(&self, i: usize) -> usize {
+    /// The skeleton (index into the schema) character `id` is drawn with now.
+    pub fn skeleton(&self, id: CharacterId) -> Option<usize> {
+        Some(self.skeleton_at(self.index_of(id)?))
+    }
+
+    fn skeleton_at(&self, i: usize) -> usize {
         self.lib.clip_span(self.playback[i].clip as usize).skeleton
     }
 
     /// Mean trajectory error (metres, at the schema's distance samples) of the frames the
-    /// searches of character `i` chose, and how many searches there were.
-    pub fn trajectory_error(&self, i: usize) -> (f64, u32) {
-        let s = &self.search[i];
-        (
+    /// searches of character `id` chose, and how many searches there were.
+    pub fn trajectory_error(&self, id: CharacterId) -> Option<(f64, u32)> {
+        let s = &self.search[self.index_of(id)?];
+        Some((
             if s.searches > 0 {
                 s.trajectory_error / s.searches as f64
             } else {
                 0.0
             },
             s.searches,
-        )
+        ))
     }
 
     /// Footsteps that landed in the last frame.
