@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use footfall::db::Database;
 use footfall::runtime::ground::{Ground, Heightfield, Hit, Interpolation};
-use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings, Stick};
 use footfall::runtime::path::Path;
 use footfall::search::{Budget, SearchIndex};
 use glam::Vec3;
@@ -92,11 +92,35 @@ fn main() -> footfall::Result<()> {
         })?;
     }
 
+    // A player's character, steered by a scripted stick: forward, a circle, then let go.
+    let player = crowd.spawn(Goal {
+        path: Path::polyline(&[Vec3::new(0.0, 0.0, -8.0)])?,
+        facing: Facing::Path,
+        speed: 0.0,
+        stop_at_end: false,
+    })?;
+
     // The frame loop: no allocation, no I/O inside `update`.
     let dt = 1.0 / 60.0;
     let mut footsteps = 0;
     let mut worst = Duration::ZERO;
     for frame in 0..600 {
+        let seconds = frame as f32 * dt;
+        let stick = match frame {
+            0..180 => Stick {
+                velocity: Vec3::new(0.0, 0.0, 1.4),
+                facing: None,
+            },
+            180..480 => {
+                let a = 0.8 * (seconds - 3.0);
+                Stick {
+                    velocity: Vec3::new(a.sin(), 0.0, a.cos()) * 1.4,
+                    facing: None,
+                }
+            }
+            _ => Stick::default(),
+        };
+        crowd.steer(player, stick, dt)?;
         let t = Instant::now();
         let stats = crowd.update(dt, &ground, Budget::Time(Duration::from_micros(500)));
         worst = worst.max(t.elapsed());
@@ -134,6 +158,12 @@ fn main() -> footfall::Result<()> {
         }
         // The engine would now copy `crowd.local_pose(id, ..)` to the skinned meshes and
         // play a sound at every `crowd.events()` landing.
+    }
+    if let (Some(p), Some(yaw)) = (crowd.position(player), crowd.yaw(player)) {
+        println!(
+            "the stick-steered character ended at ({:.2}, {:.2}) facing {yaw:.2} rad",
+            p.x, p.z
+        );
     }
     let arrived = crowd
         .ids()

@@ -473,3 +473,83 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
     assert!(crowd.position(gone).is_none() && crowd.feet(gone).is_none());
     assert!(crowd.local_pose(crowd.ids()[0], &mut rot, &mut pos).is_ok());
 }
+
+#[test]
+fn a_stick_steers_a_character_without_forcing_searches() {
+    use footfall::runtime::locomotion::Stick;
+    let (db, index) = db();
+    let lib = Library::new(db, index).unwrap();
+    let mut crowd = Crowd::new(lib, Settings::default(), 1, 1).unwrap();
+    let id = crowd
+        .spawn(Goal {
+            path: Path::polyline(&[Vec3::ZERO]).unwrap(),
+            facing: Facing::Path,
+            speed: 0.0,
+            stop_at_end: false,
+        })
+        .unwrap();
+    let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
+    let dt = 1.0 / 60.0;
+    let (mut forced, mut footsteps) = (0, 0);
+    let at = |crowd: &Crowd| crowd.position(id).unwrap();
+    let mut marks = Vec::new();
+    // Forward for 3 s, to the side for 3 s (facing forward: a strafe), then let go.
+    for frame in 0..480 {
+        let stick = match frame {
+            0..180 => Stick {
+                velocity: Vec3::new(0.0, 0.0, 1.3),
+                facing: None,
+            },
+            180..360 => Stick {
+                velocity: Vec3::new(-1.0, 0.0, 0.0),
+                facing: Some(0.0),
+            },
+            _ => Stick::default(),
+        };
+        crowd.steer(id, stick, dt).unwrap();
+        let stats = crowd.update(dt, &ground, Budget::Unlimited);
+        forced += stats.forced;
+        footsteps += crowd.events().len();
+        if frame % 60 == 59 {
+            marks.push(at(&crowd));
+        }
+        let p = at(&crowd);
+        assert!(p.is_finite() && crowd.yaw(id).unwrap().is_finite());
+        for f in crowd.feet(id).unwrap() {
+            assert!(f.footbase.position.is_finite());
+        }
+    }
+    let (after_forward, after_side, end) = (marks[2], marks[5], marks[7]);
+    assert!(
+        after_forward.z > 2.5 && after_forward.x.abs() < 0.5,
+        "{after_forward}"
+    );
+    assert!(
+        after_side.x < after_forward.x - 2.0,
+        "{after_forward} -> {after_side}"
+    );
+    assert!(
+        (after_side.z - after_forward.z).abs() < 1.0,
+        "{after_forward} -> {after_side}"
+    );
+    // Facing kept forward while it strafed; standing still once let go.
+    assert!((end - marks[6]).length() < 0.3, "{} -> {end}", marks[6]);
+    assert!(footsteps >= 8, "{footsteps} footsteps");
+    // Steering re-paths every frame but forces no search (the first frame's only).
+    assert!(forced <= 2, "{forced} forced searches");
+    // A stale id or a stick that is not finite is an error.
+    assert!(
+        crowd
+            .steer(
+                id,
+                Stick {
+                    velocity: Vec3::NAN,
+                    facing: None
+                },
+                dt
+            )
+            .is_err()
+    );
+    crowd.remove(id);
+    assert!(crowd.steer(id, Stick::default(), dt).is_err());
+}

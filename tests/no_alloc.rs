@@ -166,12 +166,24 @@ fn crowd_frames_do_not_allocate() {
                 .unwrap();
         }
         let ground = FlatGround { height: 0.0 };
-        for _ in 0..30 {
+        // One character is steered by a stick turning in a circle: its path is rebuilt
+        // every frame in the storage it has.
+        let player = crowd.ids()[0];
+        let stick = |frame: usize| {
+            let a = frame as f32 * 0.02;
+            footfall::runtime::locomotion::Stick {
+                velocity: Vec3::new(a.sin(), 0.0, a.cos()) * 1.3,
+                facing: None,
+            }
+        };
+        for frame in 0..30 {
+            crowd.steer(player, stick(frame), 1.0 / 60.0).unwrap();
             crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
         }
         let before = allocations();
         let mut searches = 0;
-        for _ in 0..300 {
+        for frame in 30..330 {
+            crowd.steer(player, stick(frame), 1.0 / 60.0).unwrap();
             searches += crowd
                 .update(1.0 / 60.0, &ground, Budget::Unlimited)
                 .requests;

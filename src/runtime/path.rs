@@ -42,24 +42,40 @@ impl Path {
     /// A polyline through `points`. Non-finite points are an error naming the index;
     /// repeated points are dropped; a single point is a valid path of length 0.
     pub fn polyline(points: &[Vec3]) -> Result<Path> {
+        let mut path = Path {
+            points: Vec::with_capacity(points.len()),
+            distance: Vec::with_capacity(points.len()),
+            buckets: Vec::new(),
+        };
+        path.set_polyline(points)?;
+        Ok(path)
+    }
+
+    /// Makes this path the polyline through `points`, as [`Path::polyline`] would, reusing
+    /// its storage (no allocation once it has held as many points and as long a path). On
+    /// an error the path is unchanged.
+    pub fn set_polyline(&mut self, points: &[Vec3]) -> Result<()> {
         if points.is_empty() {
             return Err(Error::InvalidArgument(
                 "a path needs at least one point".into(),
             ));
         }
-        let mut out: Vec<Vec3> = Vec::with_capacity(points.len());
-        for (i, &p) in points.iter().enumerate() {
-            if !p.is_finite() {
-                return Err(Error::InvalidArgument(format!(
-                    "path point {i} is not finite: {p:?}"
-                )));
-            }
+        if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+            return Err(Error::InvalidArgument(format!(
+                "path point {i} is not finite: {:?}",
+                points[i]
+            )));
+        }
+        let out = &mut self.points;
+        out.clear();
+        for &p in points {
             let p = flat(p);
             if out.last().is_none_or(|&q| (p - q).length() > 1e-6) {
                 out.push(p);
             }
         }
-        let mut distance = Vec::with_capacity(out.len());
+        let distance = &mut self.distance;
+        distance.clear();
         let mut total = 0.0f32;
         for (i, p) in out.iter().enumerate() {
             if i > 0 {
@@ -73,7 +89,8 @@ impl Path {
         } else {
             1
         };
-        let mut buckets = Vec::with_capacity(count);
+        let buckets = &mut self.buckets;
+        buckets.clear();
         let mut seg = 0usize;
         for b in 0..count {
             let start = b as f32 * BUCKET;
@@ -82,11 +99,7 @@ impl Path {
             }
             buckets.push(seg as u32);
         }
-        Ok(Path {
-            points: out,
-            distance,
-            buckets,
-        })
+        Ok(())
     }
 
     /// A centripetal Catmull-Rom spline through `points`, sampled every `spacing` metres

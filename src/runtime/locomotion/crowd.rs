@@ -10,7 +10,7 @@ use super::library::Library;
 use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
-use super::{Goal, SearchStrategy, Settings};
+use super::{Goal, SearchStrategy, Settings, Stick};
 use crate::anim::rotation::yaw_quat;
 use crate::anim::stride::Footstep;
 use crate::error::{Error, Result};
@@ -386,6 +386,53 @@ impl<'db> Crowd<'db> {
         self.goals[i] = goal;
         self.search[i].repath = true;
         self.search[i].relax = 0;
+        Ok(())
+    }
+
+    /// Steers character `id` by a stick for the next `dt` seconds, without forcing a search:
+    /// its velocity eases toward the stick's by a critically damped spring
+    /// ([`STICK_HALFLIFE`]), and its goal becomes the path that spring predicts over the
+    /// next [`STICK_HORIZON`] seconds, with the stick's speed and facing (call it every
+    /// frame before [`Crowd::update`]). Footstep prediction, stride retargeting and the
+    /// searches work on that path as on any other. No allocation once the path's storage
+    /// has grown. An error for a stale id or a stick that is not finite.
+    pub fn steer(&mut self, id: CharacterId, stick: Stick, dt: f32) -> Result<()> {
+        let i = self
+            .index_of(id)
+            .ok_or_else(|| Error::InvalidArgument(format!("no character {}", id.0)))?;
+        let want = Vec3::new(stick.velocity.x, 0.0, stick.velocity.z);
+        if !want.is_finite() || stick.facing.is_some_and(|f| !f.is_finite()) {
+            return Err(Error::InvalidArgument(format!(
+                "the stick must be finite, got {stick:?}"
+            )));
+        }
+        let b = &mut self.bodies[i];
+        if !(b.stick.value.is_finite() && b.stick.velocity.is_finite()) {
+            b.stick = Spring::default();
+        }
+        b.stick.update(want, STICK_HALFLIFE, dt.max(0.0));
+        // The spring's path from where the character stands (Holden's closed form).
+        let (x0, v0, a0) = (b.position, b.stick.value, b.stick.velocity);
+        let y = crate::runtime::spring::damping(STICK_HALFLIFE);
+        let (j0, j1) = (v0 - want, a0 + (v0 - want) * y);
+        let mut points = [Vec3::ZERO; STICK_SAMPLES + 1];
+        for (k, p) in points.iter_mut().enumerate() {
+            let t = STICK_HORIZON * k as f32 / STICK_SAMPLES as f32;
+            let e = (-y * t).exp();
+            *p = x0 + want * t + (j1 / (y * y) + j0 / y) + (-j1 / (y * y) - (j0 + j1 * t) / y) * e;
+        }
+        let goal = &mut self.goals[i];
+        goal.path.set_polyline(&points)?;
+        goal.speed = want.length();
+        goal.facing = match stick.facing {
+            Some(yaw) => super::Facing::Direction(yaw),
+            None => super::Facing::Path,
+        };
+        goal.stop_at_end = false;
+        b.s = 0.0;
+        b.arrived = false;
+        b.offset.offset = Vec3::new(x0.x - points[0].x, 0.0, x0.z - points[0].z);
+        b.offset.velocity = Vec3::ZERO;
         Ok(())
     }
 
@@ -856,6 +903,16 @@ impl<'db> Crowd<'db> {
     }
 }
 
+/// How fast a steered character's velocity follows its stick: the half-life of the
+/// critically damped spring, seconds.
+pub const STICK_HALFLIFE: f32 = 0.2;
+
+/// How far ahead a stick's path is predicted, seconds.
+pub const STICK_HORIZON: f32 = 2.0;
+
+/// Points of a stick's predicted path after the first.
+const STICK_SAMPLES: usize = 16;
+
 /// A goal the frame loop can follow: a finite, non-negative speed and a finite facing.
 fn check_goal(goal: &Goal) -> Result<()> {
     if !goal.speed.is_finite() || goal.speed < 0.0 {
@@ -870,6 +927,9 @@ fn check_goal(goal: &Goal) -> Result<()> {
         ))),
         super::Facing::PathOffset(a) if !a.is_finite() => Err(Error::InvalidArgument(format!(
             "the facing offset must be finite, got {a}"
+        ))),
+        super::Facing::Direction(a) if !a.is_finite() => Err(Error::InvalidArgument(format!(
+            "the facing direction must be finite, got {a}"
         ))),
         _ => Ok(()),
     }

@@ -44,7 +44,9 @@ mod motion;
 mod pose;
 mod state;
 
-pub use crowd::{CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats};
+pub use crowd::{
+    CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats, STICK_HALFLIFE, STICK_HORIZON,
+};
 pub use library::Library;
 
 use glam::Vec3;
@@ -96,6 +98,18 @@ pub enum Facing {
     /// Along the path turned by this angle, radians (+ to the left): π walks backwards
     /// along it, ±π/2 sidesteps along it.
     PathOffset(f32),
+    /// This yaw, radians about +Y (0 faces +Z), whichever way the path goes (a stick's
+    /// facing: strafing, walking backwards).
+    Direction(f32),
+}
+
+/// What a player's stick asks of a character each frame ([`Crowd::steer`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Stick {
+    /// The desired velocity on the ground, m/s (its length is the speed; zero stands).
+    pub velocity: Vec3,
+    /// The desired facing, radians about +Y; `None` faces the way it moves.
+    pub facing: Option<f32>,
 }
 
 /// What a character is asked to do.

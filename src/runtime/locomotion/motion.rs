@@ -39,6 +39,13 @@ pub(super) fn facing_yaw(goal: &Goal, s: f32, position: Vec3, current: f32) -> f
                 )
             }
         }
+        Facing::Direction(yaw) => {
+            if yaw.is_finite() {
+                yaw
+            } else {
+                current
+            }
+        }
         Facing::Target(t) => {
             let d = Vec3::new(t.x - position.x, 0.0, t.z - position.z);
             if d.is_finite() && d.length_squared() > 0.0025 {

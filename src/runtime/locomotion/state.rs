@@ -48,6 +48,9 @@ pub(super) struct Body {
     pub(super) transitioned: bool,
     /// Spawned or teleported and not yet placed.
     pub(super) fresh: bool,
+    /// Steered by a stick: the velocity it is easing toward the stick's (value) and the
+    /// rate it changes at (velocity).
+    pub(super) stick: Spring<Vec3>,
 }
 
 /// A character's motion-matching state.
