@@ -108,7 +108,11 @@ fn step(c: &mut Crowd, ground: &Heightfield, budget: Budget, f: &mut Frames) -> 
 }
 
 fn report(name: &str, f: &mut Frames) {
-    let n = f.times.len().max(1);
+    if f.times.is_empty() {
+        // Filtered out of this run (`cargo bench --bench crowd -- NAME`).
+        return;
+    }
+    let n = f.times.len();
     f.times.sort_by(|a, b| a.total_cmp(b));
     let q = |p: f64| f.times[((n - 1) as f64 * p).round() as usize];
     let over = f
@@ -193,6 +197,43 @@ fn crowds(c: &mut Criterion) {
                 })
             });
             report(&format!("{label}/{n}"), &mut frames);
+            if label == "batched_budget" && n == 1000 {
+                // The pose output a skinned mesh reads (every character's local pose into
+                // the caller's buffers), against the frame it follows (timed here too when
+                // the frame's benchmark was filtered out).
+                while frames.times.len() < 30 {
+                    step(&mut crowd, &ground, budget, &mut frames);
+                }
+                frames.times.sort_by(|a, b| a.total_cmp(b));
+                let frame_median = frames.times[frames.times.len() / 2];
+                let joints = crowd.library().max_joints();
+                let (mut rot, mut pos) = (
+                    vec![glam::Quat::IDENTITY; joints],
+                    vec![glam::Vec3::ZERO; joints],
+                );
+                let ids: Vec<_> = crowd.ids().to_vec();
+                let mut pose_ms = Vec::new();
+                g.bench_with_input(BenchmarkId::new("pose_output", n), &n, |b, _| {
+                    b.iter_custom(|iters| {
+                        let t = Instant::now();
+                        for _ in 0..iters {
+                            for &id in &ids {
+                                let written = crowd.local_pose(id, &mut rot, &mut pos).unwrap();
+                                std::hint::black_box((written, &rot, &pos));
+                            }
+                        }
+                        let e = t.elapsed();
+                        pose_ms.push(e.as_secs_f64() * 1e3 / iters.max(1) as f64);
+                        e
+                    })
+                });
+                pose_ms.sort_by(|a, b| a.total_cmp(b));
+                let pose = pose_ms[pose_ms.len() / 2];
+                println!(
+                    "pose_output/{n}: {pose:.3} ms for every character's local pose, {:.1} % of the frame's median {frame_median:.3} ms",
+                    100.0 * pose / frame_median
+                );
+            }
         }
     }
     g.finish();
