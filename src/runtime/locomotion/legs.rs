@@ -211,10 +211,10 @@ pub(super) fn ankle_goal(
         // the sole points moved on by their last horizontal step a few frames ahead.
         let mut need = 0.0f32;
         let step = Vec3::new(foot.step.x, 0.0, foot.step.z);
+        let now = soles.map(|(j, o)| point(position, j, o));
         for k in CLEARANCE_LOOKAHEAD {
-            let ahead = position + step * k as f32;
-            for (j, o) in soles {
-                need = need.max(-clearance(point(ahead, j, o)));
+            for p in now {
+                need = need.max(-clearance(p + step * k as f32));
             }
         }
         if !need.is_finite() {
