@@ -195,10 +195,26 @@ fn locomotion_refuses_a_database_written_wrong() {
         *d = serde_json::to_vec(&schema).unwrap();
     });
     assert!(e.contains("parent"), "{e}");
-    // A NaN (or absurd) animated translation in the poses: every joint of the clip went
-    // NaN, and with them the feet (found by the locomotion_db fuzz target).
+    // The translations Library::new checks are the ones a pose decodes.
     let clip0 = db.clips()[0];
     let sk = &db.schema().skeletons[clip0.skeleton.get() as usize];
+    let translated: Vec<usize> = sk.translated_joints().collect();
+    let mut from_poses = Vec::new();
+    let (mut r, mut t) = (
+        vec![glam::Quat::IDENTITY; sk.joints.len()],
+        vec![glam::Vec3::ZERO; sk.joints.len()],
+    );
+    for f in 0..clip0.frames.get() as usize {
+        db.pose(0, f, &mut r, &mut t).unwrap();
+        from_poses.extend(translated.iter().map(|&j| t[j]));
+    }
+    assert!(!from_poses.is_empty());
+    assert_eq!(
+        db.animated_translations(0).unwrap().collect::<Vec<_>>(),
+        from_poses
+    );
+    // A NaN (or absurd) animated translation in the poses: every joint of the clip went
+    // NaN, and with them the feet (found by the locomotion_db fuzz target).
     let at =
         clip0.pose_offset.get() as usize + clip0.frames.get() as usize * sk.joints.len() * 8 + 4;
     for bad in [f32::NAN, 5e21] {

@@ -66,6 +66,12 @@ impl std::fmt::Debug for Database {
     }
 }
 
+/// Three little-endian `f32` at the start of `b`.
+fn read_vec3(b: &[u8]) -> glam::Vec3 {
+    let f = |i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    glam::Vec3::new(f(0), f(4), f(8))
+}
+
 fn bad(msg: impl Into<String>) -> Error {
     Error::Database(msg.into())
 }
@@ -566,10 +572,28 @@ impl Database {
         let count = skel.translated_joints().count();
         let base = frames * joints * 8 + frame * count * 12;
         for (k, j) in skel.translated_joints().enumerate() {
-            let t = &data[base + k * 12..base + k * 12 + 12];
-            let f = |i: usize| f32::from_le_bytes([t[i], t[i + 1], t[i + 2], t[i + 3]]);
-            translations[j] = glam::Vec3::new(f(0), f(4), f(8));
+            translations[j] = read_vec3(&data[base + k * 12..]);
         }
         Ok(())
+    }
+
+    /// Every animated joint translation of `clip` (the joints whose translation its
+    /// skeleton animates, `SkeletonInfo::translated_joints`), frame by frame: what
+    /// [`Database::pose`] puts in those joints, without decoding the rotations.
+    pub fn animated_translations(
+        &self,
+        clip: usize,
+    ) -> Result<impl Iterator<Item = glam::Vec3> + '_> {
+        let c = self
+            .clips()
+            .get(clip)
+            .ok_or_else(|| Error::InvalidArgument(format!("no clip {clip}")))?;
+        let skel = &self.schema.skeletons[c.skeleton.get() as usize];
+        let (joints, frames) = (skel.joints.len(), c.frames.get() as usize);
+        let count = skel.translated_joints().count();
+        let data = &self.section(SectionKind::Poses)[c.pose_offset.get() as usize..]
+            [..c.pose_length.get() as usize];
+        let block = &data[frames * joints * 8..][..frames * count * 12];
+        Ok(block.chunks_exact(12).map(read_vec3))
     }
 }

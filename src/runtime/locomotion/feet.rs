@@ -50,6 +50,17 @@ pub(super) fn sample_at(lib: &Library, span: &ClipSpan, leg: usize, t: f32) -> S
     }
 }
 
+/// The clip's own footbase (clip space) at the samples' time: each neighbouring frame's
+/// rebuilt from its stride's footsteps, blended.
+pub(super) fn clip_footbase(lib: &Library, samples: &Samples) -> Footstep {
+    let (rec, rec1) = (lib.stride(samples.stride), lib.stride(samples.stride1));
+    lerp_footstep(
+        rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
+        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
+        samples.u,
+    )
+}
+
 pub(super) fn lerp_footstep(a: Footstep, b: Footstep, u: f32) -> Footstep {
     Footstep {
         position: a.position.lerp(b.position, u),
@@ -126,13 +137,7 @@ impl LegFrame {
 /// character plays it, moved with the pose's transition offsets.
 pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usize) -> LegFrame {
     let samples = sample_at(ctx.lib, &ctx.span, leg, ctx.pb.time);
-    let rec = ctx.lib.stride(samples.stride);
-    let rec1 = ctx.lib.stride(samples.stride1);
-    let fb_clip = lerp_footstep(
-        rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
-        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
-        samples.u,
-    );
+    let fb_clip = clip_footbase(ctx.lib, &samples);
     let ankle = ctx.rig.chains[leg][2];
     let inv = yaw_quat(-ctx.root.yaw);
     // The footbase moves with the ankle's transition offset.

@@ -5,10 +5,10 @@
 
 use glam::{Quat, Vec3};
 
-use super::feet::{FrameCtx, LegFrame, footstep, lerp_footstep, sample_at};
+use super::feet::{FrameCtx, LegFrame, clip_footbase, sample_at};
 use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
-use crate::anim::stride::{Footstep, rebuild_footbase};
+use crate::anim::stride::Footstep;
 use crate::runtime::ik::{knee_bend, solve_two_bone_bent};
 use crate::runtime::spring::Spring;
 
@@ -70,14 +70,7 @@ fn animated(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, j: usize) -> Vec3 {
 /// playing time (character space), when the pose phase decoded that frame.
 fn new_clip_ankle_offset_before(ctx: &FrameCtx, pose: &PoseBuffers, leg: usize) -> Option<Vec3> {
     let t = pose.before_time?;
-    let samples = sample_at(ctx.lib, &ctx.span, leg, t);
-    let rec = ctx.lib.stride(samples.stride);
-    let rec1 = ctx.lib.stride(samples.stride1);
-    let fb = lerp_footstep(
-        rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
-        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
-        samples.u,
-    );
+    let fb = clip_footbase(ctx.lib, &sample_at(ctx.lib, &ctx.span, leg, t));
     let root = ctx.lib.root_at(&ctx.span, t);
     let fb_cs = yaw_quat(-root.yaw) * (fb.position - root.position);
     Some(pose.before_cs[ctx.rig.chains[leg][2]] - fb_cs)

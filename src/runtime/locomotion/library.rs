@@ -678,23 +678,14 @@ fn validate(db: &Database) -> Result<()> {
         // The animated translations (the rotations decode to unit quaternions whatever
         // their bytes): a NaN there made every joint of the clip NaN.
         let sk = &schema.skeletons[clip.skeleton.get() as usize];
-        if sk.translated_joints().next().is_some() {
-            let joints = sk.joints.len();
-            let (mut rot, mut pos) = (
-                vec![glam::Quat::IDENTITY; joints],
-                vec![glam::Vec3::ZERO; joints],
-            );
-            for f in 0..n {
-                db.pose(c, f, &mut rot, &mut pos)?;
-                if let Some(j) = sk
-                    .translated_joints()
-                    .find(|&j| !pos[j].is_finite() || pos[j].abs().max_element() > MAX_TRANSLATION)
-                {
-                    return bad(format!(
-                        "clip {c} frame {f}: joint {j} translation {}",
-                        pos[j]
-                    ));
-                }
+        let count = sk.translated_joints().count();
+        for (k, t) in db.animated_translations(c)?.enumerate() {
+            if !t.is_finite() || t.abs().max_element() > MAX_TRANSLATION {
+                let (f, j) = (
+                    k / count,
+                    sk.translated_joints().nth(k % count).unwrap_or(0),
+                );
+                return bad(format!("clip {c} frame {f}: joint {j} translation {t}"));
             }
         }
     }
