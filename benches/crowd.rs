@@ -11,14 +11,17 @@
 //! budget, searches run and deferred per frame and the longest wait.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::ground::{Heightfield, Interpolation};
-use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, SearchStrategy, Settings};
-use footfall::runtime::path::Path;
+use footfall::runtime::locomotion::{
+    Crowd, Facing, Goal, LocomotionData, SearchStrategy, Settings,
+};
+use footfall::runtime::route::Route;
 use footfall::search::{Budget, SearchIndex};
 use glam::Vec3;
 
@@ -27,7 +30,7 @@ const FRAME_BUDGET: Duration = Duration::from_millis(2);
 /// The searches' share of it.
 const SEARCH_BUDGET: Duration = Duration::from_micros(800);
 
-fn database() -> (Database, SearchIndex) {
+fn database() -> (Arc<Database>, Arc<SearchIndex>) {
     let c = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
     let config = BakeConfig {
         mirror: true,
@@ -38,7 +41,7 @@ fn database() -> (Database, SearchIndex) {
     let (bytes, _) = bake_to_bytes(&[c.join("lafan1"), c.join("bandai")], &config, &|| {}).unwrap();
     let db = Database::from_bytes(&bytes).unwrap();
     let index = SearchIndex::new(&db);
-    (db, index)
+    (Arc::new(db), Arc::new(index))
 }
 
 fn goal(seed: u64, area: f32) -> Goal {
@@ -58,7 +61,7 @@ fn goal(seed: u64, area: f32) -> Goal {
         points.push(p);
     }
     Goal {
-        path: Path::spline(&points, 0.2).unwrap(),
+        path: Route::spline(&points, 0.2).unwrap(),
         facing: if r() < 0.15 {
             Facing::Target(points[points.len() / 2])
         } else {
@@ -69,13 +72,13 @@ fn goal(seed: u64, area: f32) -> Goal {
     }
 }
 
-fn make<'a>(
-    db: &'a (Database, SearchIndex),
+fn make(
+    db: &(Arc<Database>, Arc<SearchIndex>),
     n: usize,
     strategy: SearchStrategy,
     joints: bool,
-) -> Crowd<'a> {
-    let lib = Library::new(&db.0, &db.1).unwrap();
+) -> Crowd {
+    let lib = LocomotionData::new(db.0.clone(), db.1.clone()).unwrap();
     let settings = Settings {
         strategy,
         joints,
@@ -206,7 +209,7 @@ fn crowds(c: &mut Criterion) {
                 }
                 frames.times.sort_by(|a, b| a.total_cmp(b));
                 let frame_median = frames.times[frames.times.len() / 2];
-                let joints = crowd.library().max_joints();
+                let joints = crowd.data().max_joints();
                 let (mut rot, mut pos) = (
                     vec![glam::Quat::IDENTITY; joints],
                     vec![glam::Vec3::ZERO; joints],

@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 
 use footfall::db::Database;
 use footfall::runtime::ground::{Ground, Heightfield, Hit, Interpolation};
-use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings, Stick};
-use footfall::runtime::path::Path;
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings, Stick};
+use footfall::runtime::route::Route;
 use footfall::search::{Budget, SearchIndex};
 use glam::Vec3;
 
@@ -60,7 +60,7 @@ fn main() -> footfall::Result<()> {
         }
     };
     let index = SearchIndex::new(&db);
-    let library = Library::new(&db, &index)?;
+    let library = LocomotionData::new(db, index)?;
     let mut crowd = Crowd::new(library, Settings::default(), 2, 64)?;
     let ground = EngineGround(Heightfield::from_fn(
         (-20.0, -20.0),
@@ -74,7 +74,7 @@ fn main() -> footfall::Result<()> {
         let x = (i % 4) as f32 * 3.0 - 4.5;
         let z = (i / 4) as f32 * 3.0 - 4.5;
         crowd.spawn(Goal {
-            path: Path::spline(
+            path: Route::spline(
                 &[
                     Vec3::new(x, 0.0, z),
                     Vec3::new(x + 2.0, 0.0, z + 4.0),
@@ -94,7 +94,7 @@ fn main() -> footfall::Result<()> {
 
     // A player's character, steered by a scripted stick: forward, a circle, then let go.
     let player = crowd.spawn(Goal {
-        path: Path::polyline(&[Vec3::new(0.0, 0.0, -8.0)])?,
+        path: Route::polyline(&[Vec3::new(0.0, 0.0, -8.0)])?,
         facing: Facing::Path,
         speed: 0.0,
         stop_at_end: false,

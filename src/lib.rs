@@ -42,8 +42,8 @@ pub mod prelude {
     pub use crate::error::{Error, Result};
     pub use crate::runtime::ground::{FlatGround, Ground, Heightfield};
     pub use crate::runtime::locomotion::{
-        CharacterId, Crowd, Facing, FootOutput, FootstepEvent, Goal, Library, Settings,
+        CharacterId, Crowd, Facing, FootOutput, FootstepEvent, Goal, LocomotionData, Settings,
     };
-    pub use crate::runtime::path::Path;
+    pub use crate::runtime::route::Route;
     pub use crate::search::{Budget, SearchIndex};
 }

@@ -3,19 +3,19 @@
 //! re-pathing between frames; and the viewer in a headless browser.
 
 use std::path::{Path as FsPath, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::ground::{Heightfield, Interpolation};
-use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
-use footfall::runtime::path::Path;
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
+use footfall::runtime::route::Route;
 use footfall::search::{Budget, SearchIndex};
 use glam::Vec3;
 
 /// The bundled bipeds, mirrored.
-fn db() -> &'static (Database, SearchIndex) {
-    static DB: OnceLock<(Database, SearchIndex)> = OnceLock::new();
+fn db() -> &'static (Arc<Database>, Arc<SearchIndex>) {
+    static DB: OnceLock<(Arc<Database>, Arc<SearchIndex>)> = OnceLock::new();
     DB.get_or_init(|| {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
         let inputs: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -33,7 +33,7 @@ fn db() -> &'static (Database, SearchIndex) {
         let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
         let db = Database::from_bytes(&bytes).unwrap();
         let index = SearchIndex::new(&db);
-        (db, index)
+        (Arc::new(db), Arc::new(index))
     })
 }
 
@@ -66,7 +66,7 @@ fn random_goal(seed: u64) -> Goal {
         points.push(p);
     }
     Goal {
-        path: Path::spline(&points, 0.1).unwrap(),
+        path: Route::spline(&points, 0.1).unwrap(),
         facing: if r() < 0.2 {
             Facing::Target(Vec3::new(0.0, 0.0, 0.0))
         } else {
@@ -77,9 +77,9 @@ fn random_goal(seed: u64) -> Goal {
     }
 }
 
-fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd<'static> {
+fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd {
     let (db, index) = db();
-    let lib = Library::new(db, index).unwrap();
+    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
     let mut c = Crowd::new(lib, settings, threads, n).unwrap();
     for i in 0..n {
         c.spawn(random_goal(i as u64 + 1)).unwrap();
@@ -385,11 +385,11 @@ fn joints_measured_during_the_run_match_the_joints_kept() {
 fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
     use glam::Quat;
     let (db, index) = db();
-    let lib = Library::new(db, index).unwrap();
+    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
     let max = lib.max_joints();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, 2).unwrap();
     for x in [0.0f32, 3.0] {
-        let path = Path::polyline(&[
+        let path = Route::polyline(&[
             Vec3::new(x, 0.0, 0.0),
             Vec3::new(x, 0.0, 4.0),
             Vec3::new(x + 3.0, 0.0, 7.0),
@@ -478,11 +478,11 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
 fn a_stick_steers_a_character_without_forcing_searches() {
     use footfall::runtime::locomotion::Stick;
     let (db, index) = db();
-    let lib = Library::new(db, index).unwrap();
+    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, 1).unwrap();
     let id = crowd
         .spawn(Goal {
-            path: Path::polyline(&[Vec3::ZERO]).unwrap(),
+            path: Route::polyline(&[Vec3::ZERO]).unwrap(),
             facing: Facing::Path,
             speed: 0.0,
             stop_at_end: false,
@@ -552,4 +552,69 @@ fn a_stick_steers_a_character_without_forcing_searches() {
     );
     crowd.remove(id);
     assert!(crowd.steer(id, Stick::default(), dt).is_err());
+}
+
+#[test]
+fn crowds_own_or_share_their_database_and_move_between_threads() {
+    fn sendable<T: Send + 'static>() {}
+    sendable::<Crowd>();
+    sendable::<LocomotionData>();
+    let (db, index) = db();
+    let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
+    // Two crowds share one database and index, each on its own thread, with no borrow to
+    // outlive: the same goal gives the same motion on both.
+    let run = |db: Arc<Database>, index: Arc<SearchIndex>| {
+        std::thread::spawn(move || {
+            let mut crowd = Crowd::new(
+                LocomotionData::new(db, index).unwrap(),
+                Settings::default(),
+                1,
+                1,
+            )
+            .unwrap();
+            let id = crowd.spawn(random_goal(7)).unwrap();
+            for _ in 0..120 {
+                crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+            }
+            crowd.position(id).unwrap()
+        })
+    };
+    let (a, b) = (
+        run(db.clone(), index.clone()),
+        run(db.clone(), index.clone()),
+    );
+    let (a, b) = (a.join().unwrap(), b.join().unwrap());
+    assert_eq!(a, b);
+    assert!(a.is_finite());
+    // A crowd can own its database outright (no Arc at the call site), and a dropped crowd
+    // lets go of a shared one.
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
+    let (bytes, _) =
+        bake_to_bytes(&[dir.join("walk.bvh")], &BakeConfig::default(), &|| {}).unwrap();
+    let small = Database::from_bytes(&bytes).unwrap();
+    let small_index = SearchIndex::new(&small);
+    let owned = LocomotionData::new(small, small_index).unwrap();
+    assert!(Crowd::new(owned, Settings::default(), 1, 1).is_ok());
+    let shared = Arc::new(Database::from_bytes(&bytes).unwrap());
+    let crowd = Crowd::new(
+        LocomotionData::new(shared.clone(), SearchIndex::new(&shared)).unwrap(),
+        Settings::default(),
+        1,
+        1,
+    )
+    .unwrap();
+    assert_eq!(Arc::strong_count(&shared), 2);
+    assert!(Arc::ptr_eq(crowd.data().database(), &shared));
+    // Crowds can share the validated data itself.
+    let data = crowd.data().clone();
+    let second = Crowd::new(data, Settings::default(), 1, 1).unwrap();
+    assert!(Arc::ptr_eq(crowd.data(), second.data()));
+    drop((crowd, second));
+    assert_eq!(Arc::strong_count(&shared), 1);
+    // An index built for another database is refused, not read out of range.
+    let other = SearchIndex::new(&Database::from_bytes(&bytes).unwrap());
+    let err = LocomotionData::new(db.clone(), other)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("built for another database"), "{err}");
 }

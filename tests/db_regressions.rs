@@ -154,13 +154,13 @@ fn section_sizes_whose_counts_overflow_are_refused() {
 /// a non-finite root-motion value, a non-finite joint translation.
 #[test]
 fn locomotion_refuses_a_database_written_wrong() {
-    use footfall::runtime::locomotion::Library;
+    use footfall::runtime::locomotion::LocomotionData;
     use footfall::search::SearchIndex;
     let bytes = golden();
-    let db = Database::from_bytes(&bytes).unwrap();
+    let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
     let (legs, padded) = (db.legs(), db.padded_frames());
     let index = SearchIndex::new(&db);
-    assert!(Library::new(&db, &index).is_ok());
+    assert!(LocomotionData::new(db.clone(), index).is_ok());
     let damaged = |kind: SectionKind, change: &dyn Fn(&mut Vec<u8>)| -> String {
         let (header, mut sections) = split(&bytes);
         for (k, _, data) in &mut sections {
@@ -171,7 +171,7 @@ fn locomotion_refuses_a_database_written_wrong() {
         let file = assemble(header, &sections);
         let db = Database::from_bytes(&file).expect("the damage passes the checksums");
         let index = SearchIndex::new(&db);
-        match Library::new(&db, &index) {
+        match LocomotionData::new(db, index) {
             Ok(_) => panic!("{kind:?}: accepted"),
             Err(e) => e.to_string(),
         }
@@ -195,7 +195,7 @@ fn locomotion_refuses_a_database_written_wrong() {
         *d = serde_json::to_vec(&schema).unwrap();
     });
     assert!(e.contains("parent"), "{e}");
-    // The translations Library::new checks are the ones a pose decodes.
+    // The translations LocomotionData::new checks are the ones a pose decodes.
     let clip0 = db.clips()[0];
     let sk = &db.schema().skeletons[clip0.skeleton.get() as usize];
     let translated: Vec<usize> = sk.translated_joints().collect();

@@ -4,15 +4,15 @@
 //! results, odd time steps, a simulated hour).
 
 use std::path::{Path as FsPath, PathBuf};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::ground::{FlatGround, Ground, Heightfield, Interpolation};
 use footfall::runtime::locomotion::{
-    Crowd, Facing, Goal, Library, Mode, Settings, TrajectorySamples,
+    Crowd, Facing, Goal, LocomotionData, Mode, Settings, TrajectorySamples,
 };
-use footfall::runtime::path::Path;
+use footfall::runtime::route::Route;
 use footfall::search::{Budget, SearchIndex};
 use footfall::sim::{self, Scenario, Summary};
 use glam::Vec3;
@@ -21,7 +21,10 @@ fn corpus() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus")
 }
 
-fn bake(inputs: &[PathBuf], mirror: bool) -> &'static (Database, SearchIndex) {
+/// A database and its index, shared by the tests.
+type Shared = (Arc<Database>, Arc<SearchIndex>);
+
+fn bake(inputs: &[PathBuf], mirror: bool) -> Shared {
     let config = BakeConfig {
         mirror,
         ..Default::default()
@@ -29,24 +32,24 @@ fn bake(inputs: &[PathBuf], mirror: bool) -> &'static (Database, SearchIndex) {
     let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).expect("bake");
     let db = Database::from_bytes(&bytes).expect("open");
     let index = SearchIndex::new(&db);
-    Box::leak(Box::new((db, index)))
+    (Arc::new(db), Arc::new(index))
 }
 
 /// Bandai datasets 1 and 2 (one skeleton family), mirrored.
-fn human() -> &'static (Database, SearchIndex) {
-    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+fn human() -> &'static Shared {
+    static DB: OnceLock<Shared> = OnceLock::new();
     DB.get_or_init(|| bake(&[corpus().join("bandai")], true))
 }
 
 /// LAFAN1 (another skeleton; long takes with stops, obstacles), mirrored.
-fn lafan1() -> &'static (Database, SearchIndex) {
-    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+fn lafan1() -> &'static Shared {
+    static DB: OnceLock<Shared> = OnceLock::new();
     DB.get_or_init(|| bake(&[corpus().join("lafan1")], true))
 }
 
 /// The MANN dog clips (four legs), mirrored.
-fn dog() -> &'static (Database, SearchIndex) {
-    static DB: OnceLock<&'static (Database, SearchIndex)> = OnceLock::new();
+fn dog() -> &'static Shared {
+    static DB: OnceLock<Shared> = OnceLock::new();
     DB.get_or_init(|| bake(&[corpus().join("mann_dog")], true))
 }
 
@@ -57,7 +60,7 @@ fn scenario(name: &str) -> Scenario {
     .expect("scenario")
 }
 
-fn run(db: &(Database, SearchIndex), sc: &Scenario, settings: &Settings) -> Summary {
+fn run(db: &Shared, sc: &Scenario, settings: &Settings) -> Summary {
     let (rec, _) = sim::run(
         &db.0,
         &db.1,
@@ -271,8 +274,8 @@ fn distance_samples_choose_closer_trajectories_than_time_samples() {
     );
 }
 
-fn crowd_with(db: &'static (Database, SearchIndex), goals: Vec<Goal>) -> Crowd<'static> {
-    let lib = Library::new(&db.0, &db.1).unwrap();
+fn crowd_with(db: &Shared, goals: Vec<Goal>) -> Crowd {
+    let lib = LocomotionData::new(db.0.clone(), db.1.clone()).unwrap();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, goals.len()).unwrap();
     for g in goals {
         crowd.spawn(g).unwrap();
@@ -282,7 +285,7 @@ fn crowd_with(db: &'static (Database, SearchIndex), goals: Vec<Goal>) -> Crowd<'
 
 fn goal(points: &[Vec3]) -> Goal {
     Goal {
-        path: Path::polyline(points).unwrap(),
+        path: Route::polyline(points).unwrap(),
         facing: Facing::Path,
         speed: 1.3,
         stop_at_end: true,
@@ -308,8 +311,8 @@ fn all_finite(crowd: &Crowd) -> bool {
 #[test]
 fn bad_paths_are_errors_and_degenerate_paths_are_defined() {
     // NaN or infinite points: an error naming the point, nothing spawned.
-    assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
-    assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, f32::INFINITY)]).is_err());
+    assert!(Route::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
+    assert!(Route::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, f32::INFINITY)]).is_err());
     // One point and zero length: the character stays where it is and stands still.
     let one = goal(&[Vec3::new(1.0, 0.0, 2.0)]);
     let zero = goal(&[Vec3::new(-1.0, 0.0, 0.0), Vec3::new(-1.0, 0.0, 0.0)]);

@@ -46,8 +46,8 @@ fn searches_and_batches_do_not_allocate_per_query() {
         .map(|n| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{n}.bvh")))
         .collect();
     let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
-    let db = Database::from_bytes(&bytes).unwrap();
-    let index = SearchIndex::new(&db);
+    let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
+    let index = std::sync::Arc::new(SearchIndex::new(&db));
     let dims = db.dims();
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
@@ -135,25 +135,25 @@ fn searches_and_batches_do_not_allocate_per_query() {
 fn crowd_frames_do_not_allocate() {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use footfall::runtime::ground::FlatGround;
-    use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
-    use footfall::runtime::path::Path;
+    use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
+    use footfall::runtime::route::Route;
     use glam::Vec3;
     let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop", "walk_slow"]
         .iter()
         .map(|n| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("data/synth/{n}.bvh")))
         .collect();
     let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
-    let db = Database::from_bytes(&bytes).unwrap();
-    let index = SearchIndex::new(&db);
+    let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
+    let index = std::sync::Arc::new(SearchIndex::new(&db));
     for threads in [1, 2] {
-        let lib = Library::new(&db, &index).unwrap();
+        let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
         let mut crowd = Crowd::new(lib, Settings::default(), threads, 64).unwrap();
         for i in 0..64 {
             let x = (i % 8) as f32 * 2.0;
             let z = (i / 8) as f32 * 2.0;
             crowd
                 .spawn(Goal {
-                    path: Path::polyline(&[
+                    path: Route::polyline(&[
                         Vec3::new(x, 0.0, z),
                         Vec3::new(x + 3.0, 0.0, z + 8.0),
                         Vec3::new(x - 2.0, 0.0, z + 14.0),

@@ -1,7 +1,7 @@
 //! Property tests of the runtime building blocks: two-bone IK and paths.
 
 use footfall::runtime::ik::{REACH, solve_two_bone};
-use footfall::runtime::path::Path;
+use footfall::runtime::route::Route;
 use glam::Vec3;
 use proptest::prelude::*;
 
@@ -49,7 +49,7 @@ proptest! {
         b in 0.0f32..1.0,
     ) {
         let points: Vec<Vec3> = pts.iter().map(|&(x, z)| Vec3::new(x, 0.0, z)).collect();
-        let p = Path::polyline(&points).unwrap();
+        let p = Route::polyline(&points).unwrap();
         let (s1, s2) = (a * p.length(), b * p.length());
         let gap = (p.position(s1) - p.position(s2)).length();
         prop_assert!(gap <= (s1 - s2).abs() + 1e-3);

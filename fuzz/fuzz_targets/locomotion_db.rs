@@ -1,5 +1,5 @@
 //! Fuzzes the runtime on damaged databases: arbitrary bytes (seeded with small baked
-//! databases) opened, indexed, validated by `Library::new`, then a crowd of two characters
+//! databases) opened, indexed, validated by `LocomotionData::new`, then a crowd of two characters
 //! spawned on paths and updated for a few frames. Everything must return `Ok` or `Err`,
 //! never panic, and a crowd that runs must stay finite. Like `open_db`, each input is also
 //! tried with its header checksums recomputed, to reach what lies behind them.
@@ -8,8 +8,8 @@
 
 use footfall::db::Database;
 use footfall::runtime::ground::FlatGround;
-use footfall::runtime::locomotion::{Crowd, Facing, Goal, Library, Settings};
-use footfall::runtime::path::Path;
+use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
+use footfall::runtime::route::Route;
 use footfall::search::{Budget, SearchIndex};
 use glam::Vec3;
 use libfuzzer_sys::fuzz_target;
@@ -30,7 +30,7 @@ fn run(data: &[u8]) {
         return;
     };
     let index = SearchIndex::new(&db);
-    let Ok(lib) = Library::new(&db, &index) else {
+    let Ok(lib) = LocomotionData::new(db, index) else {
         return;
     };
     let Ok(mut crowd) = Crowd::new(lib, Settings::default(), 1, 2) else {
@@ -38,7 +38,7 @@ fn run(data: &[u8]) {
     };
     for (i, bend) in [(0, 0.0f32), (1, 2.0)] {
         let x = i as f32;
-        let path = Path::polyline(&[
+        let path = Route::polyline(&[
             Vec3::new(x, 0.0, 0.0),
             Vec3::new(x, 0.0, 3.0),
             Vec3::new(x + bend, 0.0, 5.0),

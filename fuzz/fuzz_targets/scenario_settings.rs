@@ -51,8 +51,8 @@ fuzz_target!(|data: &[u8]| {
     }
     scenario.duration = scenario.duration.min(20.0 * scenario.dt);
     scenario.characters.truncate(3);
-    let db = Database::from_bytes(database()).unwrap();
-    let index = SearchIndex::new(&db);
+    let db = std::sync::Arc::new(Database::from_bytes(database()).unwrap());
+    let index = std::sync::Arc::new(SearchIndex::new(&db));
     let Ok((rec, _ground)) = footfall::sim::run(
         &db,
         &index,

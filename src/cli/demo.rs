@@ -4,6 +4,7 @@
 //! viewer and plots to `target/footfall-demo/`.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use footfall::offline::strides::{AnalysisOptions, analyse};
@@ -213,7 +214,7 @@ pub fn run(data: &Path) -> Result<()> {
         brute_s / pruned_s.max(1e-12),
         queries.len()
     );
-    crowd(data, &out_dir, &db, &index)?;
+    crowd(data, &out_dir, &Arc::new(db), &Arc::new(index))?;
     say!(
         "\nDone in {:.1} s. Open {} in a browser to watch both runs side by side.",
         started.elapsed().as_secs_f64(),
@@ -230,8 +231,8 @@ const DEMO_BUDGET: std::time::Duration = std::time::Duration::from_millis(1);
 fn crowd(
     data: &Path,
     out_dir: &Path,
-    db: &footfall::db::Database,
-    index: &footfall::search::SearchIndex,
+    db: &Arc<footfall::db::Database>,
+    index: &Arc<footfall::search::SearchIndex>,
 ) -> Result<()> {
     use footfall::runtime::locomotion::{Mode, Settings};
     use footfall::search::Budget;

@@ -1,6 +1,7 @@
 //! `footfall simulate`: run a scenario on a database and write what happened.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use footfall::Result;
 use footfall::db::Database;
@@ -24,11 +25,11 @@ pub struct Options<'a> {
 }
 
 pub fn run(o: &Options) -> Result<()> {
-    let db = Database::open(o.db)?;
+    let db = Arc::new(Database::open(o.db)?);
     if o.verify {
         db.verify()?;
     }
-    let index = SearchIndex::new(&db);
+    let index = Arc::new(SearchIndex::new(&db));
     let scenario = Scenario::read(o.scenario)?;
     let base = match o.settings {
         Some(p) => {

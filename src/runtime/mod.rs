@@ -10,5 +10,5 @@
 pub mod ground;
 pub mod ik;
 pub mod locomotion;
-pub mod path;
+pub mod route;
 pub mod spring;

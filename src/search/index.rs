@@ -513,7 +513,7 @@ pub fn f16_up(x: f32) -> f16 {
 
 /// The pruned search's acceleration structure over a database's features: a hierarchy of
 /// boxes whose `levels[0]` are the 16-frame blocks and whose last level the roots. Built
-/// once per database ([`SearchIndex::new`]); the crowd's [`Library`](crate::runtime::locomotion::Library)
+/// once per database ([`SearchIndex::new`]); the crowd's [`LocomotionData`](crate::runtime::locomotion::LocomotionData)
 /// and the search functions read it.
 ///
 /// ```no_run
@@ -521,7 +521,7 @@ pub fn f16_up(x: f32) -> f16 {
 ///
 /// let db = Database::open("walks.ffdb")?;
 /// let index = SearchIndex::new(&db); // PCA, KD order, boxes: about 0.1 s per 17 k frames
-/// let library = Library::new(&db, &index)?;
+/// let library = LocomotionData::new(db, index)?; // takes both (or `Arc`s of them)
 /// # let _ = library;
 /// # Ok::<(), footfall::Error>(())
 /// ```

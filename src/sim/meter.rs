@@ -7,7 +7,7 @@ use glam::Vec3;
 use super::posed::PosedMeter;
 use super::{Recording, SKATE_HEIGHT};
 use crate::runtime::ground::Ground;
-use crate::runtime::path::Path;
+use crate::runtime::route::Route;
 
 /// What one frame of one character shows.
 pub struct CharacterFrame<'a> {
@@ -49,7 +49,7 @@ impl CharacterMeter {
         &mut self,
         rec: &Recording,
         ground: &dyn Ground,
-        path: &Path,
+        path: &Route,
         total: usize,
         frame: CharacterFrame,
     ) {

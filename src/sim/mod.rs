@@ -23,6 +23,7 @@ pub mod viewer;
 
 use std::io::Write;
 use std::path::Path as FsPath;
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::Vec3;
@@ -31,7 +32,7 @@ use serde::Serialize;
 use crate::db::Database;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
-use crate::runtime::locomotion::{Crowd, Library, Settings};
+use crate::runtime::locomotion::{Crowd, LocomotionData, Settings};
 use crate::search::{Budget, SearchIndex};
 
 pub use scenario::Scenario;
@@ -261,8 +262,8 @@ impl CsvFiles {
 /// Runs `scenario` on `db`, metering every character as it goes, writing the CSV files
 /// `output` asks for as it goes and keeping the frames it asks to keep.
 pub fn run(
-    db: &Database,
-    index: &SearchIndex,
+    db: &Arc<Database>,
+    index: &Arc<SearchIndex>,
     scenario: &Scenario,
     settings: &Settings,
     threads: usize,
@@ -271,7 +272,7 @@ pub fn run(
 ) -> Result<(Recording, Box<dyn Ground>)> {
     scenario.validate().map_err(Error::InvalidArgument)?;
     let ground = scenario.build_ground();
-    let lib = Library::new(db, index)?;
+    let lib = LocomotionData::new(Arc::clone(db), Arc::clone(index))?;
     let legs = lib.legs();
     let mut settings = settings.clone();
     settings.joints = true;

@@ -27,7 +27,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::runtime::ground::{FlatGround, Ground, Heightfield, Interpolation};
 use crate::runtime::locomotion::{Facing, Goal};
-use crate::runtime::path::Path;
+use crate::runtime::route::Route;
 
 /// A scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,7 +118,7 @@ pub struct CharacterSpec {
     /// Name.
     #[serde(default)]
     pub name: String,
-    /// Path points `[x, z]`.
+    /// Route points `[x, z]`.
     pub path: Vec<[f32; 2]>,
     /// Smooth the path through its points (Catmull-Rom).
     #[serde(default)]
@@ -156,9 +156,9 @@ impl CharacterSpec {
     fn goal(&self, i: usize, points: &[[f32; 2]], stop_at_end: bool) -> Result<Goal> {
         let points: Vec<Vec3> = points.iter().map(|p| Vec3::new(p[0], 0.0, p[1])).collect();
         let path = if self.spline {
-            Path::spline(&points, 0.05)
+            Route::spline(&points, 0.05)
         } else {
-            Path::polyline(&points)
+            Route::polyline(&points)
         }
         .map_err(|e| Error::InvalidArgument(format!("characters[{i}].path: {e}")))?;
         Ok(Goal {

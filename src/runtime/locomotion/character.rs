@@ -2,9 +2,9 @@
 //! frame context: pose (decode, blend, FK), per foot its state, prediction and retargeting,
 //! then the ankle goals, the pelvis, the pose in the world, IK and the sole points.
 
+use super::data::LocomotionData;
 use super::feet::{FrameCtx, LegFrame, foot_state, predict, read_leg, retarget};
 use super::legs::{AnkleGoal, ankle_goal, pelvis_drop, place_pose, sole_points, solve_leg};
-use super::library::Library;
 use super::pose::sample_pose;
 use super::state::{Body, Foot, Playback, PoseBuffers};
 use super::{Goal, Mode, Settings};
@@ -18,7 +18,7 @@ const MAX_LEGS: usize = 8;
 /// Pose, feet and IK of one character for this frame.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn update_character(
-    lib: &Library,
+    lib: &LocomotionData,
     settings: &Settings,
     dt: f32,
     ground: &dyn Ground,

@@ -6,7 +6,7 @@ use glam::{Quat, Vec3};
 use rayon::prelude::*;
 
 use super::character::update_character;
-use super::library::Library;
+use super::data::LocomotionData;
 use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
@@ -99,19 +99,20 @@ pub struct FrameStats {
 ///
 /// let db = Database::open("walks.ffdb")?;
 /// let index = SearchIndex::new(&db);
-/// let library = Library::new(&db, &index)?; // validates what the frame loop reads
-/// let mut crowd = Crowd::new(library, Settings::default(), 2, 100)?;
+/// // Validated once; owns the database and the index (or shares them: pass `Arc`s).
+/// let data = LocomotionData::new(db, index)?;
+/// let mut crowd = Crowd::new(data, Settings::default(), 2, 100)?;
 /// let points = [Vec3::ZERO, Vec3::new(0.0, 0.0, 5.0), Vec3::new(3.0, 0.0, 8.0)];
 /// let id = crowd.spawn(Goal {
-///     path: Path::spline(&points, 0.1)?,
+///     path: Route::spline(&points, 0.1)?,
 ///     facing: Facing::Path,
 ///     speed: 1.3,
 ///     stop_at_end: true,
 /// })?;
 /// let ground = FlatGround { height: 0.0 };
 /// let (mut rotations, mut translations) = (
-///     vec![glam::Quat::IDENTITY; crowd.library().max_joints()],
-///     vec![Vec3::ZERO; crowd.library().max_joints()],
+///     vec![glam::Quat::IDENTITY; crowd.data().max_joints()],
+///     vec![Vec3::ZERO; crowd.data().max_joints()],
 /// );
 /// for _frame in 0..600 {
 ///     // No allocation, no I/O, never a panic on bad input.
@@ -123,8 +124,8 @@ pub struct FrameStats {
 /// }
 /// # Ok::<(), footfall::Error>(())
 /// ```
-pub struct Crowd<'db> {
-    lib: Library<'db>,
+pub struct Crowd {
+    lib: Arc<LocomotionData>,
     settings: Settings,
     searcher: Arc<Searcher>,
     ids: Vec<CharacterId>,
@@ -149,7 +150,7 @@ pub struct Crowd<'db> {
     events: Vec<FootstepEvent>,
 }
 
-impl std::fmt::Debug for Crowd<'_> {
+impl std::fmt::Debug for Crowd {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Crowd")
             .field("characters", &self.ids.len())
@@ -201,15 +202,17 @@ impl Requests for PendingView<'_> {
     }
 }
 
-impl<'db> Crowd<'db> {
+impl Crowd {
     /// A crowd on `threads` worker threads (a dedicated pool), with room for `capacity`
-    /// characters before its arrays grow.
+    /// characters before its arrays grow. `data` is the crowd's own, or shared with other
+    /// crowds through an `Arc`.
     pub fn new(
-        lib: Library<'db>,
+        data: impl Into<Arc<LocomotionData>>,
         settings: Settings,
         threads: usize,
         capacity: usize,
-    ) -> Result<Crowd<'db>> {
+    ) -> Result<Crowd> {
+        let lib = data.into();
         settings.validate()?;
         if !(1..=super::MAX_THREADS).contains(&threads) {
             return Err(Error::InvalidArgument(format!(
@@ -255,8 +258,9 @@ impl<'db> Crowd<'db> {
         &self.settings
     }
 
-    /// The database view.
-    pub fn library(&self) -> &Library<'db> {
+    /// The database and what the frame loop derives from it (an `Arc`: clone it to make
+    /// another crowd on the same data).
+    pub fn data(&self) -> &Arc<LocomotionData> {
         &self.lib
     }
 
@@ -520,7 +524,7 @@ impl<'db> Crowd<'db> {
     }
 
     /// The pose of character `id` after IK as a skinned mesh wants it, written into the
-    /// caller's buffers (at least [`Library::max_joints`] long; nothing is allocated):
+    /// caller's buffers (at least [`LocomotionData::max_joints`] long; nothing is allocated):
     /// per joint, in the joint order of its skeleton ([`Crowd::skeleton`], the database
     /// schema's `skeletons[s].joints`), the rotation and translation relative to its parent
     /// (a root joint: relative to the character, whose transform is [`Crowd::position`]
@@ -731,16 +735,16 @@ impl<'db> Crowd<'db> {
         if settings.strategy == SearchStrategy::NaiveBruteForce {
             for (k, r) in self.results.iter_mut().enumerate() {
                 *r = brute_force(
-                    lib.db,
+                    &lib.db,
                     self.kernel,
                     &view.get(k).query,
                     &mut self.naive_scratch,
                 );
             }
         } else if !self.pending.is_empty() {
-            let b = self
-                .searcher
-                .search_batch(lib.db, lib.index, &view, &mut self.results, budget);
+            let b =
+                self.searcher
+                    .search_batch(&lib.db, &lib.index, &view, &mut self.results, budget);
             stats.blocks = b.blocks;
             // The wait is bounded: requests that would wait past `max_wait` run now, whatever
             // the budget (there are few: deferred ones are first in line next frame).
@@ -763,8 +767,8 @@ impl<'db> Crowd<'db> {
                 self.overdue_results
                     .resize(self.overdue.len(), SearchResult::Deferred);
                 let b = self.searcher.search_batch(
-                    lib.db,
-                    lib.index,
+                    &lib.db,
+                    &lib.index,
                     &view,
                     &mut self.overdue_results,
                     Budget::Unlimited,

@@ -3,7 +3,7 @@
 
 use glam::{Quat, Vec3};
 
-use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
+use super::data::{ClipSpan, LocomotionData, RootSample, SkeletonRig};
 use super::motion::facing_yaw;
 use super::pose::clip_position;
 use super::state::{Body, CORRECTION_TIME, Correction, Foot, Landing, Playback, PoseBuffers};
@@ -23,8 +23,8 @@ pub(super) struct Samples {
     pub(super) u: f32,
 }
 
-pub(super) fn read_sample(lib: &Library, leg: usize, g: usize) -> (usize, TrajectorySample) {
-    let db = lib.db;
+pub(super) fn read_sample(lib: &LocomotionData, leg: usize, g: usize) -> (usize, TrajectorySample) {
+    let db = &*lib.db;
     let col = |c: usize| db.trajectory_column(c, leg)[g];
     (
         db.trajectory_strides(leg)[g] as usize,
@@ -37,7 +37,7 @@ pub(super) fn read_sample(lib: &Library, leg: usize, g: usize) -> (usize, Trajec
     )
 }
 
-pub(super) fn sample_at(lib: &Library, span: &ClipSpan, leg: usize, t: f32) -> Samples {
+pub(super) fn sample_at(lib: &LocomotionData, span: &ClipSpan, leg: usize, t: f32) -> Samples {
     let (g0, g1, u) = span.frames_at(t);
     let (stride, sample) = read_sample(lib, leg, g0);
     let (stride1, sample1) = read_sample(lib, leg, g1);
@@ -52,7 +52,7 @@ pub(super) fn sample_at(lib: &Library, span: &ClipSpan, leg: usize, t: f32) -> S
 
 /// The clip's own footbase (clip space) at the samples' time: each neighbouring frame's
 /// rebuilt from its stride's footsteps, blended.
-pub(super) fn clip_footbase(lib: &Library, samples: &Samples) -> Footstep {
+pub(super) fn clip_footbase(lib: &LocomotionData, samples: &Samples) -> Footstep {
     let (rec, rec1) = (lib.stride(samples.stride), lib.stride(samples.stride1));
     lerp_footstep(
         rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
@@ -76,8 +76,8 @@ pub(super) fn footstep(v: [zerocopy::little_endian::F32; 4]) -> Footstep {
 }
 
 /// What every phase of one character's frame reads.
-pub(super) struct FrameCtx<'a, 'db> {
-    pub(super) lib: &'a Library<'db>,
+pub(super) struct FrameCtx<'a> {
+    pub(super) lib: &'a LocomotionData,
     pub(super) settings: &'a Settings,
     pub(super) dt: f32,
     pub(super) ground: &'a dyn Ground,
@@ -97,7 +97,7 @@ pub(super) struct FrameCtx<'a, 'db> {
     pub(super) decay: crate::runtime::spring::Decay,
 }
 
-impl FrameCtx<'_, '_> {
+impl FrameCtx<'_> {
     /// To the world from character space (`drop`: how far the pelvis is lowered).
     #[inline]
     pub(super) fn to_world(&self, body: &Body, drop: f32, p: Vec3) -> Vec3 {

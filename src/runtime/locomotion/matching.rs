@@ -3,7 +3,7 @@
 
 use glam::Vec3;
 
-use super::library::Library;
+use super::data::LocomotionData;
 use super::motion::{facing_yaw, path_point};
 use super::state::{Body, Playback, SearchSlot};
 use super::{Goal, Settings};
@@ -13,7 +13,7 @@ use crate::search::Filter;
 
 /// Whether a character searches this frame.
 pub(super) fn decide(
-    lib: &Library,
+    lib: &LocomotionData,
     settings: &Settings,
     dt: f32,
     pb: &Playback,
@@ -47,7 +47,7 @@ pub(super) fn decide(
 /// Fills the query and filter of a character from its path and current frame.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn build_query(
-    lib: &Library,
+    lib: &LocomotionData,
     settings: &Settings,
     goal: &Goal,
     pb: &Playback,
@@ -146,7 +146,7 @@ pub(super) fn build_query(
 /// `forbid_tags` are never continued.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn continuing(
-    lib: &Library,
+    lib: &LocomotionData,
     settings: &Settings,
     goal: &Goal,
     pb: &Playback,
@@ -178,7 +178,12 @@ pub(super) fn continuing(
 }
 
 /// The cost of continuing with `frame` (no transition cost).
-pub(super) fn current_cost(lib: &Library, query: &[f32], multipliers: &[f32], frame: u32) -> f32 {
+pub(super) fn current_cost(
+    lib: &LocomotionData,
+    query: &[f32],
+    multipliers: &[f32],
+    frame: u32,
+) -> f32 {
     let features = lib.db.features();
     let mut cost = 0.0;
     for (d, (q, m)) in query.iter().zip(multipliers).enumerate() {
@@ -194,7 +199,7 @@ pub(super) fn current_cost(lib: &Library, query: &[f32], multipliers: &[f32], fr
 
 /// Mean distance (metres) between the desired trajectory positions of a query and those
 /// of the chosen frame, at the distance samples.
-pub(super) fn trajectory_error(lib: &Library, query: &[f32], frame: u32) -> f32 {
+pub(super) fn trajectory_error(lib: &LocomotionData, query: &[f32], frame: u32) -> f32 {
     let mut sum = 0.0;
     let k = lib.distances.len();
     for i in 0..k {
@@ -218,7 +223,7 @@ mod tests {
     use crate::db::Database;
     use crate::offline::bake::{BakeConfig, bake_to_bytes};
     use crate::runtime::locomotion::Facing;
-    use crate::runtime::path::Path;
+    use crate::runtime::route::Route;
     use crate::runtime::spring::Spring;
     use crate::search::SearchIndex;
 
@@ -240,9 +245,9 @@ mod tests {
     #[test]
     fn a_clips_own_path_gives_its_own_trajectory_features() {
         let bytes = synth_db(&["turn_right_90", "walk", "strafe_left", "start_stop"]);
-        let db = Database::from_bytes(&bytes).unwrap();
+        let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
         let index = SearchIndex::new(&db);
-        let lib = Library::new(&db, &index).unwrap();
+        let lib = LocomotionData::new(db.clone(), index).unwrap();
         for clip in 0..db.clip_count() {
             let span = lib.clip_span(clip);
             for local in [0usize, 20, 50] {
@@ -253,7 +258,7 @@ mod tests {
                     .collect();
                 let root = lib.root_at(&span, local as f32);
                 let goal = Goal {
-                    path: Path::polyline(&points).unwrap(),
+                    path: Route::polyline(&points).unwrap(),
                     facing: Facing::Path,
                     speed: 1.0,
                     stop_at_end: false,

@@ -31,14 +31,14 @@
 //! the clip has them, for comparison.
 //!
 //! Layout: `crowd` (the arrays and the frame), `state` (the per-character components),
-//! `motion` (step 1), `matching` (step 2), `feet` (steps 3 to 5), `library` (what the frame
+//! `motion` (step 1), `matching` (step 2), `feet` (steps 3 to 5), `data` (what the frame
 //! needs of the database, worked out once).
 
 mod character;
 mod crowd;
+mod data;
 mod feet;
 mod legs;
-mod library;
 mod matching;
 mod motion;
 mod pose;
@@ -47,11 +47,11 @@ mod state;
 pub use crowd::{
     CharacterId, Crowd, FootOutput, FootstepEvent, FrameStats, STICK_HALFLIFE, STICK_HORIZON,
 };
-pub use library::Library;
+pub use data::LocomotionData;
 
 use glam::Vec3;
 
-use crate::runtime::path::Path;
+use crate::runtime::route::Route;
 
 /// Stride retargeting and footstep prediction on, or the plain baseline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -120,7 +120,7 @@ pub struct Stick {
 ///
 /// // Walk to (0, 10) looking at a point to the left (strafing), and stop there.
 /// let goal = Goal {
-///     path: Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0)])?,
+///     path: Route::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0)])?,
 ///     facing: Facing::Target(Vec3::new(-5.0, 0.0, 5.0)),
 ///     speed: 1.2,
 ///     stop_at_end: true,
@@ -132,7 +132,7 @@ pub struct Stick {
 pub struct Goal {
     /// The path to follow (from its start, or from the point nearest the character when
     /// the goal replaces another).
-    pub path: Path,
+    pub path: Route,
     /// Facing mode.
     pub facing: Facing,
     /// Desired speed, m/s.

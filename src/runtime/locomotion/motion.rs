@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use super::library::Library;
+use super::data::LocomotionData;
 use super::state::{Body, Playback};
 use super::{Facing, Goal, Settings};
 use crate::anim::rotation::{heading_of, wrap_angle};
@@ -12,7 +12,7 @@ use crate::runtime::spring::Spring;
 
 /// The path point at distance `s`, continued straight past the end (as the database
 /// extrapolates clips that end).
-pub(super) fn path_point(path: &crate::runtime::path::Path, s: f32) -> Vec3 {
+pub(super) fn path_point(path: &crate::runtime::route::Route, s: f32) -> Vec3 {
     let len = path.length();
     if s <= len || len <= 0.0 {
         return path.position(s);
@@ -69,7 +69,7 @@ pub(super) fn interp(col: &[f32], g0: usize, g1: usize, u: f32) -> f32 {
 
 /// Playback and root motion along the path.
 pub(super) fn advance(
-    lib: &Library,
+    lib: &LocomotionData,
     settings: &Settings,
     dt: f32,
     ground: &dyn Ground,

@@ -4,7 +4,7 @@
 
 use glam::{Quat, Vec3};
 
-use super::library::{ClipSpan, Library, RootSample, SkeletonRig};
+use super::data::{ClipSpan, LocomotionData, RootSample, SkeletonRig};
 use super::state::PoseBuffers;
 use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
@@ -24,7 +24,7 @@ fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
 /// Decodes the clip's frame at `time` into `rot[0]`/`pos[0]` (`rot[1]`/`pos[1]` are
 /// scratch), with the root joints in character space; returns the clip's root there.
 fn local_pose(
-    lib: &Library,
+    lib: &LocomotionData,
     span: &ClipSpan,
     clip: usize,
     time: f32,
@@ -67,7 +67,7 @@ fn local_pose(
 /// without them (where the clip's footbases belong). Returns the clip's root at `time`.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn sample_pose(
-    lib: &Library,
+    lib: &LocomotionData,
     span: &ClipSpan,
     clip: usize,
     time: f32,
@@ -281,9 +281,9 @@ mod tests {
             ..Default::default()
         };
         let (bytes, _) = bake_to_bytes(&[take], &config, &|| {}).unwrap();
-        let db = Database::from_bytes(&bytes).unwrap();
+        let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
         let index = SearchIndex::new(&db);
-        let lib = Library::new(&db, &index).unwrap();
+        let lib = LocomotionData::new(db.clone(), index).unwrap();
         let (a, b) = (0, 1);
         let (sa, sb) = (lib.clip_span(a), lib.clip_span(b));
         assert_ne!(sa.skeleton, sb.skeleton, "the mirror has its own skeleton");

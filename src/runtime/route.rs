@@ -1,6 +1,7 @@
-//! Paths on the ground, parameterised by the distance travelled along them.
+//! Routes: the paths characters follow on the ground, parameterised by the distance
+//! travelled along them (named `Route` so it does not clash with `std::path::Path`).
 //!
-//! A path is a polyline in the ground plane (its points' heights are ignored: the ground
+//! A route is a polyline in the ground plane (its points' heights are ignored: the ground
 //! says how high a point is). Distances are horizontal. Splines are sampled into polylines
 //! once, when the path is built, so every query is a binary search plus a lerp.
 
@@ -9,21 +10,21 @@ use glam::Vec3;
 use crate::anim::rotation::heading_of;
 use crate::error::{Error, Result};
 
-/// A ground path: points and the cumulative horizontal distance at each.
+/// A path on the ground: points and the cumulative horizontal distance at each.
 ///
 /// ```
-/// use footfall::runtime::path::Path;
+/// use footfall::runtime::route::Route;
 /// use glam::Vec3;
 ///
-/// let path = Path::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(4.0, 0.0, 3.0)])?;
+/// let path = Route::polyline(&[Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(4.0, 0.0, 3.0)])?;
 /// assert_eq!(path.length(), 7.0);
 /// assert_eq!(path.position(5.0), Vec3::new(2.0, 0.0, 3.0));
 /// // A point that is not finite is an error, not a path that goes nowhere.
-/// assert!(Path::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
+/// assert!(Route::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 1.0)]).is_err());
 /// # Ok::<(), footfall::Error>(())
 /// ```
 #[derive(Debug, Clone, PartialEq)]
-pub struct Path {
+pub struct Route {
     points: Vec<Vec3>,
     distance: Vec<f32>,
     /// For each `BUCKET` metres of distance, the first segment reaching into it: `locate`
@@ -38,11 +39,11 @@ fn flat(p: Vec3) -> Vec3 {
     Vec3::new(p.x, 0.0, p.z)
 }
 
-impl Path {
+impl Route {
     /// A polyline through `points`. Non-finite points are an error naming the index;
     /// repeated points are dropped; a single point is a valid path of length 0.
-    pub fn polyline(points: &[Vec3]) -> Result<Path> {
-        let mut path = Path {
+    pub fn polyline(points: &[Vec3]) -> Result<Route> {
+        let mut path = Route {
             points: Vec::with_capacity(points.len()),
             distance: Vec::with_capacity(points.len()),
             buckets: Vec::new(),
@@ -51,7 +52,7 @@ impl Path {
         Ok(path)
     }
 
-    /// Makes this path the polyline through `points`, as [`Path::polyline`] would, reusing
+    /// Makes this path the polyline through `points`, as [`Route::polyline`] would, reusing
     /// its storage (no allocation once it has held as many points and as long a path). On
     /// an error the path is unchanged.
     pub fn set_polyline(&mut self, points: &[Vec3]) -> Result<()> {
@@ -104,8 +105,8 @@ impl Path {
 
     /// A centripetal Catmull-Rom spline through `points`, sampled every `spacing` metres
     /// (at least 4 samples per segment).
-    pub fn spline(points: &[Vec3], spacing: f32) -> Result<Path> {
-        let coarse = Path::polyline(points)?;
+    pub fn spline(points: &[Vec3], spacing: f32) -> Result<Route> {
+        let coarse = Route::polyline(points)?;
         if coarse.points.len() < 3 || !(spacing.is_finite() && spacing > 0.0) {
             return Ok(coarse);
         }
@@ -145,7 +146,7 @@ impl Path {
                 samples.push(b1 * ((t2 - t) / (t2 - t1)) + b2 * ((t - t1) / (t2 - t1)));
             }
         }
-        Path::polyline(&samples)
+        Route::polyline(&samples)
     }
 
     /// Total horizontal length, metres.
@@ -247,7 +248,7 @@ mod tests {
 
     #[test]
     fn distances_positions_and_tangents() {
-        let p = Path::polyline(&[
+        let p = Route::polyline(&[
             Vec3::ZERO,
             Vec3::new(0.0, 5.0, 3.0),
             Vec3::new(4.0, 0.0, 3.0),
@@ -266,10 +267,10 @@ mod tests {
 
     #[test]
     fn degenerate_paths_are_defined() {
-        assert!(Path::polyline(&[]).is_err());
-        let e = Path::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 0.0)]).unwrap_err();
+        assert!(Route::polyline(&[]).is_err());
+        let e = Route::polyline(&[Vec3::ZERO, Vec3::new(f32::NAN, 0.0, 0.0)]).unwrap_err();
         assert!(e.to_string().contains("point 1"), "{e}");
-        let one = Path::polyline(&[Vec3::new(1.0, 0.0, 2.0), Vec3::new(1.0, 0.0, 2.0)]).unwrap();
+        let one = Route::polyline(&[Vec3::new(1.0, 0.0, 2.0), Vec3::new(1.0, 0.0, 2.0)]).unwrap();
         assert_eq!(one.length(), 0.0);
         assert_eq!(one.position(3.0), Vec3::new(1.0, 0.0, 2.0));
         assert_eq!(one.tangent(0.0), Vec3::Z);
@@ -284,7 +285,7 @@ mod tests {
             Vec3::new(4.0, 0.0, 4.0),
             Vec3::new(4.0, 0.0, 8.0),
         ];
-        let s = Path::spline(&pts, 0.1).unwrap();
+        let s = Route::spline(&pts, 0.1).unwrap();
         for p in pts {
             let d = (s.position(s.closest(p)) - p).length();
             assert!(d < 1e-3, "{p:?} off by {d}");

@@ -3,6 +3,7 @@
 //! the two trajectory schemas, and per skeleton the joints the legs and IK need.
 
 use std::ops::Range;
+use std::sync::Arc;
 
 use glam::{Quat, Vec3};
 
@@ -137,13 +138,13 @@ pub(crate) fn joint_alignment(
     (Quat::from_rotation_arc((guess * b0).normalize(), a0) * guess).normalize()
 }
 
-/// Precomputed, read-only view of a database for the frame loop.
+/// A database ready for locomotion: the database and its search index (owned or shared
+/// through `Arc`), validated once, with what the frame loop derives from them (feature
+/// normalisation, leg rigs, skeleton alignments). A [`Crowd`](super::Crowd) is made from one.
 #[derive(Debug)]
-pub struct Library<'db> {
-    /// The database.
-    pub db: &'db Database,
-    /// Its search index.
-    pub index: &'db SearchIndex,
+pub struct LocomotionData {
+    pub(crate) db: Arc<Database>,
+    pub(crate) index: Arc<SearchIndex>,
     pub(crate) dims: usize,
     pub(crate) legs: usize,
     pub(crate) padded: usize,
@@ -162,11 +163,28 @@ pub struct Library<'db> {
     pub(crate) stop_speed: f32,
 }
 
-impl<'db> Library<'db> {
-    /// Reads what the runtime needs from `db` (and checks the database has it: the
-    /// trajectory groups, at least one leg, at most 8 legs).
-    pub fn new(db: &'db Database, index: &'db SearchIndex) -> Result<Library<'db>> {
-        validate(db)?;
+impl LocomotionData {
+    /// Reads what the runtime needs from `db` and checks every value the frame loop reads
+    /// (indices in range, values finite and in their domain; the trajectory groups, 1 to 8
+    /// legs) and that `index` was built for `db`.
+    ///
+    /// The library owns (or shares) the database and the index: pass them by value, or an
+    /// `Arc` to share them with other libraries or threads.
+    pub fn new(
+        db: impl Into<Arc<Database>>,
+        index: impl Into<Arc<SearchIndex>>,
+    ) -> Result<LocomotionData> {
+        let (db, index) = (db.into(), index.into());
+        validate(&db)?;
+        if index.frames != db.frames() || index.dims != db.dims() {
+            return Err(Error::InvalidArgument(format!(
+                "the search index was built for another database ({} frames of {} dimensions; the database has {} of {})",
+                index.frames,
+                index.dims,
+                db.frames(),
+                db.dims()
+            )));
+        }
         let schema = db.schema();
         let group = |name: &str| -> Result<Range<usize>> {
             schema
@@ -309,27 +327,43 @@ impl<'db> Library<'db> {
             ));
         }
         let max_joints = skeletons.iter().map(|s| s.parents.len()).max().unwrap_or(0);
-        let mut lib = Library {
+        let (distances, times, mean) = (
+            schema.distances.clone(),
+            schema.times.clone(),
+            schema.mean.clone(),
+        );
+        let (padded, stop_speed) = (db.padded_frames(), schema.stop_speed);
+        let mut lib = LocomotionData {
             db,
             index,
             dims,
             legs,
-            padded: db.padded_frames(),
+            padded,
             trajectory,
             facing,
             time,
-            distances: schema.distances.clone(),
-            times: schema.times.clone(),
-            mean: schema.mean.clone(),
+            distances,
+            times,
+            mean,
             factor,
             multipliers_distance,
             multipliers_time,
             skeletons,
             max_joints,
-            stop_speed: schema.stop_speed,
+            stop_speed,
         };
         lib.align_families();
         Ok(lib)
+    }
+
+    /// The database (an `Arc`: clone it to share the database).
+    pub fn database(&self) -> &Arc<Database> {
+        &self.db
+    }
+
+    /// The search index (an `Arc`: clone it to share the index).
+    pub fn index(&self) -> &Arc<SearchIndex> {
+        &self.index
     }
 
     /// Fills every skeleton's frame alignments to the others of its family.
