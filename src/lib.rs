@@ -19,7 +19,8 @@
 //! Cargo features: `offline` (import, analysis, the bake, synthetic data, scenarios and
 //! simulation; with `toml`) and `cli` (the `footfall` tool; with `clap` and `indicatif`),
 //! both on by default. `--no-default-features` builds the runtime alone: [`db`], [`search`],
-//! [`runtime`] and [`anim`], for a game build.
+//! [`runtime`] and [`anim`], for a game build. Engines in C, C++ or C# link the C ABI, the
+//! workspace's `footfall-capi` crate (`capi/include/footfall.h`).
 
 #![deny(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
