@@ -81,10 +81,10 @@ impl Database {
     /// `PathBuf`). O(sections): the header, the section table and the schema are checked,
     /// not every byte (see [`Database::verify`]).
     ///
-    /// ```no_run
+    /// ```
     /// use footfall::db::Database;
     ///
-    /// let db = Database::open("walks.ffdb")?;
+    /// let db = Database::open("tests/golden/tiny_v1.ffdb")?; // the tests' small database
     /// db.verify()?; // every checksum, about 1 ms per 10 MB
     /// println!("{} frames in {} clips", db.frames(), db.clip_count());
     /// # Ok::<(), footfall::Error>(())

@@ -516,10 +516,10 @@ pub fn f16_up(x: f32) -> f16 {
 /// once per database ([`SearchIndex::new`]); the crowd's [`LocomotionData`](crate::runtime::locomotion::LocomotionData)
 /// and the search functions read it.
 ///
-/// ```no_run
+/// ```
 /// use footfall::prelude::*;
 ///
-/// let db = Database::open("walks.ffdb")?;
+/// let db = Database::open("tests/golden/tiny_v1.ffdb")?; // the tests' small database
 /// let index = SearchIndex::new(&db); // PCA, KD order, boxes: about 0.1 s per 17 k frames
 /// let library = LocomotionData::new(db, index)?; // takes both (or `Arc`s of them)
 /// # let _ = library;

@@ -92,12 +92,12 @@ pub struct FrameStats {
 
 /// Characters of one database, stored as arrays of components, updated together.
 ///
-/// ```no_run
+/// ```
 /// use std::time::Duration;
 /// use footfall::prelude::*;
 /// use glam::Vec3;
 ///
-/// let db = Database::open("walks.ffdb")?;
+/// let db = Database::open("tests/golden/tiny_v1.ffdb")?; // the tests' small database
 /// let index = SearchIndex::new(&db);
 /// // Validated once; owns the database and the index (or shares them: pass `Arc`s).
 /// let data = LocomotionData::new(db, index)?;
@@ -122,6 +122,7 @@ pub struct FrameStats {
 ///     for event in crowd.events() { /* a foot landed: event.landed */ }
 ///     # let _ = (joints, position, yaw);
 /// }
+/// # assert!(crowd.position(id).unwrap().z > 2.0, "{:?}", crowd.position(id));
 /// # Ok::<(), footfall::Error>(())
 /// ```
 pub struct Crowd {
