@@ -314,6 +314,12 @@ fn symmetric_eigenvectors(mut a: Vec<f64>, k: usize) -> Vec<f64> {
     for i in 0..k {
         v[i * k + i] = 1.0;
     }
+    // A matrix that is not finite (features of a damaged database: the runtime refuses such
+    // a database, but the index may be built first) has no axes: keep the identity rather
+    // than run every sweep on NaN.
+    if a.iter().any(|x| !x.is_finite()) {
+        return v;
+    }
     let trace: f64 = (0..k).map(|i| a[i * k + i].abs()).sum::<f64>().max(1e-300);
     for _ in 0..64 {
         let off: f64 = (0..k)
@@ -884,5 +890,27 @@ impl SearchIndex {
             boxes(&p.levels) + sets + 4 * (p.rotation.len() + p.dims.len())
         });
         boxes(&self.levels) + summaries + pca + self.slots * (4 * self.dims + 4 + 4 + 8 + 4 + 4)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::symmetric_eigenvectors;
+
+    #[test]
+    fn eigenvectors_diagonalise_and_a_matrix_that_is_not_finite_keeps_the_identity() {
+        // [[2, 1], [1, 2]]: eigenvalues 3 (axis (1, 1)/√2) and 1 (axis (1, −1)/√2).
+        let rows = symmetric_eigenvectors(vec![2.0, 1.0, 1.0, 2.0], 2);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((rows[0].abs() - h).abs() < 1e-12 && (rows[1].abs() - h).abs() < 1e-12);
+        assert!(
+            rows[0] * rows[1] > 0.0,
+            "the first axis is the larger eigenvalue's"
+        );
+        assert!(rows[2] * rows[3] < 0.0);
+        for bad in [f64::NAN, f64::INFINITY] {
+            let rows = symmetric_eigenvectors(vec![2.0, bad, bad, 2.0], 2);
+            assert_eq!(rows, vec![1.0, 0.0, 0.0, 1.0]);
+        }
     }
 }
