@@ -1,12 +1,12 @@
 //! Fuzzes the simulation's inputs: arbitrary bytes split into a scenario (JSON) and
 //! settings (JSON). Parsing and validation must give `Ok` or a clear `Err`, never panic;
 //! whatever validates is run (cut to at most 20 frames and 3 characters, to keep the
-//! fuzzer fast) on a small database baked once from the bundled synthetic walk, and
+//! fuzzer fast) on a small database baked (and indexed) once from the bundled synthetic walk, and
 //! measured. The run must not panic; its summary must be writable as JSON.
 
 #![no_main]
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
@@ -15,14 +15,19 @@ use footfall::search::{Budget, SearchIndex};
 use footfall::sim::scenario::Scenario;
 use libfuzzer_sys::fuzz_target;
 
-fn database() -> &'static Vec<u8> {
-    static BYTES: OnceLock<Vec<u8>> = OnceLock::new();
-    BYTES.get_or_init(|| {
+/// The database and its index, built once (the same for every input: the inputs are the
+/// scenario and the settings).
+fn database() -> &'static (Arc<Database>, Arc<SearchIndex>) {
+    static DB: OnceLock<(Arc<Database>, Arc<SearchIndex>)> = OnceLock::new();
+    DB.get_or_init(|| {
         let walk =
             std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/synth/walk.bvh");
-        bake_to_bytes(&[walk], &BakeConfig::default(), &|| {})
+        let bytes = bake_to_bytes(&[walk], &BakeConfig::default(), &|| {})
             .unwrap()
-            .0
+            .0;
+        let db = Database::from_bytes(&bytes).unwrap();
+        let index = SearchIndex::new(&db);
+        (Arc::new(db), Arc::new(index))
     })
 }
 
@@ -51,11 +56,10 @@ fuzz_target!(|data: &[u8]| {
     }
     scenario.duration = scenario.duration.min(20.0 * scenario.dt);
     scenario.characters.truncate(3);
-    let db = std::sync::Arc::new(Database::from_bytes(database()).unwrap());
-    let index = std::sync::Arc::new(SearchIndex::new(&db));
+    let (db, index) = database();
     let Ok((rec, _ground)) = footfall::sim::run(
-        &db,
-        &index,
+        db,
+        index,
         &scenario,
         &settings,
         1,
