@@ -327,9 +327,9 @@ fn crowd(
     sim::plots::frame_time_svg(
         &out_dir.join("frame_times.svg"),
         &times,
-        budget_ms,
+        Some((budget_ms, "the searches' budget per frame")),
         &format!(
-            "{}: frame time of {} characters",
+            "{}: time of each frame's update of {} characters (searches, motion, feet, IK)",
             scenario.name,
             scenario.characters.len()
         ),

@@ -218,9 +218,10 @@ const COLOURS: [&str; 8] = [
 ];
 
 /// A top-down picture, seen from above: +Z up the page and +X to the left (so the left foot
-/// is on the left and a right turn turns right). The root path, each foot's footbase path
-/// and its detected footsteps drawn as feet.
+/// is on the left and a right turn turns right), with axes in metres and a scale bar. The
+/// root path, each foot's footbase path and its detected footsteps drawn as feet.
 fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
+    use footfall::sim::plots::Map;
     let mut pts: Vec<(f32, f32)> = clip
         .root_motion
         .position
@@ -230,31 +231,18 @@ fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
     for t in &a.footbase {
         pts.extend(t.position.iter().map(|p| (p.x, p.z)));
     }
-    let (mut x0, mut x1, mut z0, mut z1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
-    for &(x, z) in &pts {
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        z0 = z0.min(z);
-        z1 = z1.max(z);
-    }
-    let pad = 0.4;
-    let (x0, x1, z0, z1) = (x0 - pad, x1 + pad, z0 - pad, z1 + pad);
-    let scale = (900.0 / (x1 - x0).max(z1 - z0)).min(400.0);
-    let (w, h) = ((x1 - x0) * scale, (z1 - z0) * scale);
-    let px = |x: f32| (x1 - x) * scale;
-    let pz = |z: f32| h - (z - z0) * scale;
+    let map = Map::new(pts.into_iter(), 0.4, 900.0, true);
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{:.0}\" height=\"{:.0}\" viewBox=\"0 0 {w:.1} {:.1}\" font-family=\"sans-serif\" font-size=\"12\">",
-        w,
-        h + 40.0,
-        h + 40.0
+    map.begin(
+        &mut s,
+        &format!(
+            "{}: strides from above (feet where a plant was detected)",
+            clip.clip.name
+        ),
     );
-    let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>");
     let poly = |points: &mut dyn Iterator<Item = (f32, f32)>| -> String {
         points
-            .map(|(x, z)| format!("{:.1},{:.1}", px(x), pz(z)))
+            .map(|(x, z)| format!("{:.1},{:.1}", map.px(x), map.pz(z)))
             .collect::<Vec<_>>()
             .join(" ")
     };
@@ -262,6 +250,13 @@ fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
         s,
         "<polyline points=\"{}\" fill=\"none\" stroke=\"#888\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"/>",
         poly(&mut clip.root_motion.position.iter().map(|p| (p.x, p.z)))
+    );
+    let y = map.legend_y();
+    let _ = writeln!(
+        s,
+        "<line x1=\"10\" y1=\"{:.1}\" x2=\"34\" y2=\"{:.1}\" stroke=\"#888\" stroke-width=\"1.5\" stroke-dasharray=\"6 4\"/><text x=\"40\" y=\"{y:.1}\">root</text>",
+        y - 4.0,
+        y - 4.0
     );
     for (foot, leg) in clip.rig.legs.iter().enumerate() {
         let c = COLOURS[foot % COLOURS.len()];
@@ -279,17 +274,17 @@ fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
             let _ = writeln!(
                 s,
                 "<line x1=\"{:.1}\" y1=\"{:.1}\" x2=\"{:.1}\" y2=\"{:.1}\" stroke=\"{c}\" stroke-width=\"{:.1}\" stroke-linecap=\"round\"/>",
-                px(ax),
-                pz(az),
-                px(bx),
-                pz(bz),
-                (0.07 * scale).clamp(3.0, 30.0)
+                map.px(ax),
+                map.pz(az),
+                map.px(bx),
+                map.pz(bz),
+                (0.07 * map.scale).clamp(3.0, 30.0)
             );
             let _ = writeln!(
                 s,
                 "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"2\" fill=\"black\"><title>{} frames {}-{}</title></circle>",
-                px(ax),
-                pz(az),
+                map.px(ax),
+                map.pz(az),
                 leg.name,
                 p.start,
                 p.end
@@ -297,9 +292,8 @@ fn svg(clip: &ImportedClip, a: &ClipAnalysis) -> String {
         }
         let _ = writeln!(
             s,
-            "<text x=\"{}\" y=\"{:.0}\" fill=\"{c}\">{} ({} plants)</text>",
-            10 + 150 * foot,
-            h + 28.0,
+            "<text x=\"{}\" y=\"{y:.0}\" fill=\"{c}\">{}: {} plants (thin line: footbase path)</text>",
+            90 + 260 * foot,
             leg.name,
             a.plants[foot].len()
         );
