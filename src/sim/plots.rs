@@ -255,13 +255,13 @@ fn footsteps_text(rec: &Recording, title: &str) -> String {
         y - 4.0,
         y - 7.5
     );
-    for leg in 0..legs.min(FOOT_COLOURS.len()) {
+    for (leg, colour) in FOOT_COLOURS.iter().enumerate().take(legs) {
         let x = 300.0 + 70.0 * leg as f32;
         let _ = writeln!(
             s,
             r#"<rect x="{x:.0}" y="{:.1}" width="10" height="10" fill="{}"/><text x="{:.0}" y="{y:.1}">leg {leg}</text>"#,
             y - 9.0,
-            FOOT_COLOURS[leg],
+            colour,
             x + 14.0
         );
     }
