@@ -145,7 +145,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
 /// stay rare (at most 1.1/s on steady paths, 1.5/s on any), and stops on LAFAN1 (the
 /// database with stopping clips) arrive exactly. Pops and prediction are printed, met or
-/// not (see the README).
+/// not (see docs/locomotion.md).
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     let mut failures = Vec::new();
@@ -235,7 +235,7 @@ const SAMPLING: [&str; 8] = [
 
 /// Distance-sampled queries against time-sampled ones, on both human databases: the
 /// trajectory error of the chosen frames, summed over the scenarios and databases. (Per
-/// database the README reports both: on Bandai alone the time samples do better.)
+/// database docs/locomotion.md reports both: on Bandai alone the time samples do better.)
 #[test]
 fn distance_samples_choose_closer_trajectories_than_time_samples() {
     let (mut d_sum, mut t_sum) = (0.0, 0.0);

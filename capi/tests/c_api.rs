@@ -1,7 +1,7 @@
 //! The C ABI from C: `tests/c/crowd.c`, compiled with the system's C compiler against the
 //! static library, runs a crowd and writes what it read; the same run through the Rust API
-//! must give the same bytes. The header also compiles as C++ (the README's snippet, which
-//! is `tests/c/snippet.cpp`, with it).
+//! must give the same bytes. The header also compiles as C++: docs/embedding.md's snippet,
+//! which is `tests/c/snippet.cpp`, is built and run.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -209,13 +209,13 @@ fn a_c_program_runs_a_crowd_and_reads_the_same_bytes_as_rust() {
 }
 
 #[test]
-fn the_readmes_cpp_snippet_compiles_and_walks_a_character_to_its_goal() {
+fn the_documented_cpp_snippet_compiles_and_walks_a_character_to_its_goal() {
     let snippet = capi_dir().join("tests/c/snippet.cpp");
     let text = std::fs::read_to_string(&snippet).unwrap();
-    let readme = std::fs::read_to_string(capi_dir().join("../README.md")).unwrap();
+    let readme = std::fs::read_to_string(capi_dir().join("../docs/embedding.md")).unwrap();
     assert!(
         readme.contains(text.trim_end()),
-        "the README's C++ snippet is not tests/c/snippet.cpp"
+        "docs/embedding.md's C++ snippet is not tests/c/snippet.cpp"
     );
     let exe = work_dir().join("snippet");
     compile(

@@ -99,7 +99,7 @@ impl Database {
         // SAFETY: the mapping is read-only. Database files are immutable once written:
         // footfall writes them to a temporary name, syncs and renames them into place and
         // never modifies one in place, and users must not either while it is open (the
-        // contract stated in the README). Under that contract the bytes cannot change
+        // contract stated in docs/database.md). Under that contract the bytes cannot change
         // under the map, which is all memmap2 requires for `map` to be sound.
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
         // Name the file in the message (once: `e` already says "invalid database").

@@ -452,7 +452,7 @@ fn no_legs_error(skel: &Skeleton, source: &str) -> Error {
         "{source}: no legs found: no joint is named like a left or right foot or ankle \
          (joints: {}). Write a rig file `{stem}.rig.toml` beside the clip (or `rig.toml` in its \
          folder, or pass --rig FILE) with one [[leg]] per leg: name, chain = [hip, knee, \
-         ankle, toe]; see the README section \"Rig files\"",
+         ankle, toe]; see docs/import.md, \"Rig files\"",
         names.join(", ")
     ))
 }

@@ -870,7 +870,7 @@ impl SearchIndex {
         key
     }
 
-    /// Builds the default index (KD-tree blocks: see the README for the measurement).
+    /// Builds the default index (KD-tree blocks: see docs/search.md for the measurement).
     pub fn new(db: &Database) -> SearchIndex {
         SearchIndex::with_layout(db, Layout::KdTree)
     }

@@ -158,7 +158,7 @@ pub enum Kernel {
 static CHOSEN: AtomicU8 = AtomicU8::new(u8::MAX);
 
 impl Kernel {
-    /// Every implementation, fastest first (measured: see the README).
+    /// Every implementation, fastest first (measured: see docs/performance.md).
     pub const ALL: [Kernel; 4] = [Kernel::Avx512, Kernel::Avx2, Kernel::Sse2, Kernel::Scalar];
 
     /// Whether this CPU can run it.
