@@ -3,7 +3,13 @@
 //! Character locomotion for games: stride retargeting, footstep prediction and motion
 //! matching, after Valve's SIGGRAPH 2021 talk "The Right Foot in the Wrong Place".
 //!
-//! The crate has two halves, as `../shared/DESIGN.md` lays out:
+//! Offline, clips are imported, their strides found and their features baked into a
+//! memory-mapped database; at runtime a [`Crowd`](runtime::locomotion::Crowd) searches it
+//! (motion matching), predicts every footstep, retargets the strides to land there and
+//! solves the legs' IK, within a frame budget. Start with the [`prelude`] and the example
+//! on [`Crowd`](runtime::locomotion::Crowd).
+//!
+//! The crate has two halves:
 //!
 //! * [`offline`]: import (BVH), leg-rig detection, root-motion extraction, stride analysis,
 //!   features, mirroring, the bake and the synthetic data generator. It may allocate, log

@@ -2,9 +2,9 @@
 //! preallocated buffers, never allocates per frame and never panics on bad input; building
 //! a path or a heightfield (between frames) may allocate.
 //!
-//! So far: paths parameterised by distance ([`path`]), the ground the feet stand on
-//! ([`ground`]), two-bone IK ([`ik`]) and critically damped springs and
-//! inertialization ([`spring`]). The search lives in [`crate::search`], the
+//! The crowd and its frame ([`locomotion`]), paths parameterised by distance ([`route`]),
+//! the ground the feet stand on ([`ground`]), two-bone IK ([`ik`]) and critically damped
+//! springs and inertialization ([`spring`]). The search lives in [`crate::search`], the
 //! database in [`crate::db`], stride rebuilding in [`crate::anim::stride`].
 
 pub mod ground;
