@@ -198,11 +198,10 @@ fn simulate_writes_the_documented_outputs() {
     let html = dir.join("viewer.html");
     let out = footfall(&[
         "simulate",
-        "--db",
         db.to_str().unwrap(),
         "--scenario",
         "data/scenarios/straight.json",
-        "--out",
+        "--out-dir",
         run.to_str().unwrap(),
         "--joints",
         "--html",
@@ -278,11 +277,10 @@ fn simulate_writes_the_documented_outputs() {
     .unwrap();
     let out = footfall(&[
         "simulate",
-        "--db",
         db.to_str().unwrap(),
         "--scenario",
         bad.to_str().unwrap(),
-        "--out",
+        "--out-dir",
         dir.join("never").to_str().unwrap(),
     ]);
     assert!(!out.status.success());
@@ -336,11 +334,10 @@ fn bad_input_is_an_error_not_a_panic() {
     let sim = |extra: &[&str]| {
         let mut args = vec![
             "simulate",
-            "--db",
             demo,
             "--scenario",
             "data/scenarios/straight.json",
-            "--out",
+            "--out-dir",
             out_dir.to_str().unwrap(),
         ];
         args.extend_from_slice(extra);
@@ -409,11 +406,10 @@ fn bad_input_is_an_error_not_a_panic() {
     std::fs::write(&damaged, &bytes).unwrap();
     let out = footfall(&[
         "simulate",
-        "--db",
         damaged.to_str().unwrap(),
         "--scenario",
         "data/scenarios/straight.json",
-        "--out",
+        "--out-dir",
         out_dir.to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -487,4 +483,85 @@ fn bad_input_is_an_error_not_a_panic() {
         "{err}"
     );
     std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn every_command_that_prints_results_can_print_json_with_the_same_flags() {
+    let dir = temp_dir("json");
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = footfall(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+            panic!(
+                "{args:?}: not JSON ({e}): {}",
+                String::from_utf8_lossy(&out.stdout)
+            )
+        })
+    };
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let (db, npy, csv) = (dir.join("w.ffdb"), dir.join("f.npy"), dir.join("r.csv"));
+    // The import flags are the same on bake as on inspect and strides.
+    let baked = json(&[
+        "bake",
+        "data/synth/walk.bvh",
+        "-o",
+        &s(&db),
+        "--scale",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(baked["clips"], 1);
+    assert!(baked["frames"].as_u64().unwrap() > 100);
+    let exported = json(&["export-features", &s(&db), "-o", &s(&npy), "--json"]);
+    assert_eq!(exported["frames"], baked["frames"]);
+    let searched = json(&[
+        "search",
+        &s(&db),
+        "--queries",
+        &s(&npy),
+        "-o",
+        &s(&csv),
+        "--json",
+    ]);
+    assert_eq!(searched["queries"], baked["frames"]);
+    let run = dir.join("run");
+    let summary = json(&[
+        "simulate",
+        &s(&db),
+        "--scenario",
+        "data/scenarios/straight.json",
+        "--out-dir",
+        &s(&run),
+        "--json",
+    ]);
+    assert!(summary["frames"].as_u64().unwrap() > 0);
+    assert!(run.join("summary.json").exists());
+    let synth = json(&["synth", "--out-dir", &s(&dir.join("synth")), "--json"]);
+    assert!(synth["clips"].as_array().unwrap().len() > 10);
+    assert!(json(&["inspect", &s(&db), "--json"]).is_object());
+    assert!(json(&["strides", "data/synth/walk.bvh", "--scale", "1", "--json"]).is_object());
+    // Text output counts in the singular and plural right.
+    let text = footfall(&["bake", "data/synth/walk.bvh", "-o", &s(&db)]);
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert!(text.starts_with("baked 1 clip, "), "{text}");
+    // The demo writes where it is run (or where --out-dir says).
+    let here = dir.join("elsewhere");
+    std::fs::create_dir_all(&here).unwrap();
+    let demo = Command::new(env!("CARGO_BIN_EXE_footfall"))
+        .args(["demo", "--data"])
+        .arg(repo().join("data/synth"))
+        .current_dir(&here)
+        .output()
+        .unwrap();
+    assert!(
+        demo.status.success(),
+        "{}",
+        String::from_utf8_lossy(&demo.stderr)
+    );
+    assert!(here.join("target/footfall-demo/viewer.html").exists());
+    std::fs::remove_dir_all(&dir).ok();
 }

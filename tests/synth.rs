@@ -29,11 +29,14 @@ fn bundled_data_is_what_synth_generates() {
         );
         let bundled = std::fs::read_to_string(data_dir().join(format!("{}.bvh", spec.name)))
             .unwrap_or_else(|e| {
-                panic!("{}: {e}; run `footfall synth --out data/synth`", spec.name)
+                panic!(
+                    "{}: {e}; run `footfall synth --out-dir data/synth`",
+                    spec.name
+                )
             });
         assert!(
             text == bundled,
-            "{}: data/synth is stale; run `footfall synth --out data/synth`",
+            "{}: data/synth is stale; run `footfall synth --out-dir data/synth`",
             spec.name
         );
         let truth = read_truth(&data_dir().join(format!("{}.footsteps.json", spec.name))).unwrap();

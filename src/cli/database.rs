@@ -8,11 +8,21 @@ use footfall::db::Database;
 use footfall::db::format::frame_flags;
 use footfall::offline::bake::{BakeConfig, bake_file, collect_inputs};
 
-pub fn bake(out: &Path, config: Option<&Path>, inputs: &[PathBuf]) -> Result<()> {
-    let config = match config {
+pub fn bake(
+    out: &Path,
+    config: Option<&Path>,
+    inputs: &[PathBuf],
+    scale: Option<f32>,
+    rig: Option<PathBuf>,
+    json: bool,
+) -> Result<()> {
+    let mut config = match config {
         Some(p) => BakeConfig::read(p)?,
         None => BakeConfig::default(),
     };
+    // The command line's import flags win over the configuration file's.
+    config.scale_to_metres = scale.or(config.scale_to_metres);
+    config.rig_file = rig.or(config.rig_file);
     let files = collect_inputs(inputs)?;
     let given: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
     footfall::offline::refuse_overwriting_input(out, &given)?;
@@ -24,15 +34,27 @@ pub fn bake(out: &Path, config: Option<&Path>, inputs: &[PathBuf]) -> Result<()>
     let started = std::time::Instant::now();
     let report = bake_file(inputs, out, &config, &|| bar.inc(1))?;
     bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    if json {
+        return super::print_json(&serde_json::json!({
+            "out": out.display().to_string(),
+            "clips": report.clips,
+            "frames": report.frames,
+            "dims": report.dims,
+            "bytes": report.bytes,
+            "seconds": seconds,
+            "max_pose_error_mm": report.max_pose_error * 1000.0,
+        }));
+    }
     say!(
-        "baked {} clips, {} frames, {} feature dimensions into {} ({:.1} MB, {:.0} bytes per frame) in {:.2} s",
-        report.clips,
-        report.frames,
+        "baked {}, {}, {} feature dimensions into {} ({:.1} MB, {:.0} bytes per frame) in {:.2} s",
+        super::count(report.clips, "clip"),
+        super::count(report.frames, "frame"),
         report.dims,
         out.display(),
         report.bytes as f64 / 1e6,
-        report.bytes as f64 / report.frames as f64,
-        started.elapsed().as_secs_f64()
+        report.bytes as f64 / report.frames.max(1) as f64,
+        seconds
     );
     say!(
         "stored poses are within {:.3} mm of the originals",
@@ -184,7 +206,7 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
 
 /// Writes the feature matrix (frames × dims, float32, C order) as `.npy`, with a sidecar
 /// `.json` naming the columns and mapping frames to clips.
-pub fn export_features(path: &Path, out: &Path) -> Result<()> {
+pub fn export_features(path: &Path, out: &Path, json: bool) -> Result<()> {
     footfall::offline::refuse_overwriting_input(out, &[path])?;
     footfall::offline::refuse_overwriting_input(&out.with_extension("json"), &[path])?;
     let db = Database::open(path)?;
@@ -234,6 +256,14 @@ pub fn export_features(path: &Path, out: &Path) -> Result<()> {
     let mut text = serde_json::to_vec_pretty(&meta).expect("json");
     text.push(b'\n');
     footfall::offline::write_atomically(&json_path, &text)?;
+    if json {
+        return super::print_json(&serde_json::json!({
+            "npy": out.display().to_string(),
+            "json": json_path.display().to_string(),
+            "frames": frames,
+            "dims": dims,
+        }));
+    }
     say!(
         "wrote {} ({frames} × {dims} float32) and {}",
         out.display(),

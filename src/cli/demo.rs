@@ -1,7 +1,7 @@
 //! The main job (`cargo run --release`): runs the whole pipeline on the bundled synthetic
 //! data — import, strides against the ground truth, bake (once), search against brute force,
 //! then a crowd on terrain, retargeted and baseline — prints what it finds and writes the
-//! viewer and plots to `target/footfall-demo/`.
+//! viewer and plots to `target/footfall-demo/` under the current directory (or `--out-dir`).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -46,7 +46,12 @@ pub fn default_data_dir() -> std::path::PathBuf {
     }
 }
 
-pub fn run(data: &Path) -> Result<()> {
+/// `target/footfall-demo` under the current directory: the demo writes where it is run.
+pub fn default_out_dir() -> std::path::PathBuf {
+    Path::new("target/footfall-demo").to_path_buf()
+}
+
+pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
     let started = Instant::now();
     let mut files: Vec<_> = std::fs::read_dir(data)
         .map_err(|e| Error::io(data, e))?
@@ -56,7 +61,7 @@ pub fn run(data: &Path) -> Result<()> {
     files.sort();
     if files.is_empty() {
         return Err(Error::InvalidArgument(format!(
-            "no .bvh files in {} (regenerate them with `footfall synth --out {}`)",
+            "no .bvh files in {} (regenerate them with `footfall synth --out-dir {}`)",
             data.display(),
             data.display()
         )));
@@ -142,11 +147,7 @@ pub fn run(data: &Path) -> Result<()> {
         })
         .cloned()
         .collect();
-    let out_dir = data
-        .parent()
-        .and_then(Path::parent)
-        .unwrap_or(Path::new("."))
-        .join("target/footfall-demo");
+    std::fs::create_dir_all(out_dir).map_err(|e| Error::io(out_dir, e))?;
     let db_path = out_dir.join("synth-biped.ffdb");
     let baked = Instant::now();
     let report = bake_once(&bipeds, &db_path)?;
@@ -214,7 +215,7 @@ pub fn run(data: &Path) -> Result<()> {
         brute_s / pruned_s.max(1e-12),
         queries.len()
     );
-    crowd(data, &out_dir, &Arc::new(db), &Arc::new(index))?;
+    crowd(data, out_dir, &Arc::new(db), &Arc::new(index))?;
     say!(
         "\nDone in {:.1} s. Open {} in a browser to watch both runs side by side.",
         started.elapsed().as_secs_f64(),
@@ -271,17 +272,18 @@ fn crowd(
     let over = times.iter().filter(|&&t| t > budget_ms).count();
     let (deferred, requests, longest) = (rec.deferred, rec.requests, rec.longest_wait);
     say!(
-        "\nSimulated {} characters for {:.0} s at {:.0} Hz on rolling terrain ({}): paths, stops at goals, strafing, walking backwards.",
-        scenario.characters.len(),
+        "\nSimulated {} for {:.0} s at {:.0} Hz on rolling terrain ({}): paths, stops at goals, strafing, walking backwards.",
+        super::count(scenario.characters.len(), "character"),
         scenario.duration,
         1.0 / scenario.dt,
         scenario_path.display()
     );
     say!(
-        "  frame time {:.3} ms median, {:.3} ms 99th percentile (search budget {budget_ms:.1} ms; {over} of {} frames over); {requests} searches, {deferred} deferred, longest wait {longest} frames",
+        "  frame time {:.3} ms median, {:.3} ms 99th percentile ({over} of {} frames took longer than the searches' budget of {budget_ms:.1} ms); {requests} searches, {deferred} deferred, longest wait {}",
         a.frame_ms_median,
         a.frame_ms_p99,
-        times.len()
+        times.len(),
+        super::count(longest as usize, "frame")
     );
     say!("  {:32} {:>12} {:>12}", "", "retargeted", "baseline");
     let row = |name: &str, x: f64, y: f64| say!("  {name:32} {x:>12.3} {y:>12.3}");

@@ -28,11 +28,27 @@ use clap::{Parser, Subcommand};
 use footfall::Result;
 
 /// footfall: character locomotion with feet that land where they should.
+///
+/// Conventions: the input (clip, database) is the first positional argument; `-o/--out`
+/// names an output file, `--out-dir` an output folder; `--json` prints one JSON object
+/// instead of text; `--scale` and `--rig` are the import options of every command that
+/// reads BVH.
 #[derive(Debug, Parser)]
 #[command(version, about, long_about = None)]
 pub struct Args {
     #[command(subcommand)]
     command: Option<Command>,
+}
+
+/// How BVH files are read: the same flags on every command that imports.
+#[derive(Debug, Clone, clap::Args)]
+struct ImportArgs {
+    /// Metres per file unit (default: guessed from the standing height).
+    #[arg(long)]
+    scale: Option<f32>,
+    /// Rig file to use instead of leg detection.
+    #[arg(long)]
+    rig: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -45,27 +61,28 @@ enum Command {
         /// Print one JSON object instead of text.
         #[arg(long)]
         json: bool,
-        /// Metres per file unit (default: guessed from the standing height).
-        #[arg(long)]
-        scale: Option<f32>,
-        /// Rig file to use instead of leg detection.
-        #[arg(long)]
-        rig: Option<PathBuf>,
+        #[command(flatten)]
+        import: ImportArgs,
         /// For a database: also check every checksum.
         #[arg(long)]
         verify: bool,
     },
     /// Bake BVH files and folders into a motion-matching database.
     Bake {
+        /// BVH files or folders (searched recursively).
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
         /// Output `.ffdb` file.
         #[arg(short, long)]
         out: PathBuf,
         /// Bake configuration (TOML).
         #[arg(long)]
         config: Option<PathBuf>,
-        /// BVH files or folders (searched recursively).
-        #[arg(required = true)]
-        inputs: Vec<PathBuf>,
+        #[command(flatten)]
+        import: ImportArgs,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Write a database's feature matrix as `.npy` (plus a `.json` with column names and the
     /// frame-to-clip mapping).
@@ -73,8 +90,11 @@ enum Command {
         /// The database.
         db: PathBuf,
         /// Output `.npy` file.
-        #[arg(long)]
+        #[arg(short, long)]
         out: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Search a database for the best frame of every query in a `.npy` file (rows in the
     /// exported feature space); writes `query,frame,cost,exact` per query.
@@ -85,7 +105,7 @@ enum Command {
         #[arg(long)]
         queries: PathBuf,
         /// Output CSV.
-        #[arg(long)]
+        #[arg(short, long)]
         out: PathBuf,
         /// Use the brute-force reference instead of the pruned search.
         #[arg(long)]
@@ -99,6 +119,9 @@ enum Command {
         /// Skip verifying the database's checksums first (they cost about 1 ms per 10 MB).
         #[arg(long)]
         no_verify: bool,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Measure search speed on a database: brute force, pruned, batches, budget.
     BenchSearch {
@@ -118,31 +141,29 @@ enum Command {
         /// Write a top-down SVG picture of footbase paths and footsteps.
         #[arg(long)]
         svg: Option<PathBuf>,
-        /// Metres per file unit (default: guessed).
-        #[arg(long)]
-        scale: Option<f32>,
-        /// Rig file to use instead of leg detection.
-        #[arg(long)]
-        rig: Option<PathBuf>,
+        #[command(flatten)]
+        import: ImportArgs,
     },
     /// Generate the synthetic locomotion set with ground-truth footsteps.
     Synth {
         /// Output folder (the bundled set lives in data/synth).
         #[arg(long)]
-        out: PathBuf,
+        out_dir: PathBuf,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// Run a scenario (characters, paths, ground) on a database: writes root.csv, feet.csv,
-    /// footsteps.csv, joints.csv (with --joints) and summary.json into OUT.
+    /// footsteps.csv, joints.csv (with --joints) and summary.json into the output folder.
     Simulate {
         /// The database.
-        #[arg(long)]
         db: PathBuf,
         /// Scenario file (JSON).
         #[arg(long)]
         scenario: PathBuf,
         /// Output folder.
         #[arg(long)]
-        out: PathBuf,
+        out_dir: PathBuf,
         /// Feet as the clips have them: no footstep prediction, retargeting or IK (else
         /// the settings file's `mode`, retargeted by default).
         #[arg(long)]
@@ -166,13 +187,35 @@ enum Command {
         /// Also write a viewer (one HTML file) with this run and the other mode beside it.
         #[arg(long)]
         html: Option<PathBuf>,
+        /// Print the run's summary as JSON instead of text.
+        #[arg(long)]
+        json: bool,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
-        /// Folder of the bundled synthetic set (default: data/synth of this checkout).
+        /// Folder of the bundled synthetic set (default: data/synth here, else of the
+        /// checkout this binary was built from).
         #[arg(long)]
         data: Option<PathBuf>,
+        /// Output folder (default: target/footfall-demo under the current directory).
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
     },
+}
+
+/// `n` and the noun, plural when `n` is not 1 ("1 frame", "2 frames").
+pub fn count(n: usize, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+/// Prints `value` as pretty JSON (non-finite numbers are an error, not `null`).
+fn print_json(value: &impl serde::Serialize) -> Result<()> {
+    say!("{}", footfall::error::to_json_pretty(value)?);
+    Ok(())
 }
 
 /// Runs the parsed command line.
@@ -181,22 +224,32 @@ pub fn run(args: Args) -> Result<()> {
         Some(Command::Inspect {
             file,
             json,
-            scale,
-            rig,
+            import,
             verify,
         }) => {
             if database::is_database(&file) {
                 database::inspect(&file, json, verify)
             } else {
-                inspect::run(&file, json, scale, rig)
+                inspect::run(&file, json, import.scale, import.rig)
             }
         }
         Some(Command::Bake {
+            inputs,
             out,
             config,
-            inputs,
-        }) => database::bake(&out, config.as_deref(), &inputs),
-        Some(Command::ExportFeatures { db, out }) => database::export_features(&db, &out),
+            import,
+            json,
+        }) => database::bake(
+            &out,
+            config.as_deref(),
+            &inputs,
+            import.scale,
+            import.rig,
+            json,
+        ),
+        Some(Command::ExportFeatures { db, out, json }) => {
+            database::export_features(&db, &out, json)
+        }
         Some(Command::Search {
             db,
             queries,
@@ -205,14 +258,18 @@ pub fn run(args: Args) -> Result<()> {
             transitions,
             kernel,
             no_verify,
+            json,
         }) => search::search_file(
             &db,
             &queries,
             &out,
-            brute_force,
-            transitions,
-            kernel.as_deref(),
-            !no_verify,
+            search::SearchOptions {
+                brute: brute_force,
+                transitions,
+                kernel: kernel.as_deref(),
+                verify: !no_verify,
+                json,
+            },
         ),
         Some(Command::BenchSearch { db }) => search::bench(&db),
         Some(Command::Strides {
@@ -220,22 +277,38 @@ pub fn run(args: Args) -> Result<()> {
             json,
             csv,
             svg,
-            scale,
-            rig,
+            import,
         }) => strides::run(
             &file,
             strides::Options {
                 json,
                 csv,
                 svg,
-                scale,
-                rig,
+                scale: import.scale,
+                rig: import.rig,
             },
         ),
-        Some(Command::Synth { out }) => {
-            let written = footfall::offline::synth::write_standard_set(&out)?;
+        Some(Command::Synth { out_dir, json }) => {
+            let written = footfall::offline::synth::write_standard_set(&out_dir)?;
             let frames: usize = written.iter().map(|c| c.frames).sum();
             let plants: usize = written.iter().map(|c| c.plants).sum();
+            if json {
+                let clips: Vec<serde_json::Value> = written
+                    .iter()
+                    .map(|c| {
+                        serde_json::json!({
+                            "name": c.name, "frames": c.frames, "fps": c.fps,
+                            "plants": c.plants, "description": c.description,
+                        })
+                    })
+                    .collect();
+                return print_json(&serde_json::json!({
+                    "out_dir": out_dir.display().to_string(),
+                    "frames": frames,
+                    "plants": plants,
+                    "clips": clips,
+                }));
+            }
             for c in &written {
                 say!(
                     "{:18} {:5} frames @ {:3} fps  {:3} plants  {}",
@@ -247,16 +320,18 @@ pub fn run(args: Args) -> Result<()> {
                 );
             }
             say!(
-                "wrote {} clips ({frames} frames, {plants} ground-truth plants) to {}",
-                written.len(),
-                out.display()
+                "wrote {} ({}, {} ground-truth plants) to {}",
+                count(written.len(), "clip"),
+                count(frames, "frame"),
+                plants,
+                out_dir.display()
             );
             Ok(())
         }
         Some(Command::Simulate {
             db,
             scenario,
-            out,
+            out_dir,
             baseline,
             time_samples,
             joints,
@@ -264,10 +339,11 @@ pub fn run(args: Args) -> Result<()> {
             settings,
             no_verify,
             html,
+            json,
         }) => simulate::run(&simulate::Options {
             db: &db,
             scenario: &scenario,
-            out: &out,
+            out: &out_dir,
             baseline,
             time_samples,
             joints,
@@ -275,8 +351,12 @@ pub fn run(args: Args) -> Result<()> {
             settings: settings.as_deref(),
             verify: !no_verify,
             html: html.as_deref(),
+            json,
         }),
-        Some(Command::Demo { data }) => demo::run(&data.unwrap_or_else(demo::default_data_dir)),
-        None => demo::run(&demo::default_data_dir()),
+        Some(Command::Demo { data, out_dir }) => demo::run(
+            &data.unwrap_or_else(demo::default_data_dir),
+            &out_dir.unwrap_or_else(demo::default_out_dir),
+        ),
+        None => demo::run(&demo::default_data_dir(), &demo::default_out_dir()),
     }
 }

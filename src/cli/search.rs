@@ -83,15 +83,28 @@ fn kernel_by_name(name: Option<&str>) -> Result<Kernel> {
     }
 }
 
-pub fn search_file(
-    db_path: &Path,
-    queries: &Path,
-    out: &Path,
-    brute: bool,
-    transitions: bool,
-    kernel: Option<&str>,
-    verify: bool,
-) -> Result<()> {
+/// How `footfall search` searches and reports.
+pub struct SearchOptions<'a> {
+    /// The brute-force reference instead of the pruned search.
+    pub brute: bool,
+    /// Only frames where a transition is allowed.
+    pub transitions: bool,
+    /// Kernel name (default: the fastest available).
+    pub kernel: Option<&'a str>,
+    /// Verify the database's checksums first.
+    pub verify: bool,
+    /// Print JSON instead of text.
+    pub json: bool,
+}
+
+pub fn search_file(db_path: &Path, queries: &Path, out: &Path, o: SearchOptions) -> Result<()> {
+    let SearchOptions {
+        brute,
+        transitions,
+        kernel,
+        verify,
+        json,
+    } = o;
     footfall::offline::refuse_overwriting_input(out, &[db_path, queries])?;
     let db = Database::open(db_path)?;
     if verify {
@@ -153,8 +166,19 @@ pub fn search_file(
     }
     let elapsed = started.elapsed();
     footfall::offline::write_atomically(out, csv.as_bytes())?;
+    if json {
+        return super::print_json(&serde_json::json!({
+            "queries": rows,
+            "search": if brute { "brute force" } else { "pruned" },
+            "kernel": kernel.name(),
+            "seconds": elapsed.as_secs_f64(),
+            "microseconds_per_query": elapsed.as_secs_f64() / rows.max(1) as f64 * 1e6,
+            "out": out.display().to_string(),
+        }));
+    }
     say!(
-        "{rows} queries ({}, kernel {}) in {:.3} s ({:.1} µs each); results in {}",
+        "{} ({}, kernel {}) in {:.3} s ({:.1} µs each); results in {}",
+        super::count(rows, "query").replace("querys", "queries"),
         if brute { "brute force" } else { "pruned" },
         kernel.name(),
         elapsed.as_secs_f64(),

@@ -22,6 +22,8 @@ pub struct Options<'a> {
     /// Verify the database's checksums first.
     pub verify: bool,
     pub html: Option<&'a Path>,
+    /// Print the summary as JSON instead of text.
+    pub json: bool,
 }
 
 pub fn run(o: &Options) -> Result<()> {
@@ -111,13 +113,18 @@ pub fn run(o: &Options) -> Result<()> {
             ground.as_ref(),
             1,
         )?;
-        say!("  wrote the viewer {}", html.display());
+        if !o.json {
+            say!("  wrote the viewer {}", html.display());
+        }
+    }
+    if o.json {
+        return super::print_json(&summary);
     }
     say!(
-        "{}: {} characters, {} frames ({} mode, {} samples)",
+        "{}: {}, {} ({} mode, {} samples)",
         scenario.name,
-        scenario.characters.len(),
-        summary.frames,
+        super::count(scenario.characters.len(), "character"),
+        super::count(summary.frames, "frame"),
         summary.mode,
         summary.samples
     );

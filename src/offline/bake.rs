@@ -43,6 +43,12 @@ pub struct BakeConfig {
     /// database. A character then changes skeleton when motion matching moves it between
     /// them, so this is for search-only uses; by default such a bake is refused.
     pub allow_mixed_skeletons: bool,
+    /// Metres per file unit of every input (`None`: guessed per clip from its standing
+    /// height; `footfall bake --scale`).
+    pub scale_to_metres: Option<f32>,
+    /// A rig file for every input instead of leg detection (`None`: a rig file beside each
+    /// clip, else detection; `footfall bake --rig`).
+    pub rig_file: Option<std::path::PathBuf>,
 }
 
 impl BakeConfig {
@@ -219,7 +225,12 @@ struct Imported {
 
 /// Imports one file (and its mirror image if configured).
 fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
-    let clip = import_bvh(path, &ImportOptions::default())?;
+    let options = ImportOptions {
+        scale_to_metres: config.scale_to_metres,
+        rig_file: config.rig_file.clone(),
+        ..ImportOptions::default()
+    };
+    let clip = import_bvh(path, &options)?;
     if clip.clip.frames() == 0 {
         return Err(Error::InvalidArgument(format!(
             "{}: no motion frames (`Frames: 0`): nothing to bake",

@@ -1,4 +1,4 @@
-//! Synthetic locomotion with exact ground truth: `footfall synth --out data/synth`.
+//! Synthetic locomotion with exact ground truth: `footfall synth --out-dir data/synth`.
 //!
 //! A biped walks and runs at several speeds, starts, stops, turns by 45, 90 and 180 degrees,
 //! turns on the spot with in-place steps, marches in place, strafes and walks backwards; a
