@@ -618,3 +618,84 @@ fn crowds_own_or_share_their_database_and_move_between_threads() {
         .to_string();
     assert!(err.contains("built for another database"), "{err}");
 }
+
+#[test]
+fn debug_records_say_what_each_search_chose_and_why_and_agree_with_a_reference_scan() {
+    use footfall::runtime::locomotion::debug::SearchOutcome;
+    let (db, index) = db();
+    let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
+    let settings = Settings {
+        debug: true,
+        ..Settings::default()
+    };
+    let tc = settings.transition_cost;
+    let mut crowd = Crowd::new(
+        LocomotionData::new(db.clone(), index.clone()).unwrap(),
+        settings,
+        1,
+        8,
+    )
+    .unwrap();
+    for i in 0..8 {
+        crowd.spawn(random_goal(100 + i)).unwrap();
+    }
+    let (mut records, mut outcomes) = (0, std::collections::BTreeMap::new());
+    for _ in 0..600 {
+        let stats = crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
+        let log = crowd.searches();
+        assert_eq!(log.len(), stats.requests, "one record per request");
+        let transitions = log
+            .iter()
+            .filter(|r| r.outcome == SearchOutcome::Transition)
+            .count();
+        assert_eq!(transitions, stats.transitions);
+        for r in log {
+            records += 1;
+            *outcomes.entry(format!("{:?}", r.outcome)).or_insert(0) += 1;
+            assert!(r.exact, "unlimited searches run to the end");
+            let best = r.candidates.first().map(|c| c.1);
+            for w in r.candidates.windows(2) {
+                assert!(w[0].1 <= w[1].1, "runners-up cheapest first");
+            }
+            let close = |a: f32, b: f32| (a - b).abs() <= 1e-4 * (1.0 + a.abs());
+            match r.chosen {
+                Some(frame) => {
+                    // The groups add up to the search's cost, and the reference scan finds
+                    // nothing cheaper: the pruned search was exact.
+                    let sum: f32 = r.groups.iter().map(|g| g.chosen).sum();
+                    let extra = if frame == r.playing { 0.0 } else { tc };
+                    assert!(
+                        close(sum + extra, r.cost),
+                        "{} + {extra} vs {}",
+                        sum,
+                        r.cost
+                    );
+                    assert!(close(best.unwrap(), r.cost), "{best:?} vs {}", r.cost);
+                    if r.outcome == SearchOutcome::Transition {
+                        assert!(r.cost < r.continue_cost);
+                    }
+                }
+                None => {
+                    if r.outcome == SearchOutcome::NothingCheaper {
+                        assert!(best.is_none_or(|b| b >= r.continue_cost * (1.0 - 1e-4)));
+                    }
+                }
+            }
+            assert!(!r.filter.is_empty());
+        }
+    }
+    println!("{records} searches: {outcomes:?}");
+    assert!(records > 100, "{records}");
+    assert!(outcomes.contains_key("Transition") && outcomes.contains_key("First"));
+    // Without `debug`, nothing is recorded.
+    let mut quiet = Crowd::new(
+        LocomotionData::new(db.clone(), index.clone()).unwrap(),
+        Settings::default(),
+        1,
+        1,
+    )
+    .unwrap();
+    quiet.spawn(random_goal(1)).unwrap();
+    quiet.update(1.0 / 60.0, &ground, Budget::Unlimited);
+    assert!(quiet.searches().is_empty());
+}

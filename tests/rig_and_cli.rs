@@ -537,9 +537,39 @@ fn every_command_that_prints_results_can_print_json_with_the_same_flags() {
         "--out-dir",
         &s(&run),
         "--json",
+        "--debug",
     ]);
     assert!(summary["frames"].as_u64().unwrap() > 0);
     assert!(run.join("summary.json").exists());
+    // --debug: one row per search, every row as wide as the header.
+    let searches = std::fs::read_to_string(run.join("searches.csv")).unwrap();
+    let mut lines = searches.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert!(header.contains(&"outcome") && header.contains(&"trajectory_position_chosen"));
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() > 5, "{} searches", rows.len());
+    for r in &rows {
+        assert_eq!(r.split(',').count(), header.len(), "{r}");
+    }
+    let outcome = header.iter().position(|h| *h == "outcome").unwrap();
+    let known = [
+        "first",
+        "transition",
+        "same_frame",
+        "continuing_cheaper",
+        "nothing_cheaper",
+        "no_match",
+        "deferred",
+        "invalid_query",
+    ];
+    for r in &rows {
+        let o = r.split(',').nth(outcome).unwrap();
+        assert!(known.contains(&o), "{o}");
+    }
+    assert!(
+        rows.iter().any(|r| r.contains(",transition,walk,")),
+        "{searches}"
+    );
     let synth = json(&["synth", "--out-dir", &s(&dir.join("synth")), "--json"]);
     assert!(synth["clips"].as_array().unwrap().len() > 10);
     assert!(json(&["inspect", &s(&db), "--json"]).is_object());

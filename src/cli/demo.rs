@@ -253,6 +253,7 @@ fn crowd(
         dir: Some(dir),
         joints: true,
         keep: true,
+        debug: false,
     };
     let (dir_a, dir_b) = (out_dir.join("retargeted"), out_dir.join("baseline"));
     let (rec, ground) = sim::run(

@@ -190,6 +190,10 @@ enum Command {
         /// Print the run's summary as JSON instead of text.
         #[arg(long)]
         json: bool,
+        /// Record every search (outcome, cost by feature group against continuing,
+        /// runners-up, filter) into searches.csv; slower.
+        #[arg(long)]
+        debug: bool,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
@@ -340,6 +344,7 @@ pub fn run(args: Args) -> Result<()> {
             no_verify,
             html,
             json,
+            debug,
         }) => simulate::run(&simulate::Options {
             db: &db,
             scenario: &scenario,
@@ -352,6 +357,7 @@ pub fn run(args: Args) -> Result<()> {
             verify: !no_verify,
             html: html.as_deref(),
             json,
+            debug,
         }),
         Some(Command::Demo { data, out_dir }) => demo::run(
             &data.unwrap_or_else(demo::default_data_dir),

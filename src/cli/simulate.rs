@@ -24,6 +24,8 @@ pub struct Options<'a> {
     pub html: Option<&'a Path>,
     /// Print the summary as JSON instead of text.
     pub json: bool,
+    /// Record every search into searches.csv.
+    pub debug: bool,
 }
 
 pub fn run(o: &Options) -> Result<()> {
@@ -66,6 +68,7 @@ pub fn run(o: &Options) -> Result<()> {
             dir: Some(o.out),
             joints: o.joints,
             keep: o.html.is_some(),
+            debug: o.debug,
         },
         Budget::Unlimited,
     )?;

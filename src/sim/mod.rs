@@ -192,6 +192,8 @@ pub struct Output<'a> {
     pub joints: bool,
     /// Keep every frame in the [`Recording`] (for the viewer; memory grows with the run).
     pub keep: bool,
+    /// Record every search and write `searches.csv` (see [`write_search_row`]).
+    pub debug: bool,
 }
 
 /// The CSV files a run writes as it goes.
@@ -201,15 +203,22 @@ struct CsvFiles {
     feet: std::io::BufWriter<std::fs::File>,
     footsteps: std::io::BufWriter<std::fs::File>,
     joints: Option<std::io::BufWriter<std::fs::File>>,
+    searches: Option<std::io::BufWriter<std::fs::File>>,
 }
 
 impl CsvFiles {
-    fn create(dir: &FsPath, joints: bool) -> Result<CsvFiles> {
+    fn create(
+        dir: &FsPath,
+        joints: bool,
+        debug: Option<&[crate::db::schema::FeatureGroup]>,
+    ) -> Result<CsvFiles> {
         std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-        let stale = dir.join("joints.csv");
-        if !joints && std::fs::metadata(&stale).is_ok_and(|m| m.is_file()) {
-            // An earlier run's joints must not pass for this run's.
-            std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+        for (name, written) in [("joints.csv", joints), ("searches.csv", debug.is_some())] {
+            let stale = dir.join(name);
+            if !written && std::fs::metadata(&stale).is_ok_and(|m| m.is_file()) {
+                // An earlier run's files must not pass for this run's.
+                std::fs::remove_file(&stale).map_err(|e| Error::io(&stale, e))?;
+            }
         }
         let mut files = CsvFiles {
             dir: dir.to_path_buf(),
@@ -221,7 +230,21 @@ impl CsvFiles {
             } else {
                 None
             },
+            searches: match debug {
+                Some(_) => Some(create(dir, "searches.csv")?),
+                None => None,
+            },
         };
+        if let (Some(w), Some(groups)) = (files.searches.as_mut(), debug) {
+            let mut header = String::from(
+                "frame,time,character,playing_clip,playing_frame,forced,waited,outcome,chosen_clip,chosen_frame,cost,continue_cost,exact",
+            );
+            for g in groups {
+                header.push_str(&format!(",{0}_chosen,{0}_playing", g.name));
+            }
+            header.push_str(",candidates,filter");
+            writeln!(w, "{header}").map_err(|e| Error::io(dir.join("searches.csv"), e))?;
+        }
         let e = files.io("root.csv");
         writeln!(files.root, "frame,time,character,x,y,z,yaw,clip,clip_frame").map_err(e)?;
         let e = files.io("feet.csv");
@@ -255,6 +278,9 @@ impl CsvFiles {
         if let Some(mut w) = self.joints.take() {
             w.flush().map_err(self.io("joints.csv"))?;
         }
+        if let Some(mut w) = self.searches.take() {
+            w.flush().map_err(self.io("searches.csv"))?;
+        }
         Ok(())
     }
 }
@@ -276,6 +302,7 @@ pub fn run(
     let legs = lib.legs();
     let mut settings = settings.clone();
     settings.joints = true;
+    settings.debug |= output.debug;
     let goals = scenario.goals()?;
     let skeletons = &db.schema().skeletons;
     let mut crowd = Crowd::new(lib, settings, threads, goals.len())?;
@@ -349,7 +376,11 @@ pub fn run(
     };
     rec.meters = vec![meter::CharacterMeter::default(); goals.len()];
     let mut files = match output.dir {
-        Some(dir) => Some(CsvFiles::create(dir, output.joints)?),
+        Some(dir) => Some(CsvFiles::create(
+            dir,
+            output.joints,
+            crowd.settings().debug.then_some(&db.schema().groups[..]),
+        )?),
         None => None,
     };
     let keep = output.keep;
@@ -466,6 +497,16 @@ pub fn run(
                 list.push(frame);
             }
         }
+        if let Some(w) = files.as_mut().and_then(|f| f.searches.as_mut()) {
+            for r in crowd.searches() {
+                write_search_row(w, db, frame, time, r).map_err(|e| {
+                    Error::io(
+                        output.dir.unwrap_or(FsPath::new(".")).join("searches.csv"),
+                        e,
+                    )
+                })?;
+            }
+        }
         for e in crowd.events() {
             let c = crowd.index_of(e.character).unwrap_or(0);
             if e.corrective {
@@ -555,6 +596,76 @@ fn write_rows(
         }
     }
     Ok(())
+}
+
+/// One search's row in `searches.csv` (written with `simulate --debug`): the frame and time
+/// it ran, the character, the clip and clip frame it was playing, whether it was forced and
+/// how many frames it had waited, its outcome (`first`, `transition`, `same_frame`,
+/// `continuing_cheaper`, `nothing_cheaper`, `no_match`, `deferred`, `invalid_query`), the
+/// chosen clip and frame (empty if none), the chosen cost and the cost of continuing (`inf`
+/// when continuing was not allowed), whether it ran to the end, then per feature group the
+/// chosen frame's cost and the playing frame's, then the runners-up of a reference scan as
+/// `clip:frame:cost` separated by `;`, and the filter in words.
+pub fn write_search_row(
+    w: &mut impl Write,
+    db: &Database,
+    frame: usize,
+    time: f32,
+    r: &crate::runtime::locomotion::debug::SearchRecord,
+) -> std::io::Result<()> {
+    let clip_frame = |f: u32| -> (String, String) {
+        db.clip_of_frame(f as usize)
+            .map_or((String::new(), String::new()), |(c, l)| {
+                (
+                    db.schema().clip_names[db.clips()[c].name.get() as usize].clone(),
+                    l.to_string(),
+                )
+            })
+    };
+    let (pc, pf) = clip_frame(r.playing);
+    let (cc, cf) = r.chosen.map_or((String::new(), String::new()), clip_frame);
+    let outcome = serde_json::to_value(r.outcome)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default();
+    let num = |v: f32| {
+        if v.is_nan() {
+            String::new()
+        } else {
+            format!("{v}")
+        }
+    };
+    write!(
+        w,
+        "{frame},{time},{},{pc},{pf},{},{},{outcome},{cc},{cf},{},{},{}",
+        r.character,
+        r.forced,
+        r.waited,
+        if r.chosen.is_some() {
+            num(r.cost)
+        } else {
+            String::new()
+        },
+        num(r.continue_cost),
+        r.exact
+    )?;
+    for g in &r.groups {
+        write!(w, ",{},{}", num(g.chosen), num(g.playing))?;
+    }
+    let candidates: Vec<String> = r
+        .candidates
+        .iter()
+        .map(|&(f, c)| {
+            let (clip, local) = clip_frame(f);
+            format!("{clip}:{local}:{c}")
+        })
+        .collect();
+    writeln!(
+        w,
+        ",{},{}",
+        candidates.join(";").replace(',', " "),
+        r.filter.replace(',', " ")
+    )
 }
 
 /// One landed footstep's row in `footsteps.csv`.

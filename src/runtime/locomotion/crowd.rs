@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use super::character::update_character;
 use super::data::LocomotionData;
+use super::debug::{self, SearchOutcome, SearchRecord};
 use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
@@ -149,6 +150,10 @@ pub struct Crowd {
     /// Tag masks every chosen frame must have, and must not have.
     tags: (u64, u64),
     events: Vec<FootstepEvent>,
+    /// Frames run.
+    ticks: u64,
+    /// The last frame's searches (with `Settings::debug`).
+    search_log: Vec<SearchRecord>,
 }
 
 impl std::fmt::Debug for Crowd {
@@ -251,6 +256,8 @@ impl Crowd {
             naive_scratch: Scratch::new(dims),
             tags,
             events: Vec::with_capacity(capacity * legs),
+            ticks: 0,
+            search_log: Vec::new(),
         })
     }
 
@@ -632,6 +639,14 @@ impl Crowd {
         &self.events
     }
 
+    /// The searches of the last frame, recorded with `Settings::debug` (empty otherwise):
+    /// the query's outcome, the chosen frame's cost by feature group against continuing,
+    /// the runners-up and the filter. Recording allocates and scans the database per
+    /// search: for debugging, not for shipping.
+    pub fn searches(&self) -> &[SearchRecord] {
+        &self.search_log
+    }
+
     /// Runs one frame of `dt` seconds for every character over `ground`, with the searches
     /// inside `budget`. A non-finite or negative `dt` counts as 0 (nothing moves; outputs
     /// are recomputed); steps longer than 0.25 s are cut to 0.25 s.
@@ -651,6 +666,8 @@ impl Crowd {
         } else {
             0.0
         };
+        self.ticks += 1;
+        self.search_log.clear();
         let lib = &self.lib;
         let settings = &self.settings;
         let tags = self.tags;
@@ -787,11 +804,12 @@ impl Crowd {
             stats.longest_wait = stats.longest_wait.max(ss.waited);
             stats.forced += usize::from(ss.forced);
             let result = self.results[k];
+            let (playing, forced, waited) = (self.playback[c].frame, ss.forced, ss.waited);
+            let mut outcome = SearchOutcome::Deferred;
             match result {
                 SearchResult::Deferred => {
                     stats.deferred += 1;
                     ss.waited += 1;
-                    continue;
                 }
                 SearchResult::Found { best, exact } => {
                     if exact {
@@ -809,6 +827,15 @@ impl Crowd {
                     let far = best.frame.abs_diff(pb.frame) > 1;
                     // Continuing wins ties.
                     let keep = ss.continue_cost <= best.cost;
+                    outcome = if body.fresh {
+                        SearchOutcome::First
+                    } else if !far {
+                        SearchOutcome::SameFrame
+                    } else if keep {
+                        SearchOutcome::ContinuingCheaper
+                    } else {
+                        SearchOutcome::Transition
+                    };
                     if (body.fresh || (far && !keep))
                         && let Some((clip, local)) = lib.db.clip_of_frame(best.frame as usize)
                     {
@@ -830,6 +857,7 @@ impl Crowd {
                     } else {
                         stats.approximate += 1;
                     }
+                    outcome = SearchOutcome::NothingCheaper;
                     ss.relax = 0;
                     ss.searches += 1;
                     let pb = &self.playback[c];
@@ -845,11 +873,47 @@ impl Crowd {
                     }
                     stats.no_match += 1;
                     ss.relax = (ss.relax + 1).min(3);
+                    outcome = SearchOutcome::NoMatch;
                 }
                 SearchResult::InvalidQuery => {
                     stats.no_match += 1;
                     ss.relax = 3;
+                    outcome = SearchOutcome::InvalidQuery;
                 }
+            }
+            if settings.debug {
+                let query = &self.queries[c * dims..(c + 1) * dims];
+                let m = lib.multipliers(settings.samples);
+                let (chosen, cost, exact) = match result {
+                    SearchResult::Found { best, exact } => (Some(best.frame), best.cost, exact),
+                    SearchResult::NoMatch { exact } => (None, f32::INFINITY, exact),
+                    _ => (None, f32::INFINITY, false),
+                };
+                self.search_log.push(SearchRecord {
+                    tick: self.ticks,
+                    character: self.ids[c].0,
+                    playing,
+                    forced,
+                    waited,
+                    outcome,
+                    chosen,
+                    cost,
+                    continue_cost: ss.continue_cost,
+                    exact,
+                    groups: debug::group_costs(lib, query, m, chosen, playing),
+                    candidates: debug::candidates(
+                        lib,
+                        query,
+                        m,
+                        &self.filters[c],
+                        playing,
+                        settings.transition_cost,
+                    ),
+                    filter: debug::describe(&self.filters[c]),
+                });
+            }
+            if result == SearchResult::Deferred {
+                continue;
             }
             ss.timer = if ss.searches <= 1 { ss.stagger } else { 0.0 };
             ss.waited = 0;

@@ -37,6 +37,7 @@
 mod character;
 mod crowd;
 mod data;
+pub mod debug;
 mod feet;
 mod legs;
 mod matching;
@@ -208,6 +209,9 @@ pub struct Settings {
     pub bound_searches: bool,
     /// Compute world joint positions (for viewers and `joints.csv`).
     pub joints: bool,
+    /// Record every search (`Crowd::searches`): allocates and scans the database per
+    /// search, for debugging only.
+    pub debug: bool,
     /// Tags every chosen frame must have (a name the database lacks is an error when the
     /// crowd is made).
     pub require_tags: Vec<String>,
@@ -332,6 +336,7 @@ impl Default for Settings {
             max_wait: 4,
             bound_searches: true,
             joints: true,
+            debug: false,
             require_tags: Vec::new(),
             forbid_tags: crate::db::schema::FRAME_TAGS
                 .iter()
