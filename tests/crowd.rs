@@ -682,6 +682,14 @@ fn debug_records_say_what_each_search_chose_and_why_and_agree_with_a_reference_s
                 }
             }
             assert!(!r.filter.is_empty());
+            // The desired and the matched trajectories, one point per sample distance.
+            let samples = db.schema().distances.len();
+            assert_eq!(r.desired.len(), samples);
+            assert_eq!(
+                r.matched.len(),
+                if r.chosen.is_some() { samples } else { 0 }
+            );
+            assert!(r.desired.iter().flatten().all(|v| v.is_finite()));
         }
     }
     println!("{records} searches: {outcomes:?}");

@@ -11,7 +11,7 @@ use super::debug::{self, SearchOutcome, SearchRecord};
 use super::matching::{build_query, continuing, decide, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
-use super::{Goal, SearchStrategy, Settings, Stick};
+use super::{Goal, SearchStrategy, Settings, Stick, TrajectorySamples};
 use crate::anim::rotation::yaw_quat;
 use crate::anim::stride::Footstep;
 use crate::error::{Error, Result};
@@ -884,6 +884,10 @@ impl Crowd {
             if settings.debug {
                 let query = &self.queries[c * dims..(c + 1) * dims];
                 let m = lib.multipliers(settings.samples);
+                let traj = match settings.samples {
+                    TrajectorySamples::Distance => lib.trajectory.clone(),
+                    TrajectorySamples::Time => lib.time.clone(),
+                };
                 let (chosen, cost, exact) = match result {
                     SearchResult::Found { best, exact } => (Some(best.frame), best.cost, exact),
                     SearchResult::NoMatch { exact } => (None, f32::INFINITY, exact),
@@ -910,6 +914,13 @@ impl Crowd {
                         settings.transition_cost,
                     ),
                     filter: debug::describe(&self.filters[c]),
+                    desired: debug::trajectory(lib, traj.clone(), |d| query[d]),
+                    matched: chosen.map_or_else(Vec::new, |f| {
+                        let features = lib.db.features();
+                        debug::trajectory(lib, traj.clone(), |d| {
+                            features[d * lib.padded + f as usize]
+                        })
+                    }),
                 });
             }
             if result == SearchResult::Deferred {

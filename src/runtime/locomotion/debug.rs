@@ -78,6 +78,30 @@ pub struct SearchRecord {
     pub candidates: Vec<(u32, f32)>,
     /// The filter, in words.
     pub filter: String,
+    /// The trajectory the query asked for, as `[x, z]` points in metres in the character's
+    /// frame at the search (+Z ahead, +X to its left), at the schema's sample distances (or
+    /// times, with time samples).
+    pub desired: Vec<[f32; 2]>,
+    /// The chosen frame's own trajectory at the same samples (empty when nothing was
+    /// chosen).
+    pub matched: Vec<[f32; 2]>,
+}
+
+/// The `[x, z]` trajectory points stored in `values(d)` over the trajectory position
+/// dimensions `dims` (pairs), in metres.
+pub(super) fn trajectory(
+    lib: &LocomotionData,
+    dims: std::ops::Range<usize>,
+    value: impl Fn(usize) -> f32,
+) -> Vec<[f32; 2]> {
+    dims.step_by(2)
+        .map(|d| {
+            [
+                lib.denormalise(d, value(d)),
+                lib.denormalise(d + 1, value(d + 1)),
+            ]
+        })
+        .collect()
 }
 
 /// The filter in words: flags, tags and ranges that are set.
