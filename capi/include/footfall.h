@@ -5,20 +5,35 @@
 
 #include <stddef.h>
 #include <stdint.h>
+#if defined(__GNUC__) || defined(__clang__)
+#define FF_MUST_USE __attribute__((warn_unused_result))
+#elif defined(_MSC_VER)
+#include <sal.h>
+#define FF_MUST_USE _Check_return_
+#else
+#define FF_MUST_USE
+#endif
 
-// Facing modes of [`FfGoal::facing`].
+// The version of this ABI: `ff_abi_version()` returns it; a header and a library that
+// disagree on it must not be used together.
+#define FF_ABI_VERSION 1
+
+// The most path points a goal takes.
+#define FF_MAX_PATH_POINTS (1 << 20)
+
+// Facing modes of `FfGoal::facing`.
 #define FF_FACING_PATH 0
 
-// Face [`FfGoal::facing_target`] while moving along the path.
+// Face `FfGoal::facing_target` while moving along the path.
 #define FF_FACING_TARGET 1
 
-// Face along the path turned by [`FfGoal::facing_angle`] (π: backwards).
+// Face along the path turned by `FfGoal::facing_angle` (pi: backwards).
 #define FF_FACING_PATH_OFFSET 2
 
-// Face the yaw [`FfGoal::facing_angle`] whichever way the path goes.
+// Face the yaw `FfGoal::facing_angle` whichever way the path goes.
 #define FF_FACING_DIRECTION 3
 
-// Budget kinds of [`ff_crowd_update`]: every search runs to the end.
+// Budget kinds of `ff_crowd_update`: every search runs to the end.
 #define FF_BUDGET_UNLIMITED 0
 
 // At most `amount` 16-frame blocks scored per frame (the same results every run on one
@@ -28,7 +43,7 @@
 // Searches stop after `amount` microseconds per frame.
 #define FF_BUDGET_MICROSECONDS 2
 
-// Pose spaces of [`ff_crowd_pose`]: each joint relative to its parent (a root joint to the
+// Pose spaces of `ff_crowd_pose`: each joint relative to its parent (a root joint to the
 // character), what a skinned mesh's local transforms take.
 #define FF_POSE_LOCAL 0
 
@@ -53,6 +68,9 @@ typedef enum FfStatus {
   FF_BUFFER_TOO_SMALL = 5,
   // A bug in footfall: a panic was caught; the crowd it happened in is poisoned.
   FF_PANIC = 6,
+  // The crowd is in another call (on another thread, or a ground callback calling back
+  // during its update): nothing was done.
+  FF_BUSY = 7,
 } FfStatus;
 
 // A crowd of characters on one database (opaque).
@@ -101,7 +119,7 @@ typedef struct FfGoal {
 // A character's id: stable while others are spawned and removed.
 typedef uint32_t FfCharacterId;
 
-// A stick's input for [`ff_crowd_steer`].
+// A stick's input for `ff_crowd_steer`.
 typedef struct FfStick {
   // Desired velocity on the ground, m/s (its length is the speed; zero stands).
   float velocity[3];
@@ -123,9 +141,11 @@ typedef struct FfHit {
 typedef struct FfGround {
   // Height of flat ground (used when `raycast` is null).
   float flat_height;
-  // The engine's ray cast, or null: casts a ray straight down at (`x`, `z`) from height
-  // `from`, writes the first ground below into `hit` and returns non-zero, or returns 0
-  // if there is none. Called from the crowd's worker threads, several at once.
+  // The engine's ray cast (an `FfRaycastFn`), or null: casts a ray straight down at
+  // (`x`, `z`) from height `from`, writes the first ground below into `hit` and returns
+  // non-zero, or returns 0 if there is none. Called during `ff_crowd_update` from the
+  // calling thread or the crowd's workers, several at once: thread-safe, no exceptions
+  // or `longjmp` out of it, no calls into this crowd.
   uint8_t (*raycast)(void *user, float x, float z, float from, struct FfHit *hit);
   // Passed to `raycast` as is.
   void *user;
@@ -219,13 +239,20 @@ typedef struct FfFootstepEvent {
   uint8_t corrective;
 } FfFootstepEvent;
 
+// The type of `FfGround::raycast`, for engine code to declare its callback against.
+typedef uint8_t (*FfRaycastFn)(void *user, float x, float z, float from, struct FfHit *hit);
+
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
 
-// The message of this thread's last failed call (empty after a call that succeeded). The
-// pointer stays valid until this thread's next call into footfall.
+// The message of this thread's last failed call (empty after a call that succeeded; not
+// changed by `ff_last_error`, `ff_version`, `ff_abi_version` and the `_free` functions).
+// The pointer stays valid until this thread's next call into footfall.
 const char *ff_last_error(void);
+
+// `FF_ABI_VERSION` of the library (compare with the header's).
+uint32_t ff_abi_version(void);
 
 // The library's version, e.g. `"0.1.0"` (static).
 const char *ff_version(void);
@@ -233,32 +260,48 @@ const char *ff_version(void);
 // Opens the database file at `path` (UTF-8, NUL-terminated) for locomotion: memory-maps it,
 // verifies its checksums if `verify` is non-zero (about 1 ms per 10 MB), builds its search
 // index and validates every value the frame loop reads. Writes the handle to `out`.
-// Thread-safe.
+// The file must not be modified while the database (or a crowd made from it) is alive:
+// replace it by writing a new file and renaming it over the old one. Thread-safe.
 //
 // # Safety
 // `path` is null or a NUL-terminated string; `out` is null or writable.
-enum FfStatus ff_database_open(const char *path, uint8_t verify, struct FfDatabase **out);
+FF_MUST_USE
+enum FfStatus ff_database_open(const char *path,
+                               uint8_t verify,
+                               struct FfDatabase **out);
+
+// Opens a database held in memory (`bytes`, `length` bytes: a pak file, an asset, a
+// download), copied, for locomotion, as `ff_database_open` does for a file. Thread-safe.
+//
+// # Safety
+// `bytes` is null or `length` readable bytes; `out` is null or writable.
+FF_MUST_USE
+enum FfStatus ff_database_open_memory(const uint8_t *bytes,
+                                      size_t length,
+                                      uint8_t verify,
+                                      struct FfDatabase **out);
 
 // Frees a database (null is ignored). Crowds made from it keep what they need: they may
 // outlive it.
 //
 // # Safety
-// `db` is null or from `ff_database_open`, not yet freed, and in no other call.
+// `db` is null or from `ff_database_open`, not yet freed, and (a call made during another answers FF_BUSY).
 void ff_database_free(struct FfDatabase *db);
 
 // What the database holds. Thread-safe.
 //
 // # Safety
 // `db` is null or a live database; `out` is null or writable.
-enum FfStatus ff_database_info(const struct FfDatabase *db, struct FfDatabaseInfo *out);
+FF_MUST_USE enum FfStatus ff_database_info(const struct FfDatabase *db, struct FfDatabaseInfo *out);
 
 // Skeleton `skeleton`'s joints, in the order of every pose buffer: each joint's parent
-// (−1 for a root) into `parents` and its rest offset from the parent (`x, y, z`, metres)
+// (-1 for a root) into `parents` and its rest offset from the parent (`x, y, z`, metres)
 // into `offsets` (3 floats per joint; may be null). Writes the joint count to `joints`
 // (also when the capacity, in joints, is too small). Thread-safe.
 //
 // # Safety
 // `db` is null or a live database; the buffers hold `capacity` joints; `joints` writable.
+FF_MUST_USE
 enum FfStatus ff_database_skeleton(const struct FfDatabase *db,
                                    uint32_t skeleton,
                                    int32_t *parents,
@@ -272,6 +315,7 @@ enum FfStatus ff_database_skeleton(const struct FfDatabase *db,
 //
 // # Safety
 // `db` is null or a live database; `name` holds `capacity` bytes; `length` writable.
+FF_MUST_USE
 enum FfStatus ff_database_joint_name(const struct FfDatabase *db,
                                      uint32_t skeleton,
                                      uint32_t joint,
@@ -286,48 +330,59 @@ enum FfStatus ff_database_joint_name(const struct FfDatabase *db,
 //
 // # Safety
 // `db` is null or a live database; `settings_json` null or NUL-terminated; `out` writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_new(const struct FfDatabase *db,
                            const char *settings_json,
                            uint32_t threads,
                            uint32_t capacity,
                            struct FfCrowd **out);
 
-// Frees a crowd (null is ignored).
+// Frees a crowd (null is ignored; so is a crowd in a call, e.g. freed from its own ground
+// callback). Its worker threads are told to stop and finish on their own.
 //
 // # Safety
-// `crowd` is null or from `ff_crowd_new`, not yet freed, and in no other call.
+// `crowd` is null or from `ff_crowd_new`, not yet freed.
 void ff_crowd_free(struct FfCrowd *crowd);
 
-// Spawns a character at the start of `goal`'s path, facing along it; writes its id to
-// `id`. Allocates (the path).
+// Spawns a character at the start of `goal`'s path, facing as the goal's mode says;
+// writes its id to `id`. Allocates (the path).
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `goal` null or readable, its points
-// `point_count` × 3 floats; `id` writable.
-enum FfStatus ff_crowd_spawn(struct FfCrowd *crowd, const struct FfGoal *goal, FfCharacterId *id);
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `goal` null or readable, its points
+// 3 x `point_count` floats; `id` writable.
+FF_MUST_USE
+enum FfStatus ff_crowd_spawn(struct FfCrowd *crowd,
+                             const struct FfGoal *goal,
+                             FfCharacterId *id);
 
 // Gives character `id` a new goal (it carries on from the path point nearest it).
 // Allocates (the path).
 //
 // # Safety
-// As [`ff_crowd_spawn`].
-enum FfStatus ff_crowd_set_goal(struct FfCrowd *crowd, FfCharacterId id, const struct FfGoal *goal);
+// As `ff_crowd_spawn`.
+FF_MUST_USE
+enum FfStatus ff_crowd_set_goal(struct FfCrowd *crowd,
+                                FfCharacterId id,
+                                const struct FfGoal *goal);
 
-// Steers character `id` by a stick for this frame (call before [`ff_crowd_update`]): its
+// Steers character `id` by a stick for this frame (call before `ff_crowd_update`): its
 // goal becomes the path a critically damped spring predicts from the stick. Forces no
 // search; no allocation once the path's storage has grown.
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `stick` null or readable.
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `stick` null or readable.
+FF_MUST_USE
 enum FfStatus ff_crowd_steer(struct FfCrowd *crowd,
                              FfCharacterId id,
                              const struct FfStick *stick,
                              float dt);
 
-// Moves character `id` to `position` (3 floats) facing `yaw`, feet planted under it.
+// Moves character `id` to `position` (3 floats) facing `yaw`; its feet are put down under
+// it at the next update.
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `position` null or 3 readable floats.
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `position` null or 3 readable floats.
+FF_MUST_USE
 enum FfStatus ff_crowd_teleport(struct FfCrowd *crowd,
                                 FfCharacterId id,
                                 const float *position,
@@ -336,16 +391,18 @@ enum FfStatus ff_crowd_teleport(struct FfCrowd *crowd,
 // Removes character `id` (`FF_UNKNOWN_CHARACTER` if there is none).
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call.
-enum FfStatus ff_crowd_remove(struct FfCrowd *crowd, FfCharacterId id);
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY).
+FF_MUST_USE enum FfStatus ff_crowd_remove(struct FfCrowd *crowd, FfCharacterId id);
 
 // Advances the crowd by `dt` seconds on `ground` (null: flat at height 0), its searches
 // bounded by a budget (`budget_kind` one of `FF_BUDGET_*`, `amount` its blocks or
-// microseconds); writes what the frame did to `stats` (may be null). No allocation.
+// microseconds); writes what the frame did to `stats` (may be null). No allocation. The
+// ground's callback runs on this thread and the crowd's workers during the call.
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `ground` null or readable, its
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `ground` null or readable, its
 // callback thread-safe; `stats` null or writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_update(struct FfCrowd *crowd,
                               float dt,
                               const struct FfGround *ground,
@@ -353,12 +410,13 @@ enum FfStatus ff_crowd_update(struct FfCrowd *crowd,
                               uint64_t amount,
                               struct FfFrameStats *stats);
 
-// The characters' ids, in storage order, into `ids` (`capacity` of them); writes their
-// number to `count` (also when `capacity` is too small).
+// The characters' ids, in storage order (which a removal changes), into `ids` (`capacity`
+// of them); writes their number to `count` (also when `capacity` is too small).
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `ids` holds `capacity`; `count`
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `ids` holds `capacity`; `count`
 // writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_ids(struct FfCrowd *crowd,
                            FfCharacterId *ids,
                            size_t capacity,
@@ -367,7 +425,8 @@ enum FfStatus ff_crowd_ids(struct FfCrowd *crowd,
 // Where character `id` is and what it plays.
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `out` writable.
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `out` writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_character(struct FfCrowd *crowd,
                                  FfCharacterId id,
                                  struct FfCharacterState *out);
@@ -376,8 +435,9 @@ enum FfStatus ff_crowd_character(struct FfCrowd *crowd,
 // legs to `legs` (also when `capacity` is too small).
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `feet` holds `capacity`; `legs`
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `feet` holds `capacity`; `legs`
 // writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_feet(struct FfCrowd *crowd,
                             FfCharacterId id,
                             struct FfFoot *feet,
@@ -385,14 +445,15 @@ enum FfStatus ff_crowd_feet(struct FfCrowd *crowd,
                             size_t *legs);
 
 // Character `id`'s pose after IK, in its skeleton's joint order (see
-// [`ff_database_skeleton`]): per joint a rotation (`x, y, z, w` into `rotations`, 4 floats)
+// `ff_database_skeleton`): per joint a rotation (`x, y, z, w` into `rotations`, 4 floats)
 // and a translation (`x, y, z` into `translations`, 3 floats), in `space` (`FF_POSE_*`).
 // `capacity` is in joints; writes the joint count to `joints` (also when it is too small).
 // The skeleton's bind pose is its rest offsets with identity rotations. No allocation.
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `rotations` holds 4 × `capacity`
-// floats and `translations` 3 × `capacity`; `joints` writable.
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `rotations` holds 4 x `capacity`
+// floats and `translations` 3 x `capacity`; `joints` writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_pose(struct FfCrowd *crowd,
                             FfCharacterId id,
                             uint32_t space,
@@ -401,12 +462,14 @@ enum FfStatus ff_crowd_pose(struct FfCrowd *crowd,
                             size_t capacity,
                             size_t *joints);
 
-// The footsteps that landed in the last update into `events` (`capacity` of them); writes
-// their number to `count` (also when `capacity` is too small).
+// The footsteps that landed in the last update (until the next one) into `events`
+// (`capacity` of them); writes their number to `count` (also when `capacity` is too
+// small).
 //
 // # Safety
-// `crowd` is null or a live crowd in no other call; `events` holds `capacity`; `count`
+// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `events` holds `capacity`; `count`
 // writable.
+FF_MUST_USE
 enum FfStatus ff_crowd_events(struct FfCrowd *crowd,
                               struct FfFootstepEvent *events,
                               size_t capacity,

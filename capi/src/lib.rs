@@ -3,28 +3,32 @@
 //! (`tests/header.rs` fails when it is stale; `FOOTFALL_BLESS=1` rewrites it).
 //!
 //! Conventions, for every function:
-//! * The return value is an [`FfStatus`]; on anything but `FF_OK`, [`ff_last_error`] gives a
-//!   message naming what was wrong. Outputs are written only on `FF_OK` (and, for
-//!   `FF_BUFFER_TOO_SMALL`, the count the caller needs).
+//! * The return value is an `FfStatus`; on anything but `FF_OK`, `ff_last_error` gives a
+//!   message naming what was wrong. Outputs are written only on `FF_OK`, except the count a
+//!   short buffer needs, written with `FF_BUFFER_TOO_SMALL`.
 //! * No panic crosses the boundary: one is caught, reported as `FF_PANIC`, and poisons the
 //!   crowd it happened in (every later call on it answers `FF_PANIC`; free it).
-//! * Buffers are the caller's: each comes with its capacity in elements; nothing the library
-//!   returns needs freeing except the handles, by their `_free` function.
+//! * Buffers are the caller's: each comes with its capacity in elements, aligned for its
+//!   type; two output buffers of one call must not overlap. Nothing the library returns
+//!   needs freeing except the handles, by their `_free` function.
 //! * Units are metres, seconds and radians; Y is up; right-handed; yaw 0 faces +Z.
 //!   Quaternions are `x, y, z, w`.
-//! * Thread safety: an [`FfDatabase`] is immutable and may be used from any number of threads
-//!   at once. An [`FfCrowd`] may move between threads but takes one call at a time (no two
-//!   threads in calls on the same crowd). [`ff_last_error`] is per thread. A ground callback
-//!   is called from the crowd's own worker threads during [`ff_crowd_update`], several at
-//!   once: it must be thread-safe.
+//! * Thread safety: an `FfDatabase` is immutable and may be used from any number of threads
+//!   at once. An `FfCrowd` may move between threads but takes one call at a time: a call
+//!   made while another is in progress on the same crowd (from another thread, or from a
+//!   ground callback during its update) answers `FF_BUSY` and does nothing.
+//!   `ff_last_error` is per thread. A ground callback is called during `ff_crowd_update`
+//!   from the calling thread or the crowd's worker threads, several at once: it must be
+//!   thread-safe, must not throw or `longjmp` out, and must not call into this crowd.
 
 #![deny(unsafe_op_in_unsafe_fn)]
 #![warn(missing_docs)]
 
-use std::cell::RefCell;
+use std::cell::{RefCell, UnsafeCell};
 use std::ffi::{CStr, c_char, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use footfall::db::Database;
@@ -56,21 +60,31 @@ pub enum FfStatus {
     FfBufferTooSmall = 5,
     /// A bug in footfall: a panic was caught; the crowd it happened in is poisoned.
     FfPanic = 6,
+    /// The crowd is in another call (on another thread, or a ground callback calling back
+    /// during its update): nothing was done.
+    FfBusy = 7,
 }
+
+/// The version of this ABI: `ff_abi_version()` returns it; a header and a library that
+/// disagree on it must not be used together.
+pub const FF_ABI_VERSION: u32 = 1;
+
+/// The most path points a goal takes.
+pub const FF_MAX_PATH_POINTS: usize = 1 << 20;
 
 /// A character's id: stable while others are spawned and removed.
 pub type FfCharacterId = u32;
 
-/// Facing modes of [`FfGoal::facing`].
+/// Facing modes of `FfGoal::facing`.
 pub const FF_FACING_PATH: u32 = 0;
-/// Face [`FfGoal::facing_target`] while moving along the path.
+/// Face `FfGoal::facing_target` while moving along the path.
 pub const FF_FACING_TARGET: u32 = 1;
-/// Face along the path turned by [`FfGoal::facing_angle`] (π: backwards).
+/// Face along the path turned by `FfGoal::facing_angle` (pi: backwards).
 pub const FF_FACING_PATH_OFFSET: u32 = 2;
-/// Face the yaw [`FfGoal::facing_angle`] whichever way the path goes.
+/// Face the yaw `FfGoal::facing_angle` whichever way the path goes.
 pub const FF_FACING_DIRECTION: u32 = 3;
 
-/// Budget kinds of [`ff_crowd_update`]: every search runs to the end.
+/// Budget kinds of `ff_crowd_update`: every search runs to the end.
 pub const FF_BUDGET_UNLIMITED: u32 = 0;
 /// At most `amount` 16-frame blocks scored per frame (the same results every run on one
 /// thread).
@@ -85,11 +99,32 @@ pub struct FfDatabase {
 
 /// A crowd of characters on one database (opaque).
 pub struct FfCrowd {
+    /// A call holds the crowd.
+    busy: AtomicBool,
+    /// A panic happened inside a call.
+    poisoned: AtomicBool,
+    inner: UnsafeCell<CrowdInner>,
+}
+
+/// What a crowd handle holds.
+struct CrowdInner {
     crowd: Crowd,
     rotations: Vec<Quat>,
     translations: Vec<Vec3>,
-    poisoned: bool,
 }
+
+// SAFETY: `inner` is only reached through `with_crowd`, which first takes `busy` (an atomic
+// compare-exchange), so at most one thread holds a reference to it at a time; what it holds
+// is `Send`.
+unsafe impl Sync for FfCrowd {}
+
+// The handles cross threads: what they hold must allow it.
+const _: fn() = || {
+    fn send_sync<T: Send + Sync>() {}
+    fn send<T: Send>() {}
+    send_sync::<FfDatabase>();
+    send::<CrowdInner>();
+};
 
 /// What a database holds.
 #[repr(C)]
@@ -132,7 +167,7 @@ pub struct FfGoal {
     pub stop_at_end: u8,
 }
 
-/// A stick's input for [`ff_crowd_steer`].
+/// A stick's input for `ff_crowd_steer`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default)]
 pub struct FfStick {
@@ -154,8 +189,8 @@ pub struct FfHit {
     pub normal: [f32; 3],
 }
 
-/// The type of [`FfGround::raycast`].
-type FfRaycast =
+/// The type of `FfGround::raycast`, for engine code to declare its callback against.
+pub type FfRaycastFn =
     unsafe extern "C" fn(user: *mut c_void, x: f32, z: f32, from: f32, hit: *mut FfHit) -> u8;
 
 /// The ground the crowd walks on: `raycast` if not null, else flat at `flat_height`.
@@ -164,9 +199,11 @@ type FfRaycast =
 pub struct FfGround {
     /// Height of flat ground (used when `raycast` is null).
     pub flat_height: f32,
-    /// The engine's ray cast, or null: casts a ray straight down at (`x`, `z`) from height
-    /// `from`, writes the first ground below into `hit` and returns non-zero, or returns 0
-    /// if there is none. Called from the crowd's worker threads, several at once.
+    /// The engine's ray cast (an `FfRaycastFn`), or null: casts a ray straight down at
+    /// (`x`, `z`) from height `from`, writes the first ground below into `hit` and returns
+    /// non-zero, or returns 0 if there is none. Called during `ff_crowd_update` from the
+    /// calling thread or the crowd's workers, several at once: thread-safe, no exceptions
+    /// or `longjmp` out of it, no calls into this crowd.
     #[allow(clippy::type_complexity)]
     pub raycast: Option<
         unsafe extern "C" fn(user: *mut c_void, x: f32, z: f32, from: f32, hit: *mut FfHit) -> u8,
@@ -277,11 +314,20 @@ thread_local! {
     static LAST_ERROR: RefCell<Vec<u8>> = RefCell::new(vec![0]);
 }
 
-/// The message of this thread's last failed call (empty after a call that succeeded). The
-/// pointer stays valid until this thread's next call into footfall.
+/// The message of this thread's last failed call (empty after a call that succeeded; not
+/// changed by `ff_last_error`, `ff_version`, `ff_abi_version` and the `_free` functions).
+/// The pointer stays valid until this thread's next call into footfall.
 #[unsafe(no_mangle)]
 pub extern "C" fn ff_last_error() -> *const c_char {
-    LAST_ERROR.with(|e| e.borrow().as_ptr().cast())
+    LAST_ERROR
+        .try_with(|e| e.borrow().as_ptr().cast())
+        .unwrap_or(c"".as_ptr())
+}
+
+/// `FF_ABI_VERSION` of the library (compare with the header's).
+#[unsafe(no_mangle)]
+pub extern "C" fn ff_abi_version() -> u32 {
+    FF_ABI_VERSION
 }
 
 /// The library's version, e.g. `"0.1.0"` (static).
@@ -296,7 +342,8 @@ struct Fail(FfStatus);
 /// Fails with `status`, writing `message` into this thread's error buffer (no allocation
 /// once the buffer has grown: an error answered every frame costs nothing).
 fn fail(status: FfStatus, message: std::fmt::Arguments) -> Fail {
-    LAST_ERROR.with(|e| {
+    // (During thread teardown the buffer is gone: the status alone answers.)
+    let _ = LAST_ERROR.try_with(|e| {
         let mut e = e.borrow_mut();
         e.clear();
         let _ = std::io::Write::write_fmt(&mut *e, message);
@@ -324,7 +371,7 @@ fn invalid(message: impl std::fmt::Display) -> Fail {
 }
 
 fn set_error(message: &str) {
-    LAST_ERROR.with(|e| {
+    let _ = LAST_ERROR.try_with(|e| {
         let mut e = e.borrow_mut();
         e.clear();
         e.extend(message.bytes().map(|b| if b == 0 { b' ' } else { b }));
@@ -351,63 +398,108 @@ fn guard(f: impl FnOnce() -> Result<(), Fail>) -> FfStatus {
         Ok(Err(Fail(status))) => status,
         Err(payload) => {
             set_error(&panic_message(payload.as_ref()));
+            // Its drop could panic again, outside any catch: leak it (a bug path).
+            std::mem::forget(payload);
             FfStatus::FfPanic
         }
     }
 }
 
-/// Runs `f` on a crowd, poisoning it if `f` panics.
-fn with_crowd(crowd: *mut FfCrowd, f: impl FnOnce(&mut FfCrowd) -> Result<(), Fail>) -> FfStatus {
-    // SAFETY: the caller passes null or a pointer from `ff_crowd_new` not yet freed, and
-    // makes no other call on it meanwhile (the documented contract).
-    let Some(c) = (unsafe { crowd.as_mut() }) else {
+/// Runs `f` on a crowd: refuses a crowd already in a call (`FF_BUSY`) or poisoned, and
+/// poisons it if `f` panics.
+fn with_crowd(
+    crowd: *mut FfCrowd,
+    f: impl FnOnce(&mut CrowdInner) -> Result<(), Fail>,
+) -> FfStatus {
+    // SAFETY: the caller passes null or a pointer from `ff_crowd_new` not yet freed; only a
+    // shared reference is made here (the handle is `Sync`).
+    let Some(c) = (unsafe { crowd.cast_const().as_ref() }) else {
         set_error("the crowd is null");
         return FfStatus::FfInvalidArgument;
     };
-    if c.poisoned {
+    if c.poisoned.load(Ordering::Acquire) {
         set_error("the crowd is poisoned by an earlier internal error: free it");
         return FfStatus::FfPanic;
     }
-    let status = guard(|| f(c));
-    if status == FfStatus::FfPanic {
-        c.poisoned = true;
+    if c.busy
+        .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
+        .is_err()
+    {
+        set_error(
+            "the crowd is in another call (on another thread, or from a ground callback during its update)",
+        );
+        return FfStatus::FfBusy;
     }
+    // SAFETY: `busy` was clear and this call set it: no other reference to `inner` exists
+    // until it is cleared below.
+    let inner = unsafe { &mut *c.inner.get() };
+    let status = guard(|| f(inner));
+    if status == FfStatus::FfPanic {
+        c.poisoned.store(true, Ordering::Release);
+    }
+    c.busy.store(false, Ordering::Release);
     status
 }
 
-/// Writes `value` to `out`, or fails on null.
+/// Writes `value` to `out`, or fails on a null or misaligned pointer.
 fn put<T>(out: *mut T, value: T, what: &str) -> Result<(), Fail> {
-    if out.is_null() {
-        return Err(invalid(format_args!("{what} is null")));
+    if out.is_null() || !out.is_aligned() {
+        return Err(invalid(format_args!("{what} is null or misaligned")));
     }
-    // SAFETY: not null, and the caller passes a pointer to writable memory for a `T`.
+    // SAFETY: not null, aligned, and the caller passes a pointer to writable memory for a
+    // `T` (written, never read: it may be uninitialised).
     unsafe { out.write(value) };
     Ok(())
 }
 
-/// The caller's buffer `ptr[..len]`, or fails on null (an empty buffer may be null).
-fn buffer<'a, T>(ptr: *mut T, len: usize, what: &str) -> Result<&'a mut [T], Fail> {
-    if len == 0 {
-        return Ok(&mut []);
-    }
-    if ptr.is_null() {
-        return Err(invalid(format_args!("{what} is null")));
-    }
-    // SAFETY: not null, and the caller passes `len` writable elements at `ptr`, not
-    // aliased by any other argument.
-    Ok(unsafe { std::slice::from_raw_parts_mut(ptr, len) })
+/// The caller's output buffer of `len` elements, written through its pointer (never made
+/// a reference: it may be uninitialised, and may not alias the library's memory).
+struct Out<T> {
+    ptr: *mut T,
+    len: usize,
 }
 
-/// Writes how many elements are needed and fails if the capacity is short of it.
-fn fits(needed: usize, capacity: usize, count: *mut usize, what: &str) -> Result<(), Fail> {
-    put(count, needed, "the count")?;
+impl<T> Out<T> {
+    /// Element `i` := `value`.
+    fn set(&self, i: usize, value: T) {
+        assert!(i < self.len, "output index {i} past {}", self.len);
+        // SAFETY: `i < len`, and `out` checked the pointer: not null, aligned, `len`
+        // writable elements (the caller's contract).
+        unsafe { self.ptr.add(i).write(value) };
+    }
+}
+
+/// `ptr` as an output buffer of `len` elements (an empty one may be null).
+fn out<T>(ptr: *mut T, len: usize, what: &str) -> Result<Out<T>, Fail> {
+    if len > 0 && (ptr.is_null() || !ptr.is_aligned()) {
+        return Err(invalid(format_args!("{what} is null or misaligned")));
+    }
+    Ok(Out { ptr, len })
+}
+
+/// Checks a buffer of `capacity` elements at `ptr` for `needed` ones: too small, the count
+/// needed goes to `count` (`FF_BUFFER_TOO_SMALL`); null or misaligned, nothing is written
+/// (`FF_INVALID_ARGUMENT`); else the count is written and the buffer returned.
+fn fits<T>(
+    needed: usize,
+    capacity: usize,
+    ptr: *mut T,
+    count: *mut usize,
+    what: &str,
+) -> Result<Out<T>, Fail> {
+    if count.is_null() || !count.is_aligned() {
+        return Err(invalid("the count is null or misaligned"));
+    }
     if capacity < needed {
+        put(count, needed, "the count")?;
         return Err(fail(
             FfStatus::FfBufferTooSmall,
             format_args!("{what} needs room for {needed}, has {capacity}"),
         ));
     }
-    Ok(())
+    let o = out(ptr, needed, what)?;
+    put(count, needed, "the count")?;
+    Ok(o)
 }
 
 fn database<'a>(db: *const FfDatabase) -> Result<&'a FfDatabase, Fail> {
@@ -425,10 +517,12 @@ fn unknown(id: FfCharacterId) -> Fail {
 /// Opens the database file at `path` (UTF-8, NUL-terminated) for locomotion: memory-maps it,
 /// verifies its checksums if `verify` is non-zero (about 1 ms per 10 MB), builds its search
 /// index and validates every value the frame loop reads. Writes the handle to `out`.
-/// Thread-safe.
+/// The file must not be modified while the database (or a crowd made from it) is alive:
+/// replace it by writing a new file and renaming it over the old one. Thread-safe.
 ///
 /// # Safety
 /// `path` is null or a NUL-terminated string; `out` is null or writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_database_open(
     path: *const c_char,
@@ -444,21 +538,64 @@ pub unsafe extern "C" fn ff_database_open(
             .to_str()
             .map_err(|_| invalid("the path is not UTF-8"))?;
         let db = Database::open(path)?;
-        if verify != 0 {
-            db.verify()?;
+        open_for_locomotion(db, verify != 0, path, out)
+    })
+}
+
+/// Verifies (if asked), indexes and validates `db`, and writes its handle to `out`.
+fn open_for_locomotion(
+    db: Database,
+    verify: bool,
+    name: &str,
+    out: *mut *mut FfDatabase,
+) -> Result<(), Fail> {
+    if verify {
+        db.verify()?;
+    }
+    let index = SearchIndex::new(&db);
+    let data = LocomotionData::new(db, index).map_err(|e| match e {
+        footfall::Error::InvalidArgument(m) => fail(
+            FfStatus::FfInvalidDatabase,
+            format_args!("{name}: not usable for locomotion: {m}"),
+        ),
+        other => other.into(),
+    })?;
+    let handle = Box::new(FfDatabase {
+        data: Arc::new(data),
+    });
+    if out.is_null() || !out.is_aligned() {
+        return Err(invalid("the output is null or misaligned"));
+    }
+    // SAFETY: checked, and the caller passes a writable pointer slot.
+    unsafe { out.write(Box::into_raw(handle)) };
+    Ok(())
+}
+
+/// Opens a database held in memory (`bytes`, `length` bytes: a pak file, an asset, a
+/// download), copied, for locomotion, as `ff_database_open` does for a file. Thread-safe.
+///
+/// # Safety
+/// `bytes` is null or `length` readable bytes; `out` is null or writable.
+#[must_use]
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn ff_database_open_memory(
+    bytes: *const u8,
+    length: usize,
+    verify: u8,
+    out: *mut *mut FfDatabase,
+) -> FfStatus {
+    guard(|| {
+        if bytes.is_null() || out.is_null() {
+            return Err(invalid("the bytes or the output is null"));
         }
-        let index = SearchIndex::new(&db);
-        let data = LocomotionData::new(db, index).map_err(|e| match e {
-            footfall::Error::InvalidArgument(m) => fail(
-                FfStatus::FfInvalidDatabase,
-                format_args!("{path}: not usable for locomotion: {m}"),
-            ),
-            other => other.into(),
-        })?;
-        let handle = Box::new(FfDatabase {
-            data: Arc::new(data),
-        });
-        put(out, Box::into_raw(handle), "the output")
+        if length > isize::MAX as usize {
+            return Err(invalid("the length is larger than any buffer"));
+        }
+        // SAFETY: not null, at most isize::MAX, and the caller passes `length` readable
+        // bytes.
+        let data = unsafe { std::slice::from_raw_parts(bytes, length) };
+        let db = Database::from_bytes(data)?;
+        open_for_locomotion(db, verify != 0, "the database in memory", out)
     })
 }
 
@@ -466,12 +603,13 @@ pub unsafe extern "C" fn ff_database_open(
 /// outlive it.
 ///
 /// # Safety
-/// `db` is null or from `ff_database_open`, not yet freed, and in no other call.
+/// `db` is null or from `ff_database_open`, not yet freed, and (a call made during another answers FF_BUSY).
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_database_free(db: *mut FfDatabase) {
     if !db.is_null() {
-        // SAFETY: from `Box::into_raw` in `ff_database_open`, freed once (the contract).
-        drop(unsafe { Box::from_raw(db) });
+        // SAFETY: from `Box::into_raw` in `ff_database_open`, freed once (the contract). A
+        // panic in a drop is caught rather than unwound into C.
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(db) })));
     }
 }
 
@@ -479,6 +617,7 @@ pub unsafe extern "C" fn ff_database_free(db: *mut FfDatabase) {
 ///
 /// # Safety
 /// `db` is null or a live database; `out` is null or writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_database_info(
     db: *const FfDatabase,
@@ -500,12 +639,13 @@ pub unsafe extern "C" fn ff_database_info(
 }
 
 /// Skeleton `skeleton`'s joints, in the order of every pose buffer: each joint's parent
-/// (−1 for a root) into `parents` and its rest offset from the parent (`x, y, z`, metres)
+/// (-1 for a root) into `parents` and its rest offset from the parent (`x, y, z`, metres)
 /// into `offsets` (3 floats per joint; may be null). Writes the joint count to `joints`
 /// (also when the capacity, in joints, is too small). Thread-safe.
 ///
 /// # Safety
 /// `db` is null or a live database; the buffers hold `capacity` joints; `joints` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_database_skeleton(
     db: *const FfDatabase,
@@ -525,15 +665,18 @@ pub unsafe extern "C" fn ff_database_skeleton(
             ))
         })?;
         let n = s.joints.len();
-        fits(n, capacity, joints, "the skeleton buffer")?;
-        let parents = buffer(parents, n, "parents")?;
-        for (p, j) in parents.iter_mut().zip(&s.joints) {
-            *p = j.parent.map_or(-1, |p| p as i32);
-        }
-        if !offsets.is_null() {
-            let offsets = buffer(offsets, 3 * n, "offsets")?;
-            for (o, j) in offsets.chunks_exact_mut(3).zip(&s.joints) {
-                o.copy_from_slice(&j.offset);
+        let offsets = if offsets.is_null() {
+            None
+        } else {
+            Some(out(offsets, 3 * n, "offsets")?)
+        };
+        let parents = fits(n, capacity, parents, joints, "the skeleton buffer")?;
+        for (i, j) in s.joints.iter().enumerate() {
+            parents.set(i, j.parent.map_or(-1, |p| p as i32));
+            if let Some(o) = &offsets {
+                for (k, &v) in j.offset.iter().enumerate() {
+                    o.set(3 * i + k, v);
+                }
             }
         }
         Ok(())
@@ -546,6 +689,7 @@ pub unsafe extern "C" fn ff_database_skeleton(
 ///
 /// # Safety
 /// `db` is null or a live database; `name` holds `capacity` bytes; `length` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_database_joint_name(
     db: *const FfDatabase,
@@ -564,16 +708,18 @@ pub unsafe extern "C" fn ff_database_joint_name(
             .and_then(|s| s.joints.get(joint as usize))
             .ok_or_else(|| invalid(format_args!("skeleton {skeleton} has no joint {joint}")))?;
         let bytes = j.name.as_bytes();
-        put(length, bytes.len(), "the length")?;
         if capacity < bytes.len() + 1 {
+            put(length, bytes.len(), "the length")?;
             return Err(fail(
                 FfStatus::FfBufferTooSmall,
                 format_args!("the name needs {} bytes, has {capacity}", bytes.len() + 1),
             ));
         }
-        let out = buffer(name.cast::<u8>(), bytes.len() + 1, "the name")?;
-        out[..bytes.len()].copy_from_slice(bytes);
-        out[bytes.len()] = 0;
+        let o = out(name.cast::<u8>(), bytes.len() + 1, "the name")?;
+        put(length, bytes.len(), "the length")?;
+        for (i, &b) in bytes.iter().chain(&[0]).enumerate() {
+            o.set(i, b);
+        }
         Ok(())
     })
 }
@@ -585,6 +731,7 @@ pub unsafe extern "C" fn ff_database_joint_name(
 ///
 /// # Safety
 /// `db` is null or a live database; `settings_json` null or NUL-terminated; `out` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_new(
     db: *const FfDatabase,
@@ -607,26 +754,40 @@ pub unsafe extern "C" fn ff_crowd_new(
         let max = data.max_joints();
         let crowd = Crowd::new(data, settings, threads as usize, capacity as usize)?;
         let handle = Box::new(FfCrowd {
-            crowd,
-            rotations: vec![Quat::IDENTITY; max],
-            translations: vec![Vec3::ZERO; max],
-            poisoned: false,
+            busy: AtomicBool::new(false),
+            poisoned: AtomicBool::new(false),
+            inner: UnsafeCell::new(CrowdInner {
+                crowd,
+                rotations: vec![Quat::IDENTITY; max],
+                translations: vec![Vec3::ZERO; max],
+            }),
         });
         put(out, Box::into_raw(handle), "the output")
     })
 }
 
-/// Frees a crowd (null is ignored).
+/// Frees a crowd (null is ignored; so is a crowd in a call, e.g. freed from its own ground
+/// callback). Its worker threads are told to stop and finish on their own.
 ///
 /// # Safety
-/// `crowd` is null or from `ff_crowd_new`, not yet freed, and in no other call.
+/// `crowd` is null or from `ff_crowd_new`, not yet freed.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_free(crowd: *mut FfCrowd) {
-    if !crowd.is_null() {
-        // SAFETY: from `Box::into_raw` in `ff_crowd_new`, freed once (the contract). A
-        // panic in a drop is caught rather than unwound into C.
-        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(crowd) })));
+    // SAFETY: null or a live handle (the contract); only a shared reference to look at it.
+    let Some(c) = (unsafe { crowd.cast_const().as_ref() }) else {
+        return;
+    };
+    // A crowd in a call (freed from its own ground callback) is left alone, not freed
+    // under the call.
+    if c.busy
+        .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
+        .is_err()
+    {
+        return;
     }
+    // SAFETY: from `Box::into_raw` in `ff_crowd_new`, freed once (the contract), and no
+    // call holds it. A panic in a drop is caught rather than unwound into C.
+    let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(crowd) })));
 }
 
 fn vec3(v: [f32; 3]) -> Vec3 {
@@ -636,10 +797,19 @@ fn vec3(v: [f32; 3]) -> Vec3 {
 fn goal_from(goal: *const FfGoal) -> Result<Goal, Fail> {
     // SAFETY: the caller passes null or a readable `FfGoal`.
     let g = unsafe { goal.as_ref() }.ok_or_else(|| invalid("the goal is null"))?;
-    if g.points.is_null() || g.point_count == 0 {
-        return Err(invalid("a goal needs at least one path point"));
+    if g.points.is_null() || !g.points.is_aligned() || g.point_count == 0 {
+        return Err(invalid(
+            "a goal needs at least one path point (aligned floats)",
+        ));
     }
-    // SAFETY: not null, and the caller passes `point_count` points of 3 floats.
+    if g.point_count > FF_MAX_PATH_POINTS {
+        return Err(invalid(format_args!(
+            "a goal takes at most {FF_MAX_PATH_POINTS} path points, got {}",
+            g.point_count
+        )));
+    }
+    // SAFETY: not null, aligned, and the caller passes `point_count` points of 3 floats
+    // (at most FF_MAX_PATH_POINTS: the length cannot overflow).
     let floats = unsafe { std::slice::from_raw_parts(g.points, 3 * g.point_count) };
     let points: Vec<Vec3> = floats.chunks_exact(3).map(Vec3::from_slice).collect();
     let path = if g.spline_spacing > 0.0 {
@@ -671,12 +841,13 @@ fn goal_from(goal: *const FfGoal) -> Result<Goal, Fail> {
     })
 }
 
-/// Spawns a character at the start of `goal`'s path, facing along it; writes its id to
-/// `id`. Allocates (the path).
+/// Spawns a character at the start of `goal`'s path, facing as the goal's mode says;
+/// writes its id to `id`. Allocates (the path).
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `goal` null or readable, its points
-/// `point_count` × 3 floats; `id` writable.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `goal` null or readable, its points
+/// 3 x `point_count` floats; `id` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_spawn(
     crowd: *mut FfCrowd,
@@ -697,7 +868,8 @@ pub unsafe extern "C" fn ff_crowd_spawn(
 /// Allocates (the path).
 ///
 /// # Safety
-/// As [`ff_crowd_spawn`].
+/// As `ff_crowd_spawn`.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_set_goal(
     crowd: *mut FfCrowd,
@@ -713,12 +885,13 @@ pub unsafe extern "C" fn ff_crowd_set_goal(
     })
 }
 
-/// Steers character `id` by a stick for this frame (call before [`ff_crowd_update`]): its
+/// Steers character `id` by a stick for this frame (call before `ff_crowd_update`): its
 /// goal becomes the path a critically damped spring predicts from the stick. Forces no
 /// search; no allocation once the path's storage has grown.
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `stick` null or readable.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `stick` null or readable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_steer(
     crowd: *mut FfCrowd,
@@ -740,10 +913,12 @@ pub unsafe extern "C" fn ff_crowd_steer(
     })
 }
 
-/// Moves character `id` to `position` (3 floats) facing `yaw`, feet planted under it.
+/// Moves character `id` to `position` (3 floats) facing `yaw`; its feet are put down under
+/// it at the next update.
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `position` null or 3 readable floats.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `position` null or 3 readable floats.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_teleport(
     crowd: *mut FfCrowd,
@@ -768,7 +943,8 @@ pub unsafe extern "C" fn ff_crowd_teleport(
 /// Removes character `id` (`FF_UNKNOWN_CHARACTER` if there is none).
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY).
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_remove(crowd: *mut FfCrowd, id: FfCharacterId) -> FfStatus {
     with_crowd(crowd, |c| {
@@ -782,7 +958,7 @@ pub unsafe extern "C" fn ff_crowd_remove(crowd: *mut FfCrowd, id: FfCharacterId)
 
 /// A ground the engine ray-casts.
 struct CallbackGround {
-    raycast: FfRaycast,
+    raycast: FfRaycastFn,
     user: *mut c_void,
 }
 
@@ -806,11 +982,13 @@ impl Ground for CallbackGround {
 
 /// Advances the crowd by `dt` seconds on `ground` (null: flat at height 0), its searches
 /// bounded by a budget (`budget_kind` one of `FF_BUDGET_*`, `amount` its blocks or
-/// microseconds); writes what the frame did to `stats` (may be null). No allocation.
+/// microseconds); writes what the frame did to `stats` (may be null). No allocation. The
+/// ground's callback runs on this thread and the crowd's workers during the call.
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `ground` null or readable, its
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `ground` null or readable, its
 /// callback thread-safe; `stats` null or writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_update(
     crowd: *mut FfCrowd,
@@ -875,12 +1053,13 @@ pub unsafe extern "C" fn ff_crowd_update(
     })
 }
 
-/// The characters' ids, in storage order, into `ids` (`capacity` of them); writes their
-/// number to `count` (also when `capacity` is too small).
+/// The characters' ids, in storage order (which a removal changes), into `ids` (`capacity`
+/// of them); writes their number to `count` (also when `capacity` is too small).
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `ids` holds `capacity`; `count`
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `ids` holds `capacity`; `count`
 /// writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_ids(
     crowd: *mut FfCrowd,
@@ -890,9 +1069,9 @@ pub unsafe extern "C" fn ff_crowd_ids(
 ) -> FfStatus {
     with_crowd(crowd, |c| {
         let all = c.crowd.ids();
-        fits(all.len(), capacity, count, "the id buffer")?;
-        for (o, id) in buffer(ids, all.len(), "ids")?.iter_mut().zip(all) {
-            *o = id.0;
+        let o = fits(all.len(), capacity, ids, count, "the id buffer")?;
+        for (i, id) in all.iter().enumerate() {
+            o.set(i, id.0);
         }
         Ok(())
     })
@@ -901,7 +1080,8 @@ pub unsafe extern "C" fn ff_crowd_ids(
 /// Where character `id` is and what it plays.
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `out` writable.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `out` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_character(
     crowd: *mut FfCrowd,
@@ -932,8 +1112,9 @@ pub unsafe extern "C" fn ff_crowd_character(
 /// legs to `legs` (also when `capacity` is too small).
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `feet` holds `capacity`; `legs`
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `feet` holds `capacity`; `legs`
 /// writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_feet(
     crowd: *mut FfCrowd,
@@ -944,21 +1125,23 @@ pub unsafe extern "C" fn ff_crowd_feet(
 ) -> FfStatus {
     with_crowd(crowd, |c| {
         let all = c.crowd.feet(CharacterId(id)).ok_or_else(|| unknown(id))?;
-        fits(all.len(), capacity, legs, "the foot buffer")?;
-        let out = buffer(feet, all.len(), "feet")?;
-        for (o, f) in out.iter_mut().zip(all) {
-            *o = FfFoot {
-                footbase: f.footbase.position.to_array(),
-                footbase_yaw: f.footbase.yaw,
-                target: f.target.position.to_array(),
-                target_yaw: f.target.yaw,
-                next: f.next.position.to_array(),
-                next_yaw: f.next.yaw,
-                next_normal: f.next_normal.to_array(),
-                heel: f.soles[0].to_array(),
-                toe: f.soles[1].to_array(),
-                planted: f.planted as u8,
-            };
+        let o = fits(all.len(), capacity, feet, legs, "the foot buffer")?;
+        for (i, f) in all.enumerate() {
+            o.set(
+                i,
+                FfFoot {
+                    footbase: f.footbase.position.to_array(),
+                    footbase_yaw: f.footbase.yaw,
+                    target: f.target.position.to_array(),
+                    target_yaw: f.target.yaw,
+                    next: f.next.position.to_array(),
+                    next_yaw: f.next.yaw,
+                    next_normal: f.next_normal.to_array(),
+                    heel: f.soles[0].to_array(),
+                    toe: f.soles[1].to_array(),
+                    planted: f.planted as u8,
+                },
+            );
         }
         Ok(())
     })
@@ -966,7 +1149,7 @@ pub unsafe extern "C" fn ff_crowd_feet(
 
 /// Writes character `id`'s pose, in model space or local.
 fn write_pose(
-    c: &mut FfCrowd,
+    c: &mut CrowdInner,
     id: FfCharacterId,
     model: bool,
     rotations: *mut f32,
@@ -975,41 +1158,61 @@ fn write_pose(
     joints: *mut usize,
 ) -> Result<(), Fail> {
     let i = CharacterId(id);
+    if !c.crowd.settings().joints {
+        return Err(invalid(
+            "the pose needs the crowd's settings to compute joints (`joints`, on by default)",
+        ));
+    }
     let skeleton = c.crowd.skeleton(i).ok_or_else(|| unknown(id))?;
     let n = c.crowd.data().database().schema().skeletons[skeleton]
         .joints
         .len();
-    fits(n, capacity, joints, "the pose buffers")?;
+    if joints.is_null() || !joints.is_aligned() {
+        return Err(invalid("the joint count is null or misaligned"));
+    }
+    if capacity < n {
+        put(joints, n, "the joint count")?;
+        return Err(fail(
+            FfStatus::FfBufferTooSmall,
+            format_args!("the pose buffers need room for {n} joints, have {capacity}"),
+        ));
+    }
+    let r = out(rotations, 4 * n, "rotations")?;
+    let t = out(translations, 3 * n, "translations")?;
+    put(joints, n, "the joint count")?;
     let (rot, pos) = (&mut c.rotations[..], &mut c.translations[..]);
     let written = if model {
         c.crowd.model_pose(i, rot, pos)?
     } else {
         c.crowd.local_pose(i, rot, pos)?
     };
-    let r = buffer(rotations, 4 * written, "rotations")?;
-    let t = buffer(translations, 3 * written, "translations")?;
     for j in 0..written {
-        r[4 * j..4 * j + 4].copy_from_slice(&rot[j].to_array());
-        t[3 * j..3 * j + 3].copy_from_slice(&pos[j].to_array());
+        for (k, v) in rot[j].to_array().into_iter().enumerate() {
+            r.set(4 * j + k, v);
+        }
+        for (k, v) in pos[j].to_array().into_iter().enumerate() {
+            t.set(3 * j + k, v);
+        }
     }
     Ok(())
 }
 
-/// Pose spaces of [`ff_crowd_pose`]: each joint relative to its parent (a root joint to the
+/// Pose spaces of `ff_crowd_pose`: each joint relative to its parent (a root joint to the
 /// character), what a skinned mesh's local transforms take.
 pub const FF_POSE_LOCAL: u32 = 0;
 /// Each joint relative to the character (its position and yaw).
 pub const FF_POSE_MODEL: u32 = 1;
 
 /// Character `id`'s pose after IK, in its skeleton's joint order (see
-/// [`ff_database_skeleton`]): per joint a rotation (`x, y, z, w` into `rotations`, 4 floats)
+/// `ff_database_skeleton`): per joint a rotation (`x, y, z, w` into `rotations`, 4 floats)
 /// and a translation (`x, y, z` into `translations`, 3 floats), in `space` (`FF_POSE_*`).
 /// `capacity` is in joints; writes the joint count to `joints` (also when it is too small).
 /// The skeleton's bind pose is its rest offsets with identity rotations. No allocation.
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `rotations` holds 4 × `capacity`
-/// floats and `translations` 3 × `capacity`; `joints` writable.
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `rotations` holds 4 x `capacity`
+/// floats and `translations` 3 x `capacity`; `joints` writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_pose(
     crowd: *mut FfCrowd,
@@ -1034,12 +1237,14 @@ pub unsafe extern "C" fn ff_crowd_pose(
     })
 }
 
-/// The footsteps that landed in the last update into `events` (`capacity` of them); writes
-/// their number to `count` (also when `capacity` is too small).
+/// The footsteps that landed in the last update (until the next one) into `events`
+/// (`capacity` of them); writes their number to `count` (also when `capacity` is too
+/// small).
 ///
 /// # Safety
-/// `crowd` is null or a live crowd in no other call; `events` holds `capacity`; `count`
+/// `crowd` is null or a live crowd (a call made during another answers FF_BUSY); `events` holds `capacity`; `count`
 /// writable.
+#[must_use]
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn ff_crowd_events(
     crowd: *mut FfCrowd,
@@ -1049,17 +1254,20 @@ pub unsafe extern "C" fn ff_crowd_events(
 ) -> FfStatus {
     with_crowd(crowd, |c| {
         let all = c.crowd.events();
-        fits(all.len(), capacity, count, "the event buffer")?;
-        for (o, e) in buffer(events, all.len(), "events")?.iter_mut().zip(all) {
-            *o = FfFootstepEvent {
-                character: e.character.0,
-                foot: u32::from(e.foot),
-                landed: e.landed.to_array(),
-                predicted: e.predicted.unwrap_or(Vec3::ZERO).to_array(),
-                has_prediction: e.predicted.is_some() as u8,
-                interrupted: e.interrupted as u8,
-                corrective: e.corrective as u8,
-            };
+        let o = fits(all.len(), capacity, events, count, "the event buffer")?;
+        for (i, e) in all.iter().enumerate() {
+            o.set(
+                i,
+                FfFootstepEvent {
+                    character: e.character.0,
+                    foot: u32::from(e.foot),
+                    landed: e.landed.to_array(),
+                    predicted: e.predicted.unwrap_or(Vec3::ZERO).to_array(),
+                    has_prediction: e.predicted.is_some() as u8,
+                    interrupted: e.interrupted as u8,
+                    corrective: e.corrective as u8,
+                },
+            );
         }
         Ok(())
     })
@@ -1084,10 +1292,13 @@ mod tests {
         let index = SearchIndex::new(&db);
         let data = LocomotionData::new(db, index).unwrap();
         FfCrowd {
-            crowd: Crowd::new(data, Settings::default(), 1, 1).unwrap(),
-            rotations: Vec::new(),
-            translations: Vec::new(),
-            poisoned: false,
+            busy: AtomicBool::new(false),
+            poisoned: AtomicBool::new(false),
+            inner: UnsafeCell::new(CrowdInner {
+                crowd: Crowd::new(data, Settings::default(), 1, 1).unwrap(),
+                rotations: Vec::new(),
+                translations: Vec::new(),
+            }),
         }
     }
 
@@ -1100,7 +1311,7 @@ mod tests {
         assert_eq!(with_crowd(ptr, |_| Ok(())), FfStatus::FfOk);
         assert_eq!(message(), "");
         assert_eq!(with_crowd(ptr, |_| panic!("inside")), FfStatus::FfPanic);
-        // SAFETY: `ptr` points at `c`, alive, in no other call.
+        // SAFETY: `ptr` points at `c`, alive, (a call made during another answers FF_BUSY).
         let status =
             unsafe { ff_crowd_update(ptr, 0.016, std::ptr::null(), 0, 0, std::ptr::null_mut()) };
         assert_eq!(status, FfStatus::FfPanic);
@@ -1108,10 +1319,108 @@ mod tests {
     }
 
     #[test]
+    fn a_call_on_a_crowd_in_a_call_is_busy_and_changes_nothing() {
+        let mut c = crowd();
+        let ptr: *mut FfCrowd = &mut c;
+        let inner = with_crowd(ptr, |_| {
+            // SAFETY: `ptr` is live; the nested call must refuse, not alias.
+            let nested = unsafe { ff_crowd_remove(ptr, 0) };
+            assert_eq!(nested, FfStatus::FfBusy);
+            assert!(message().contains("another call"), "{}", message());
+            // Freeing it from inside leaves it alone.
+            // SAFETY: as above.
+            unsafe { ff_crowd_free(ptr) };
+            Ok(())
+        });
+        assert_eq!(inner, FfStatus::FfOk);
+        // Free again: the crowd still answers.
+        assert_eq!(
+            with_crowd(ptr, |c| {
+                assert!(c.crowd.is_empty());
+                Ok(())
+            }),
+            FfStatus::FfOk
+        );
+    }
+
+    #[test]
+    fn outputs_are_not_written_on_failure_and_short_buffers_get_the_count() {
+        let mut c = crowd();
+        let ptr: *mut FfCrowd = &mut c;
+        let points = [0.0f32, 0.0, 0.0, 0.0, 0.0, 3.0];
+        let goal = FfGoal {
+            points: points.as_ptr(),
+            point_count: 2,
+            spline_spacing: 0.0,
+            facing: FF_FACING_PATH,
+            facing_target: [0.0; 3],
+            facing_angle: 0.0,
+            speed: 1.0,
+            stop_at_end: 1,
+        };
+        let mut id = 0;
+        // SAFETY: live locals and `c` in no other call.
+        unsafe {
+            assert_eq!(ff_crowd_spawn(ptr, &goal, &mut id), FfStatus::FfOk);
+            let mut count = 77usize;
+            // A null buffer with room claimed: invalid, and the count is left alone.
+            assert_eq!(
+                ff_crowd_ids(ptr, std::ptr::null_mut(), 4, &mut count),
+                FfStatus::FfInvalidArgument
+            );
+            assert_eq!(count, 77);
+            // Too small: the count it needs.
+            let mut joints = 0usize;
+            let mut one = [0.0f32; 4];
+            assert_eq!(
+                ff_crowd_pose(
+                    ptr,
+                    id,
+                    FF_POSE_LOCAL,
+                    one.as_mut_ptr(),
+                    one.as_mut_ptr(),
+                    1,
+                    &mut joints
+                ),
+                FfStatus::FfBufferTooSmall
+            );
+            assert!(joints > 1);
+            assert_eq!(one, [0.0; 4], "nothing written into a short buffer");
+            // A misaligned buffer is refused.
+            let mut raw = [0u32; 8];
+            let odd = (raw.as_mut_ptr() as *mut u8).wrapping_add(1).cast::<u32>();
+            assert_eq!(
+                ff_crowd_ids(ptr, odd, 4, &mut count),
+                FfStatus::FfInvalidArgument
+            );
+            // A spline so fine it would not fit in memory is an error, not an abort.
+            let three = [0.0f32, 0.0, 0.0, 0.0, 0.0, 3.0, 3.0, 0.0, 5.0];
+            let fine = FfGoal {
+                points: three.as_ptr(),
+                point_count: 3,
+                spline_spacing: 1e-30,
+                ..goal
+            };
+            assert_eq!(
+                ff_crowd_spawn(ptr, &fine, &mut id),
+                FfStatus::FfInvalidArgument
+            );
+            let many = FfGoal {
+                point_count: usize::MAX / 2,
+                ..goal
+            };
+            assert_eq!(
+                ff_crowd_spawn(ptr, &many, &mut id),
+                FfStatus::FfInvalidArgument
+            );
+        }
+    }
+
+    #[test]
     fn bad_arguments_are_answers() {
         let mut c = crowd();
         let ptr: *mut FfCrowd = &mut c;
-        // SAFETY: `ptr` points at `c`, alive, in no other call; the other pointers are null
+        // SAFETY: `ptr` points at `c`, alive, (a call made during another answers FF_BUSY); the other pointers are null
         // or point at live locals.
         unsafe {
             assert_eq!(

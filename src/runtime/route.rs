@@ -10,6 +10,9 @@ use glam::Vec3;
 use crate::anim::rotation::heading_of;
 use crate::error::{Error, Result};
 
+/// The most points [`Route::spline`] samples a path into.
+pub const MAX_SPLINE_SAMPLES: usize = 1 << 20;
+
 /// A path on the ground: points and the cumulative horizontal distance at each.
 ///
 /// ```
@@ -104,11 +107,19 @@ impl Route {
     }
 
     /// A centripetal Catmull-Rom spline through `points`, sampled every `spacing` metres
-    /// (at least 4 samples per segment).
+    /// (at least 4 samples per segment). A spacing that would give more than
+    /// [`MAX_SPLINE_SAMPLES`] samples is an error.
     pub fn spline(points: &[Vec3], spacing: f32) -> Result<Route> {
         let coarse = Route::polyline(points)?;
         if coarse.points.len() < 3 || !(spacing.is_finite() && spacing > 0.0) {
             return Ok(coarse);
+        }
+        let estimate = coarse.length() / spacing + 5.0 * coarse.points.len() as f32;
+        if estimate.is_nan() || estimate > MAX_SPLINE_SAMPLES as f32 {
+            return Err(Error::InvalidArgument(format!(
+                "a spline sampled every {spacing} m along {} m would have more than {MAX_SPLINE_SAMPLES} points",
+                coarse.length()
+            )));
         }
         let p = &coarse.points;
         let n = p.len();

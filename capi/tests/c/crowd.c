@@ -48,6 +48,15 @@ static uint8_t ramp(void *user, float x, float z, float from, FfHit *hit) {
   return 1;
 }
 
+/* A ground that calls back into the crowd it serves: the call must answer FF_BUSY. */
+static FfCrowd *busy_crowd = NULL;
+static int busy_status = -1;
+static uint8_t reentrant(void *user, float x, float z, float from, FfHit *hit) {
+  (void)user;
+  if (busy_status < 0) busy_status = (int)ff_crowd_remove(busy_crowd, 999);
+  return ramp(NULL, x, z, from, hit);
+}
+
 static double now_ms(void) {
   struct timespec t;
   clock_gettime(CLOCK_MONOTONIC, &t);
@@ -65,6 +74,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   printf("footfall %s\n", ff_version());
+  CHECK(ff_abi_version() == FF_ABI_VERSION, "the header and the library agree");
 
   /* Errors are answers: a status and a message. */
   FfDatabase *missing = NULL;
@@ -99,6 +109,28 @@ int main(int argc, char **argv) {
   CHECK(ff_database_skeleton(db, 9999, parents, offsets, MAX_JOINTS, &joints) ==
             FF_INVALID_ARGUMENT,
         "a skeleton out of range");
+
+  /* The same database from memory (an engine's pak file). */
+  FILE *in = fopen(argv[1], "rb");
+  CHECK(in != NULL, "read %s", argv[1]);
+  if (in) {
+    fseek(in, 0, SEEK_END);
+    long size = ftell(in);
+    fseek(in, 0, SEEK_SET);
+    unsigned char *bytes = malloc((size_t)size);
+    CHECK(bytes && fread(bytes, 1, (size_t)size, in) == (size_t)size, "read the bytes");
+    fclose(in);
+    FfDatabase *mem = NULL;
+    FfDatabaseInfo mem_info;
+    CHECK(ff_database_open_memory(bytes, (size_t)size, 1, &mem) == FF_OK, "open from memory");
+    CHECK(mem && ff_database_info(mem, &mem_info) == FF_OK && mem_info.frames == info.frames,
+          "the same frames from memory");
+    free(bytes); /* copied: the handle does not need the bytes */
+    ff_database_free(mem);
+    unsigned char junk[64] = {0};
+    CHECK(ff_database_open_memory(junk, sizeof junk, 1, &mem) == FF_INVALID_DATABASE,
+          "junk bytes are not a database");
+  }
 
   FfCrowd *bad = NULL;
   CHECK(ff_crowd_new(db, "{\"min_speed_scale\": 2, \"max_speed_scale\": 1}", 1, 4, &bad) ==
@@ -187,6 +219,13 @@ int main(int argc, char **argv) {
     }
   }
   fclose(out);
+
+  /* A ground callback that calls into its own crowd gets FF_BUSY, and the update goes on. */
+  busy_crowd = crowd;
+  FfGround busy_ground = {0.0f, reentrant, NULL};
+  CHECK(ff_crowd_update(crowd, 1.0f / 60.0f, &busy_ground, FF_BUDGET_UNLIMITED, 0, NULL) == FF_OK,
+        "the update with a re-entrant ground");
+  CHECK(busy_status == FF_BUSY, "re-entry answered %d", busy_status);
 
   /* A short pose buffer says how many joints it needs and writes nothing else. */
   size_t needed = 0;

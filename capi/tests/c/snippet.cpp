@@ -13,7 +13,7 @@ int main(int argc, char** argv) {
   FfDatabase* db = nullptr;
   if (argc < 2 || !ok(ff_database_open(argv[1], /*verify=*/1, &db))) return 1;
   FfDatabaseInfo info{};
-  ff_database_info(db, &info);
+  if (!ok(ff_database_info(db, &info))) return 1;
   FfCrowd* crowd = nullptr;
   if (!ok(ff_crowd_new(db, /*settings_json=*/nullptr, /*threads=*/2, /*capacity=*/100, &crowd)))
     return 1;
@@ -38,13 +38,15 @@ int main(int argc, char** argv) {
       return 1;
     FfCharacterState state{};
     size_t joints = 0;
-    ff_crowd_character(crowd, id, &state);  // root position and yaw
-    ff_crowd_pose(crowd, id, FF_POSE_LOCAL, rotations.data(), translations.data(),
-                  info.max_joints, &joints);  // per joint, parent-relative: x y z w, x y z
+    if (!ok(ff_crowd_character(crowd, id, &state))) return 1;  // root position and yaw
+    // Per joint, parent-relative: x y z w, x y z (the skeleton's joint order).
+    if (!ok(ff_crowd_pose(crowd, id, FF_POSE_LOCAL, rotations.data(), translations.data(),
+                          info.max_joints, &joints)))
+      return 1;
     if (state.arrived) break;
   }
   FfCharacterState end{};
-  ff_crowd_character(crowd, id, &end);
+  if (!ok(ff_crowd_character(crowd, id, &end))) return 1;
   std::printf("arrived %d at (%.2f, %.2f)\n", end.arrived, end.position[0], end.position[2]);
   ff_crowd_free(crowd);
   return end.arrived ? 0 : 1;

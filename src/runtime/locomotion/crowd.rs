@@ -220,6 +220,12 @@ impl Crowd {
     ) -> Result<Crowd> {
         let lib = data.into();
         settings.validate()?;
+        if capacity > super::MAX_CAPACITY {
+            return Err(Error::InvalidArgument(format!(
+                "capacity must be at most {}, got {capacity}",
+                super::MAX_CAPACITY
+            )));
+        }
         if !(1..=super::MAX_THREADS).contains(&threads) {
             return Err(Error::InvalidArgument(format!(
                 "threads must be from 1 to {}, got {threads}",

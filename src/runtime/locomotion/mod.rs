@@ -224,6 +224,10 @@ pub struct Settings {
 /// The most worker threads a crowd or searcher takes.
 pub const MAX_THREADS: usize = 256;
 
+/// The most characters a crowd reserves room for up front (`Crowd::new`'s `capacity`; it
+/// can grow past it by spawning).
+pub const MAX_CAPACITY: usize = 1 << 20;
+
 impl Settings {
     /// Checks every field: finite, in its range, lower limits not above upper ones. The
     /// error names the field and the range.
