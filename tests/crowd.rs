@@ -180,9 +180,79 @@ fn a_work_budget_defers_but_serves_everyone_within_the_bound() {
     }
 }
 
+/// Runs headless Chromium (fresh profile, nothing fetched) on `url` with `extra` and returns
+/// what it printed.
+fn chromium(browser: &str, profile: &FsPath, url: &str, extra: &str) -> String {
+    let _ = std::fs::remove_dir_all(profile);
+    let out = std::process::Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--hide-scrollbars",
+            "--window-size=1600,1200",
+            "--virtual-time-budget=3000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(extra)
+        .arg(url)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{browser} {extra} {url} failed: {out:?}"
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// The inside of the element `<tag id="id" ...>` in `dom`, up to the first `</tag>`.
+fn element<'a>(dom: &'a str, tag: &str, id: &str) -> &'a str {
+    let open = format!("<{tag} id=\"{id}\"");
+    let Some(at) = dom.find(&open) else {
+        panic!("no {open} in the page");
+    };
+    let inside = &dom[at..];
+    let inside = &inside[inside.find('>').unwrap() + 1..];
+    &inside[..inside.find(&format!("</{tag}>")).unwrap_or(inside.len())]
+}
+
+/// The value of `<body data-NAME="...">` in `dom`.
+fn body_data(dom: &str, name: &str) -> String {
+    let body = dom
+        .split("<body")
+        .nth(1)
+        .and_then(|b| b.split('>').next())
+        .unwrap_or_default();
+    body.split(&format!(" data-{name}=\""))
+        .nth(1)
+        .and_then(|v| v.split('"').next())
+        .unwrap_or_else(|| panic!("no data-{name} in <body{body}>"))
+        .to_string()
+}
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+}
+
+/// The viewer on the demo scenario with searches recorded, both runs, opened twice by its
+/// address: `#frame=N` (every character, the first in the panel) and `#char=C&search=N` (a
+/// transition, its cost breakdown open). Each page's DOM (after 3 s of virtual time) says it
+/// drew without errors at 1× speed, the frame asked, the canvases' checksum (they differ
+/// between the two frames), the clip the panel shows (the one the recording played), the
+/// search list (the character's outcomes) and the breakdown (every feature group, the
+/// cost of continuing, the filter, the runners-up); the screenshots are saved as
+/// `viewer.png` and `viewer-transition.png` under `target/tmp/viewer-test/`.
 #[test]
 fn the_viewer_draws_in_a_headless_browser() {
-    let Some(chromium) = ["chromium", "chromium-browser", "google-chrome"]
+    use footfall::runtime::locomotion::Mode;
+    use footfall::runtime::locomotion::debug::SearchOutcome;
+    let Some(browser) = ["chromium", "chromium-browser", "google-chrome"]
         .into_iter()
         .find(|b| {
             std::process::Command::new(b)
@@ -203,69 +273,181 @@ fn the_viewer_draws_in_a_headless_browser() {
         &FsPath::new(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/demo_crowd.json"),
     )
     .unwrap();
-    let settings = Settings::default();
+    let retargeted = Settings::default();
+    let baseline = Settings {
+        mode: Mode::Baseline,
+        ..Settings::default()
+    };
     let keep = footfall::sim::Output {
         keep: true,
+        debug: true,
         ..footfall::sim::Output::default()
     };
-    let (rec, ground) =
-        footfall::sim::run(db, index, &scenario, &settings, 2, &keep, Budget::Unlimited).unwrap();
+    let run = |s: &Settings| {
+        footfall::sim::run(db, index, &scenario, s, 2, &keep, Budget::Unlimited).unwrap()
+    };
+    let ((rec, ground), (rec_b, _)) = (run(&retargeted), run(&baseline));
+    let summary = footfall::sim::measure(&rec, &scenario, &retargeted).unwrap();
+    let summary_b = footfall::sim::measure(&rec_b, &scenario, &baseline).unwrap();
+    assert!(!rec.searches.is_empty() && !rec_b.searches.is_empty());
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer-test");
     std::fs::create_dir_all(&out).unwrap();
     let html = out.join("viewer.html");
+    let step = 2;
     footfall::sim::viewer::write_viewer(
         &html,
         "browser test",
-        &[footfall::sim::viewer::Run {
-            title: "retargeted",
-            recording: &rec,
-        }],
+        &[
+            footfall::sim::viewer::Run {
+                title: "retargeted",
+                recording: &rec,
+                summary: Some(&summary),
+            },
+            footfall::sim::viewer::Run {
+                title: "baseline",
+                recording: &rec_b,
+                summary: Some(&summary_b),
+            },
+        ],
         ground.as_ref(),
-        2,
+        step,
     )
     .unwrap();
-    let url = format!("file://{}", html.display());
-    let common = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--window-size=1200,800",
-        "--virtual-time-budget=3000",
+    let n = rec.names.len();
+    let clip_name = |frame: usize, c: usize| -> &str {
+        let g = rec.played[frame * n + c];
+        let k = rec.clips.partition_point(|x| x.1 <= g).saturating_sub(1);
+        &rec.clips[k].0
+    };
+    let clip_frame = |g: u32| -> String {
+        let k = rec.clips.partition_point(|x| x.1 <= g).saturating_sub(1);
+        format!("{}:{}", rec.clips[k].0, g - rec.clips[k].1)
+    };
+    // A transition after the first second, with runners-up, to open.
+    let (search_frame, c, record) = rec
+        .searches
+        .iter()
+        .find(|(f, _, r)| {
+            *f >= 60 && r.outcome == SearchOutcome::Transition && !r.candidates.is_empty()
+        })
+        .map(|(f, c, r)| (*f, *c, r))
+        .expect("a transition");
+    let frame_a = if search_frame.abs_diff(120) > 10 {
+        120
+    } else {
+        300
+    };
+    let url = |hash: &str| format!("file://{}{hash}", html.display());
+    let pages = [
+        ("viewer", format!("#frame={frame_a}")),
+        (
+            "viewer-transition",
+            format!("#char={c}&search={search_frame}"),
+        ),
     ];
-    let dom = std::process::Command::new(chromium)
-        .args(common)
-        .arg("--dump-dom")
-        .arg(&url)
-        .output()
-        .unwrap();
-    let dom = String::from_utf8_lossy(&dom.stdout);
-    let body = dom
-        .split("<body")
-        .nth(1)
-        .and_then(|b| b.split('>').next())
-        .unwrap_or_default();
-    println!("<body{body}>");
-    assert!(
-        body.contains(r#"data-errors="0""#),
-        "the page reported errors: {body}"
+    let mut checksums = Vec::new();
+    for (name, hash) in &pages {
+        let profile = out.join(format!("{name}-profile"));
+        let dom = chromium(browser, &profile, &url(hash), "--dump-dom");
+        let data = |k: &str| body_data(&dom, k);
+        println!(
+            "{hash}: frame {}, focus {}, clip {}, speed {}, roots in view {}, canvases {}",
+            data("frame"),
+            data("focus"),
+            data("clip"),
+            data("speed"),
+            data("roots-in-view"),
+            data("canvas")
+        );
+        assert_eq!(data("errors"), "0", "the page reported errors");
+        assert_eq!(data("pixels-changed"), "true", "the canvas did not change");
+        assert_eq!(data("speed"), "1", "plays at 1× by default");
+        let frame: usize = data("frame").parse().unwrap();
+        let focus = rec.names.iter().position(|x| *x == data("focus")).unwrap();
+        // The panel shows the clip the character played at that frame.
+        let panel = element(&dom, "section", "panel");
+        let clip = clip_name(frame, focus);
+        assert!(
+            panel.contains(&format!(
+                "<span class=\"clip\">{}</span>",
+                html_escape(clip)
+            )),
+            "the panel does not show {clip}: {panel}"
+        );
+        assert!(panel.contains("last search") && panel.contains("next search"));
+        // The character's searches are listed with their outcomes.
+        let list = element(&dom, "div", "list");
+        for (_, _, r) in rec.searches.iter().filter(|s| s.1 == focus) {
+            let outcome = serde_json::to_value(r.outcome).unwrap();
+            assert!(
+                list.contains(&format!(">{}</td>", outcome.as_str().unwrap())),
+                "{outcome} missing from the list"
+            );
+        }
+        assert!(list.contains(">first</td>"));
+        let detail = element(&dom, "section", "detail");
+        if *name == "viewer" {
+            assert_eq!(frame, frame_a);
+            assert_eq!(focus, 0, "with every character, the first in the panel");
+            assert_eq!(
+                data("roots-in-view"),
+                format!("{n}/{n}"),
+                "the camera fits every character"
+            );
+        } else {
+            // The breakdown of the transition opened: every group, chosen against playing,
+            // the cost of continuing, the filter, the runners-up by clip and frame.
+            assert_eq!(frame, search_frame.div_ceil(step) * step);
+            assert_eq!(focus, c);
+            assert!(
+                list.contains("class=\"s open"),
+                "the opened search is marked"
+            );
+            assert!(
+                detail.contains(&format!("search at frame {search_frame}")),
+                "{detail}"
+            );
+            assert!(detail.contains("transition"));
+            for g in &db.schema().groups {
+                assert!(
+                    detail.contains(&format!("<td>{}</td>", g.name)),
+                    "group {} missing: {detail}",
+                    g.name
+                );
+            }
+            assert!(detail.contains("trajectory_position"));
+            assert!(detail.contains("continue cost"));
+            assert!(detail.contains(&html_escape(&record.filter)));
+            for &(f, _) in &record.candidates {
+                assert!(detail.contains(&html_escape(&clip_frame(f))));
+            }
+            assert!(detail.contains(&html_escape(&clip_frame(record.chosen.unwrap()))));
+        }
+        checksums.push(data("canvas"));
+        let shot = out.join(format!("{name}.png"));
+        let _ = std::fs::remove_file(&shot);
+        chromium(
+            browser,
+            &profile,
+            &url(hash),
+            &format!("--screenshot={}", shot.display()),
+        );
+        assert!(
+            std::fs::metadata(&shot).unwrap().len() > 10_000,
+            "screenshot saved"
+        );
+        println!("screenshot: {}", shot.display());
+        let _ = std::fs::remove_dir_all(&profile);
+    }
+    assert_ne!(
+        checksums[0], checksums[1],
+        "the canvases are the same at two frames"
     );
-    assert!(
-        body.contains(r#"data-pixels-changed="true""#),
-        "the canvas did not change: {body}"
-    );
-    let shot = out.join("viewer.png");
-    let status = std::process::Command::new(chromium)
-        .args(common)
-        .arg(format!("--screenshot={}", shot.display()))
-        .arg(&url)
-        .output()
-        .unwrap();
-    assert!(status.status.success());
-    assert!(
-        std::fs::metadata(&shot).unwrap().len() > 10_000,
-        "screenshot saved"
-    );
-    println!("screenshot: {}", shot.display());
+    let shots: Vec<Vec<u8>> = pages
+        .iter()
+        .map(|(name, _)| std::fs::read(out.join(format!("{name}.png"))).unwrap())
+        .collect();
+    assert_ne!(shots[0], shots[1]);
 }
 
 #[test]

@@ -249,10 +249,12 @@ fn crowd(
         mode: Mode::Baseline,
         ..Settings::default()
     };
+    // The timed runs write the CSV files and give the figures printed; they keep no frames
+    // and record no searches (recording slows the frame).
     let output = |dir| sim::Output {
         dir: Some(dir),
         joints: true,
-        keep: true,
+        keep: false,
         debug: false,
     };
     let (dir_a, dir_b) = (out_dir.join("retargeted"), out_dir.join("baseline"));
@@ -310,17 +312,34 @@ fn crowd(
     );
     sim::write_summary(&dir_a, &a)?;
     sim::write_summary(&dir_b, &b)?;
+    // The viewer's runs: the same again, untimed (no frame budget, so the same every time),
+    // keeping every frame and recording every search for the search debugger, with the
+    // figures of these runs in its panel.
+    let keep = sim::Output {
+        keep: true,
+        debug: true,
+        ..sim::Output::default()
+    };
+    let unlimited = Budget::Unlimited;
+    let (view_a, _) = sim::run(db, index, &scenario, &retargeted, 2, &keep, unlimited)?;
+    let (view_b, _) = sim::run(db, index, &scenario, &baseline, 2, &keep, unlimited)?;
+    let (sum_a, sum_b) = (
+        sim::measure(&view_a, &scenario, &retargeted)?,
+        sim::measure(&view_b, &scenario, &baseline)?,
+    );
     sim::viewer::write_viewer(
         &out_dir.join("viewer.html"),
         &scenario.name,
         &[
             sim::viewer::Run {
                 title: "retargeted",
-                recording: &rec,
+                recording: &view_a,
+                summary: Some(&sum_a),
             },
             sim::viewer::Run {
                 title: "baseline",
-                recording: &rec_b,
+                recording: &view_b,
+                summary: Some(&sum_b),
             },
         ],
         ground.as_ref(),

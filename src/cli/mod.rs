@@ -191,7 +191,7 @@ enum Command {
         #[arg(long)]
         json: bool,
         /// Record every search (outcome, cost by feature group against continuing,
-        /// runners-up, filter) into searches.csv; slower.
+        /// runners-up, filter) into searches.csv and, with --html, the viewer; slower.
         #[arg(long)]
         debug: bool,
     },

@@ -24,7 +24,7 @@ pub struct Options<'a> {
     pub html: Option<&'a Path>,
     /// Print the summary as JSON instead of text.
     pub json: bool,
-    /// Record every search into searches.csv.
+    /// Record every search into searches.csv (and, with `html`, into the viewer).
     pub debug: bool,
 }
 
@@ -83,6 +83,7 @@ pub fn run(o: &Options) -> Result<()> {
             },
             ..settings.clone()
         };
+        // (With --debug both record their searches: the viewer lists them.)
         let (rec2, _) = sim::run(
             &db,
             &index,
@@ -91,14 +92,16 @@ pub fn run(o: &Options) -> Result<()> {
             o.threads,
             &sim::Output {
                 keep: true,
+                debug: o.debug,
                 ..sim::Output::default()
             },
             Budget::Unlimited,
         )?;
+        let summary2 = sim::measure(&rec2, &scenario, &other)?;
         let (a, b) = if settings.mode == Mode::Retargeted {
-            (&rec, &rec2)
+            ((&rec, &summary), (&rec2, &summary2))
         } else {
-            (&rec2, &rec)
+            ((&rec2, &summary2), (&rec, &summary))
         };
         sim::viewer::write_viewer(
             html,
@@ -106,11 +109,13 @@ pub fn run(o: &Options) -> Result<()> {
             &[
                 sim::viewer::Run {
                     title: "retargeted",
-                    recording: a,
+                    recording: a.0,
+                    summary: Some(a.1),
                 },
                 sim::viewer::Run {
                     title: "baseline",
-                    recording: b,
+                    recording: b.0,
+                    summary: Some(b.1),
                 },
             ],
             ground.as_ref(),

@@ -41,9 +41,10 @@ pub use scenario::Scenario;
 pub const SKATE_HEIGHT: f32 = 0.033;
 
 /// What a run produced. The per-frame vectors (`root`, `feet`, `targets`, `played`,
-/// `soles`, `joints`) are filled only when [`Output::keep`] asks for them (the viewer
-/// draws them); the figures are metered as the run goes ([`Recording::meters`]) and the
-/// CSV files written as it goes, so memory stays flat however long the run.
+/// `soles`, `joints`, and `searches` when recorded) are filled only when [`Output::keep`]
+/// asks for them (the viewer draws them); the figures are metered as the run goes
+/// ([`Recording::meters`]) and the CSV files written as it goes, so memory stays flat
+/// however long the run.
 #[derive(Debug, Clone, Default)]
 pub struct Recording {
     /// Time step.
@@ -70,6 +71,17 @@ pub struct Recording {
     pub soles: Vec<[Vec3; 2]>,
     /// Per frame and character: skeleton index and world joint positions after IK.
     pub joints: Vec<(usize, Vec<Vec3>)>,
+    /// Every search as recorded with [`Output::debug`] (or `Settings::debug`), in the order
+    /// they ran: the frame it ran in (whose `root` is the character's frame the trajectories
+    /// are in), the character's index and the record. Filled only when [`Output::keep`]
+    /// asks for the frames too (the viewer shows them).
+    pub searches: Vec<(
+        usize,
+        usize,
+        crate::runtime::locomotion::debug::SearchRecord,
+    )>,
+    /// Leg names, in leg order.
+    pub leg_names: Vec<String>,
     /// Per character: the figures metered as the run went (empty for a recording made
     /// otherwise: its frames are measured instead).
     pub meters: Vec<meter::CharacterMeter>,
@@ -192,7 +204,8 @@ pub struct Output<'a> {
     pub joints: bool,
     /// Keep every frame in the [`Recording`] (for the viewer; memory grows with the run).
     pub keep: bool,
-    /// Record every search and write `searches.csv` (see [`write_search_row`]).
+    /// Record every search: write `searches.csv` (see [`write_search_row`]) and, with
+    /// `keep`, keep them in the [`Recording`] for the viewer.
     pub debug: bool,
 }
 
@@ -309,6 +322,7 @@ pub fn run(
     let mut rec = Recording {
         dt: scenario.dt,
         legs,
+        leg_names: db.schema().legs.clone(),
         names: scenario
             .characters
             .iter()
@@ -495,6 +509,14 @@ pub fn run(
             let list = &mut rec.transition_frames[i];
             while list.len() < t {
                 list.push(frame);
+            }
+        }
+        if keep && crowd.settings().debug {
+            for r in crowd.searches() {
+                let c = crowd
+                    .index_of(crate::runtime::locomotion::CharacterId(r.character))
+                    .unwrap_or(r.character as usize);
+                rec.searches.push((frame, c, r.clone()));
             }
         }
         if let Some(w) = files.as_mut().and_then(|f| f.searches.as_mut()) {
