@@ -872,6 +872,7 @@ fn debug_records_say_what_each_search_chose_and_why_and_agree_with_a_reference_s
                 if r.chosen.is_some() { samples } else { 0 }
             );
             assert!(r.desired.iter().flatten().all(|v| v.is_finite()));
+            assert_eq!(r.query.len(), db.dims());
         }
     }
     println!("{records} searches: {outcomes:?}");

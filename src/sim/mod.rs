@@ -255,7 +255,7 @@ impl CsvFiles {
             for g in groups {
                 header.push_str(&format!(",{0}_chosen,{0}_playing", g.name));
             }
-            header.push_str(",candidates,filter");
+            header.push_str(",candidates,filter,query");
             writeln!(w, "{header}").map_err(|e| Error::io(dir.join("searches.csv"), e))?;
         }
         let e = files.io("root.csv");
@@ -627,7 +627,8 @@ fn write_rows(
 /// chosen clip and frame (empty if none), the chosen cost and the cost of continuing (`inf`
 /// when continuing was not allowed), whether it ran to the end, then per feature group the
 /// chosen frame's cost and the playing frame's, then the runners-up of a reference scan as
-/// `clip:frame:cost` separated by `;`, and the filter in words.
+/// `clip:frame:cost` separated by `;`, the filter in words, and the query's features (as
+/// stored: normalised and weighted, the space of `export-features`) separated by `;`.
 pub fn write_search_row(
     w: &mut impl Write,
     db: &Database,
@@ -684,9 +685,14 @@ pub fn write_search_row(
         .collect();
     writeln!(
         w,
-        ",{},{}",
+        ",{},{},{}",
         candidates.join(";").replace(',', " "),
-        r.filter.replace(',', " ")
+        r.filter.replace(',', " "),
+        r.query
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(";")
     )
 }
 

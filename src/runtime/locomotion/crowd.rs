@@ -927,6 +927,7 @@ impl Crowd {
                             features[d * lib.padded + f as usize]
                         })
                     }),
+                    query: query.to_vec(),
                 });
             }
             if result == SearchResult::Deferred {

@@ -85,6 +85,9 @@ pub struct SearchRecord {
     /// The chosen frame's own trajectory at the same samples (empty when nothing was
     /// chosen).
     pub matched: Vec<[f32; 2]>,
+    /// The query itself: every feature dimension as stored (normalised and weighted, the
+    /// space of `footfall export-features`).
+    pub query: Vec<f32>,
 }
 
 /// The `[x, z]` trajectory points stored in `values(d)` over the trajectory position
