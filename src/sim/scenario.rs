@@ -455,6 +455,29 @@ mod tests {
     }
 
     #[test]
+    fn a_spline_too_long_to_sample_is_an_error_not_gigabytes() {
+        // Found by fuzzing (scenario_settings, out of memory at 2 GB after 8.8 million
+        // executions): a spiral with points 380 and 690 km out, splined every 5 cm, asked
+        // for 43 million samples.
+        let mut s = base();
+        s.characters[0].path = vec![
+            [0.0, 0.0],
+            [383676.0, -0.6],
+            [-1.35, -693523.0],
+            [0.0, -3.8],
+        ];
+        s.characters[0].spline = true;
+        assert!(s.validate().is_ok(), "every point is in range");
+        let started = std::time::Instant::now();
+        let e = s.goals().unwrap_err().to_string();
+        assert!(
+            e.contains("characters[0].path") && e.contains("points"),
+            "{e}"
+        );
+        assert!(started.elapsed().as_secs_f64() < 1.0);
+    }
+
+    #[test]
     fn every_number_of_a_scenario_is_checked_and_named() {
         assert!(base().validate().is_ok());
         type Change = fn(&mut Scenario);
