@@ -477,16 +477,10 @@ fn out<T>(ptr: *mut T, len: usize, what: &str) -> Result<Out<T>, Fail> {
     Ok(Out { ptr, len })
 }
 
-/// Checks a buffer of `capacity` elements at `ptr` for `needed` ones: too small, the count
-/// needed goes to `count` (`FF_BUFFER_TOO_SMALL`); null or misaligned, nothing is written
-/// (`FF_INVALID_ARGUMENT`); else the count is written and the buffer returned.
-fn fits<T>(
-    needed: usize,
-    capacity: usize,
-    ptr: *mut T,
-    count: *mut usize,
-    what: &str,
-) -> Result<Out<T>, Fail> {
+/// Checks that `capacity` elements make room for `needed`: too few, the count needed goes
+/// to `count` (`FF_BUFFER_TOO_SMALL`); a null or misaligned `count` is `FF_INVALID_ARGUMENT`.
+/// The count is not written when there is room: the caller writes it once its buffers pass.
+fn room(needed: usize, capacity: usize, count: *mut usize, what: &str) -> Result<(), Fail> {
     if count.is_null() || !count.is_aligned() {
         return Err(invalid("the count is null or misaligned"));
     }
@@ -497,6 +491,20 @@ fn fits<T>(
             format_args!("{what} needs room for {needed}, has {capacity}"),
         ));
     }
+    Ok(())
+}
+
+/// Checks a buffer of `capacity` elements at `ptr` for `needed` ones ([`room`]); null or
+/// misaligned, nothing is written (`FF_INVALID_ARGUMENT`); else the count is written and
+/// the buffer returned.
+fn fits<T>(
+    needed: usize,
+    capacity: usize,
+    ptr: *mut T,
+    count: *mut usize,
+    what: &str,
+) -> Result<Out<T>, Fail> {
+    room(needed, capacity, count, what)?;
     let o = out(ptr, needed, what)?;
     put(count, needed, "the count")?;
     Ok(o)
@@ -1167,16 +1175,7 @@ fn write_pose(
     let n = c.crowd.data().database().schema().skeletons[skeleton]
         .joints
         .len();
-    if joints.is_null() || !joints.is_aligned() {
-        return Err(invalid("the joint count is null or misaligned"));
-    }
-    if capacity < n {
-        put(joints, n, "the joint count")?;
-        return Err(fail(
-            FfStatus::FfBufferTooSmall,
-            format_args!("the pose buffers need room for {n} joints, have {capacity}"),
-        ));
-    }
+    room(n, capacity, joints, "the pose buffers (in joints)")?;
     let r = out(rotations, 4 * n, "rotations")?;
     let t = out(translations, 3 * n, "translations")?;
     put(joints, n, "the joint count")?;

@@ -196,28 +196,7 @@ impl PosedMeter {
                 self.contact.push(c);
                 self.contact_over += u64::from(c > CONTACT_TOLERANCE as f64);
                 if !first && was {
-                    let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
-                    // The foot holds if a sole point on the ground (within the tolerance) at
-                    // both frames stays put: rolling from heel to toe about the point that
-                    // is down is not sliding. Without one, the lower point now.
-                    let near = |now: f32, before: Vec3| {
-                        now.abs() <= CONTACT_TOLERANCE
-                            && height(ground, before).abs() <= CONTACT_TOLERANCE
-                    };
-                    let mut d = f32::INFINITY;
-                    if near(hh, ph) {
-                        d = d.min(moved(heel, ph));
-                    }
-                    if near(ht, pt) {
-                        d = d.min(moved(toe, pt));
-                    }
-                    if !d.is_finite() {
-                        d = if hh <= ht {
-                            moved(heel, ph)
-                        } else {
-                            moved(toe, pt)
-                        };
-                    }
+                    let d = planted_slide(ground, [heel, toe], [hh, ht], [ph, pt]);
                     if d.is_finite() {
                         self.slide.push(d as f64);
                     }
@@ -370,10 +349,39 @@ impl PosedFigures {
     }
 }
 
-fn height(ground: &dyn Ground, p: Vec3) -> f32 {
+pub(super) fn height(ground: &dyn Ground, p: Vec3) -> f32 {
     ground
         .ground_under(p.x, p.z, p.y)
         .map_or(f32::INFINITY, |h| p.y - h.height)
+}
+
+/// How far a foot planted at two consecutive frames slid between them: the horizontal
+/// motion of its heel or toe sole point (`soles`, heights above the ground `heights`; the
+/// previous frame's points `before`). The foot holds if a sole point on the ground (within
+/// the tolerance) at both frames stays put: rolling from heel to toe about the point that is
+/// down is not sliding. Without one, the lower point now. The planted-slide metric and the
+/// viewer's slide colour both measure it so.
+pub(super) fn planted_slide(
+    ground: &dyn Ground,
+    soles: [Vec3; 2],
+    heights: [f32; 2],
+    before: [Vec3; 2],
+) -> f32 {
+    let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
+    let near = |now: f32, before: Vec3| {
+        now.abs() <= CONTACT_TOLERANCE && height(ground, before).abs() <= CONTACT_TOLERANCE
+    };
+    let mut d = f32::INFINITY;
+    for k in 0..2 {
+        if near(heights[k], before[k]) {
+            d = d.min(moved(soles[k], before[k]));
+        }
+    }
+    if !d.is_finite() {
+        let k = if heights[0] <= heights[1] { 0 } else { 1 };
+        d = moved(soles[k], before[k]);
+    }
+    d
 }
 
 /// Measures character `c` of `rec` over `ground`: the meter the run kept for it, or, for

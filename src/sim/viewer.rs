@@ -22,11 +22,14 @@ use std::fmt::Write as _;
 use std::path::Path as FsPath;
 
 use glam::Vec3;
+
+use crate::anim::rotation::yaw_quat;
 use serde_json::{Value, json};
 
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
 
+use super::posed::{height, planted_slide};
 use super::{CONTACT_TOLERANCE, Recording, Summary};
 
 /// A planted foot whose lowest sole point is more than this above the ground under it
@@ -88,13 +91,6 @@ fn sig(v: f64) -> Value {
     }
 }
 
-/// How high `p` is above the ground under it (+∞ without ground).
-fn height(ground: &dyn Ground, p: Vec3) -> f32 {
-    ground
-        .ground_under(p.x, p.z, p.y)
-        .map_or(f32::INFINITY, |h| p.y - h.height)
-}
-
 /// What is wrong with a foot at frame `f` of character `c`: its flags ([`FLOATS`],
 /// [`SLIDES`], [`PENETRATES`]), its lowest sole point's height above the ground and its
 /// slide since the previous frame (NaN unless planted at both), metres.
@@ -126,24 +122,7 @@ fn foot_state(
         && let (Some(&[ph, pt]), Some(before)) = (rec.soles.get(at(f - 1)), rec.feet.get(at(f - 1)))
         && before[4] > 0.5
     {
-        let moved = |a: Vec3, b: Vec3| Vec3::new(a.x - b.x, 0.0, a.z - b.z).length();
-        let near = |now: f32, before: Vec3| {
-            now.abs() <= CONTACT_TOLERANCE && height(ground, before).abs() <= CONTACT_TOLERANCE
-        };
-        let mut d = f32::INFINITY;
-        if near(hh, ph) {
-            d = d.min(moved(heel, ph));
-        }
-        if near(ht, pt) {
-            d = d.min(moved(toe, pt));
-        }
-        if !d.is_finite() {
-            d = if hh <= ht {
-                moved(heel, ph)
-            } else {
-                moved(toe, pt)
-            };
-        }
+        let d = planted_slide(ground, [heel, toe], [hh, ht], [ph, pt]);
         slide = d;
         if d > SLIDE_DISTANCE {
             flags |= SLIDES;
@@ -156,31 +135,25 @@ fn foot_state(
 /// frame), and the feature groups' names their costs are listed by.
 fn searches_json(rec: &Recording) -> (Value, Value) {
     let n = rec.names.len();
-    let mut groups: Vec<String> = Vec::new();
+    // Every record lists the schema's feature groups, in the schema's order.
+    let groups: Vec<&str> = rec.searches.first().map_or_else(Vec::new, |(_, _, r)| {
+        r.groups.iter().map(|g| g.group.as_str()).collect()
+    });
     let mut out = Vec::with_capacity(rec.searches.len());
     for (frame, c, r) in &rec.searches {
         let Some(root) = rec.root.get(frame * n + c) else {
             continue;
         };
-        let (s, co) = root[3].sin_cos();
+        let turn = yaw_quat(root[3]);
         let world = |p: &[f32; 2]| {
-            json!([
-                mm(root[0] + p[0] * co + p[1] * s),
-                mm(root[2] - p[0] * s + p[1] * co)
-            ])
+            let w = turn * Vec3::new(p[0], 0.0, p[1]);
+            json!([mm(root[0] + w.x), mm(root[2] + w.z)])
         };
-        let mut costs = vec![Value::Null; groups.len()];
-        for g in &r.groups {
-            let i = match groups.iter().position(|x| *x == g.group) {
-                Some(i) => i,
-                None => {
-                    groups.push(g.group.clone());
-                    costs.push(Value::Null);
-                    groups.len() - 1
-                }
-            };
-            costs[i] = json!([sig(g.chosen as f64), sig(g.playing as f64)]);
-        }
+        let costs: Vec<Value> = r
+            .groups
+            .iter()
+            .map(|g| json!([sig(g.chosen as f64), sig(g.playing as f64)]))
+            .collect();
         let outcome = serde_json::to_value(r.outcome).unwrap_or(Value::Null);
         out.push(json!({
             "f": frame,
