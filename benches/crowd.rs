@@ -22,7 +22,7 @@ use footfall::runtime::locomotion::{
     Crowd, Facing, Goal, LocomotionData, SearchStrategy, Settings,
 };
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::Vec3;
 
 /// The frame budget of the aim (1000 characters in 2 ms on 2 cores).
@@ -30,7 +30,7 @@ const FRAME_BUDGET: Duration = Duration::from_millis(2);
 /// The searches' share of it.
 const SEARCH_BUDGET: Duration = Duration::from_micros(800);
 
-fn database() -> (Arc<Database>, Arc<SearchIndex>) {
+fn database() -> Arc<Database> {
     let c = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
     let config = BakeConfig {
         mirror: true,
@@ -39,9 +39,7 @@ fn database() -> (Arc<Database>, Arc<SearchIndex>) {
         ..Default::default()
     };
     let (bytes, _) = bake_to_bytes(&[c.join("lafan1"), c.join("bandai")], &config, &|| {}).unwrap();
-    let db = Database::from_bytes(&bytes).unwrap();
-    let index = SearchIndex::new(&db);
-    (Arc::new(db), Arc::new(index))
+    Arc::new(Database::from_bytes(&bytes).unwrap())
 }
 
 fn goal(seed: u64, area: f32) -> Goal {
@@ -72,13 +70,8 @@ fn goal(seed: u64, area: f32) -> Goal {
     }
 }
 
-fn make(
-    db: &(Arc<Database>, Arc<SearchIndex>),
-    n: usize,
-    strategy: SearchStrategy,
-    joints: bool,
-) -> Crowd {
-    let lib = LocomotionData::new(db.0.clone(), db.1.clone()).unwrap();
+fn make(db: &Arc<Database>, n: usize, strategy: SearchStrategy, joints: bool) -> Crowd {
+    let lib = LocomotionData::new(db.clone()).unwrap();
     let settings = Settings {
         strategy,
         joints,
@@ -231,7 +224,10 @@ fn crowds(c: &mut Criterion) {
                     })
                 });
                 pose_ms.sort_by(|a, b| a.total_cmp(b));
-                let pose = pose_ms[pose_ms.len() / 2];
+                let Some(&pose) = pose_ms.get(pose_ms.len() / 2) else {
+                    // Filtered out of this run (`-- crowd_frame/batched_budget/1000`).
+                    continue;
+                };
                 println!(
                     "pose_output/{n}: {pose:.3} ms for every character's local pose, {:.1} % of the frame's median {frame_median:.3} ms",
                     100.0 * pose / frame_median

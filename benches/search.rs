@@ -15,8 +15,8 @@ use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_imported, bake_to_bytes};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::search::{
-    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult, Searcher,
-    Unlimited, brute_force, search,
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
+    brute_force, search,
 };
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
@@ -88,7 +88,7 @@ fn queries_where(db: &Database, n: usize, from: impl Fn(usize) -> bool) -> Vec<V
         if from(f) {
             out.push(
                 (0..db.dims())
-                    .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.1)
+                    .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.1)
                     .collect(),
             );
         }
@@ -97,7 +97,6 @@ fn queries_where(db: &Database, n: usize, from: impl Fn(usize) -> bool) -> Vec<V
 }
 
 fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
-    let index = SearchIndex::new(db);
     let m = db.schema().default_multipliers();
     let active: Vec<usize> = (0..db.dims()).filter(|&d| m[d] > 0.0).collect();
     assert_eq!(active.len(), K, "kiddo peer needs {K} active dimensions");
@@ -109,14 +108,7 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
         .measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_millis(500));
     g.throughput(Throughput::Elements(1));
-    let query = |i: usize| Query {
-        features: &qs[i % qs.len()],
-        multipliers: &m,
-        filter: &filter,
-        current: None,
-        transition_cost: 0.0,
-        max_cost: f32::INFINITY,
-    };
+    let query = |i: usize| Query::new(&qs[i % qs.len()], &m, &filter);
     let mut i = 0;
     if with_scalar {
         g.bench_function("brute_force_scalar", |b| {
@@ -136,12 +128,12 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
     g.bench_function("pruned", |b| {
         b.iter(|| {
             i += 1;
-            black_box(search(db, &index, k, &query(i), &mut s, &mut Unlimited))
+            black_box(search(db, k, &query(i), &mut s, &mut Unlimited))
         })
     });
     // The peer: kiddo on the same points (the active dimensions, already weighted).
     let points: Vec<[f32; K]> = (0..db.frames())
-        .map(|f| std::array::from_fn(|j| db.feature_column(active[j])[f]))
+        .map(|f| std::array::from_fn(|j| db.feature(f, active[j])))
         .collect();
     let tree: ImmutableKdTree<f32, K> = ImmutableKdTree::new_from_slice(&points).unwrap();
     let kq: Vec<[f32; K]> = qs
@@ -156,12 +148,8 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
             .execute();
         let ours = search(
             db,
-            &index,
             k,
-            &Query {
-                features: full,
-                ..query(0)
-            },
+            &Query::new(full, &m, &filter),
             &mut s,
             &mut Unlimited,
         );
@@ -187,7 +175,6 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
 }
 
 fn batches(c: &mut Criterion, db: &Database) {
-    let index = SearchIndex::new(db);
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
     let qs = queries(db, 1000);
@@ -205,14 +192,7 @@ fn batches(c: &mut Criterion, db: &Database) {
             let reqs: Vec<Request> = qs[..n]
                 .iter()
                 .map(|q| Request {
-                    query: Query {
-                        features: q,
-                        multipliers: &m,
-                        filter: &filter,
-                        current: None,
-                        transition_cost: 0.0,
-                        max_cost: f32::INFINITY,
-                    },
+                    query: Query::new(q, &m, &filter),
                     forced: false,
                     waited: 0,
                 })
@@ -222,11 +202,7 @@ fn batches(c: &mut Criterion, db: &Database) {
             g.bench_with_input(
                 BenchmarkId::new(format!("{set}{threads}_threads"), n),
                 &n,
-                |b, _| {
-                    b.iter(|| {
-                        searcher.search_batch(db, &index, &reqs, &mut results, Budget::Unlimited)
-                    })
-                },
+                |b, _| b.iter(|| searcher.search_batch(db, &reqs, &mut results, Budget::Unlimited)),
             );
         }
     }
@@ -238,14 +214,7 @@ fn batches(c: &mut Criterion, db: &Database) {
         .iter()
         .enumerate()
         .map(|(i, q)| Request {
-            query: Query {
-                features: q,
-                multipliers: &m,
-                filter: &filter,
-                current: None,
-                transition_cost: 0.0,
-                max_cost: f32::INFINITY,
-            },
+            query: Query::new(q, &m, &filter),
             forced: i % 10 == 0,
             waited: 0,
         })
@@ -257,7 +226,6 @@ fn batches(c: &mut Criterion, db: &Database) {
         let t = Instant::now();
         let st = searcher.search_batch(
             db,
-            &index,
             &reqs,
             &mut results,
             Budget::Time(Duration::from_millis(1)),
@@ -276,19 +244,20 @@ fn batches(c: &mut Criterion, db: &Database) {
 }
 
 fn growth(c: &mut Criterion) {
-    let mut g = c.benchmark_group("growth");
-    g.sample_size(10)
-        .measurement_time(Duration::from_secs(3))
-        .warm_up_time(Duration::from_millis(500));
+    let dir = repo().join("target/bench-databases");
+    std::fs::create_dir_all(&dir).unwrap();
     for frames in [10_000usize, 100_000, 1_000_000] {
         let db = synthetic_db(frames);
-        let index = SearchIndex::with_layout(&db, Layout::KdTree);
         let m = db.schema().default_multipliers();
         let filter = Filter::default();
         let qs = queries(&db, 256);
         let mut s = Scratch::new(db.dims());
         let k = Kernel::best();
         let mut i = 0;
+        let mut g = c.benchmark_group("growth");
+        g.sample_size(10)
+            .measurement_time(Duration::from_secs(3))
+            .warm_up_time(Duration::from_millis(500));
         g.throughput(Throughput::Elements(1));
         g.bench_with_input(
             BenchmarkId::new("brute_force", db.frames()),
@@ -296,39 +265,75 @@ fn growth(c: &mut Criterion) {
             |b, _| {
                 b.iter(|| {
                     i += 1;
-                    let q = Query {
-                        features: &qs[i % 256],
-                        multipliers: &m,
-                        filter: &filter,
-                        current: None,
-                        transition_cost: 0.0,
-                        max_cost: f32::INFINITY,
-                    };
-                    black_box(brute_force(&db, k, &q, &mut s))
+                    black_box(brute_force(
+                        &db,
+                        k,
+                        &Query::new(&qs[i % 256], &m, &filter),
+                        &mut s,
+                    ))
                 })
             },
         );
         g.bench_with_input(BenchmarkId::new("pruned", db.frames()), &frames, |b, _| {
             b.iter(|| {
                 i += 1;
-                let q = Query {
-                    features: &qs[i % 256],
-                    multipliers: &m,
-                    filter: &filter,
-                    current: None,
-                    transition_cost: 0.0,
-                    max_cost: f32::INFINITY,
-                };
-                black_box(search(&db, &index, k, &q, &mut s, &mut Unlimited))
+                let q = Query::new(&qs[i % 256], &m, &filter);
+                black_box(search(&db, k, &q, &mut s, &mut Unlimited))
             })
         });
+        g.finish();
+
+        // From a file to the first answer: memory-map and check the database (the index is
+        // baked in), then search once; against the same with the index built after the
+        // open, as before it was baked (`with_index`: the build plus a copy of the file).
+        let path = dir.join(format!("synthetic_{frames}.ffdb"));
+        std::fs::write(&path, db.bytes()).unwrap();
+        drop(db);
+        let mut g = c.benchmark_group("open_and_first_query");
+        g.sample_size(10)
+            .measurement_time(Duration::from_secs(3))
+            .warm_up_time(Duration::from_millis(300));
+        g.bench_with_input(BenchmarkId::new("baked_index", frames), &frames, |b, _| {
+            b.iter(|| {
+                let db = Database::open(&path).unwrap();
+                let q = Query::new(&qs[0], &m, &filter);
+                black_box(search(
+                    &db,
+                    k,
+                    &q,
+                    &mut Scratch::new(db.dims()),
+                    &mut Unlimited,
+                ))
+            })
+        });
+        if frames <= 100_000 {
+            g.bench_with_input(
+                BenchmarkId::new("index_built_at_load", frames),
+                &frames,
+                |b, _| {
+                    b.iter(|| {
+                        let db = Database::open(&path)
+                            .unwrap()
+                            .with_index(Layout::KdTree)
+                            .unwrap();
+                        let q = Query::new(&qs[0], &m, &filter);
+                        black_box(search(
+                            &db,
+                            k,
+                            &q,
+                            &mut Scratch::new(db.dims()),
+                            &mut Unlimited,
+                        ))
+                    })
+                },
+            );
+        }
+        g.finish();
         if frames == 1_000_000 {
-            g.finish();
+            let db = Database::open(&path).unwrap();
             single(c, "synthetic_1M", &db, false);
-            return;
         }
     }
-    g.finish();
 }
 
 fn benches(c: &mut Criterion) {

@@ -5,7 +5,7 @@
 //! cargo run --release --example frame_loop -- DB.ffdb     # or opens a database you baked
 //! ```
 //!
-//! At load time: memory-map the database, build its search index, make a crowd (its own
+//! At load time: memory-map the database (its search index baked in), make a crowd (its own
 //! thread pool) and spawn characters with paths. Every frame: hand the crowd `dt`, the
 //! ground and a search budget, then read back per character the root transform, the IK'd
 //! footbases and joint positions, and the footsteps that landed (for sounds and decals).
@@ -17,7 +17,7 @@ use footfall::db::Database;
 use footfall::runtime::ground::{Ground, Heightfield, Hit, Interpolation};
 use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings, Stick};
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::Vec3;
 
 /// The engine's physics stands behind the `Ground` trait; here, a heightfield.
@@ -59,8 +59,7 @@ fn main() -> footfall::Result<()> {
             Database::from_bytes(&bytes)?
         }
     };
-    let index = SearchIndex::new(&db);
-    let library = LocomotionData::new(db, index)?;
+    let library = LocomotionData::new(db)?;
     let mut crowd = Crowd::new(library, Settings::default(), 2, 64)?;
     let ground = EngineGround(Heightfield::from_fn(
         (-20.0, -20.0),

@@ -10,12 +10,12 @@ use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::ground::{Heightfield, Interpolation};
 use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::Vec3;
 
 /// The bundled bipeds, mirrored.
-fn db() -> &'static (Arc<Database>, Arc<SearchIndex>) {
-    static DB: OnceLock<(Arc<Database>, Arc<SearchIndex>)> = OnceLock::new();
+fn db() -> &'static Arc<Database> {
+    static DB: OnceLock<Arc<Database>> = OnceLock::new();
     DB.get_or_init(|| {
         let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
         let inputs: Vec<PathBuf> = std::fs::read_dir(&dir)
@@ -31,9 +31,7 @@ fn db() -> &'static (Arc<Database>, Arc<SearchIndex>) {
             ..Default::default()
         };
         let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
-        let db = Database::from_bytes(&bytes).unwrap();
-        let index = SearchIndex::new(&db);
-        (Arc::new(db), Arc::new(index))
+        Arc::new(Database::from_bytes(&bytes).unwrap())
     })
 }
 
@@ -78,8 +76,8 @@ fn random_goal(seed: u64) -> Goal {
 }
 
 fn crowd(threads: usize, n: usize, settings: Settings) -> Crowd {
-    let (db, index) = db();
-    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
+    let db = db();
+    let lib = LocomotionData::new(db.clone()).unwrap();
     let mut c = Crowd::new(lib, settings, threads, n).unwrap();
     for i in 0..n {
         c.spawn(random_goal(i as u64 + 1)).unwrap();
@@ -268,7 +266,7 @@ fn the_viewer_draws_in_a_headless_browser() {
         println!("no Chromium on this machine: skipped (.ci/run installs it)");
         return;
     };
-    let (db, index) = db();
+    let db = db();
     let scenario = footfall::sim::Scenario::read(
         &FsPath::new(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/demo_crowd.json"),
     )
@@ -283,9 +281,8 @@ fn the_viewer_draws_in_a_headless_browser() {
         debug: true,
         ..footfall::sim::Output::default()
     };
-    let run = |s: &Settings| {
-        footfall::sim::run(db, index, &scenario, s, 2, &keep, Budget::Unlimited).unwrap()
-    };
+    let run =
+        |s: &Settings| footfall::sim::run(db, &scenario, s, 2, &keep, Budget::Unlimited).unwrap();
     let ((rec, ground), (rec_b, _)) = (run(&retargeted), run(&baseline));
     let summary = footfall::sim::measure(&rec, &scenario, &retargeted).unwrap();
     let summary_b = footfall::sim::measure(&rec_b, &scenario, &baseline).unwrap();
@@ -520,7 +517,7 @@ fn world_joints_do_not_change_the_feet() {
 fn joints_measured_during_the_run_match_the_joints_kept() {
     // The run meters pops, bones and penetration frame by frame, so it need not keep the
     // joints; measured again from kept joints, the figures are the same.
-    let (db, index) = db();
+    let db = db();
     let scenario = footfall::sim::Scenario::read(
         &FsPath::new(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/demo_crowd.json"),
     )
@@ -531,12 +528,11 @@ fn joints_measured_during_the_run_match_the_joints_kept() {
         ..footfall::sim::Output::default()
     };
     let (rec, ground) =
-        footfall::sim::run(db, index, &scenario, &settings, 2, &keep, Budget::Unlimited).unwrap();
+        footfall::sim::run(db, &scenario, &settings, 2, &keep, Budget::Unlimited).unwrap();
     let mut replayed = rec.clone();
     replayed.meters.clear();
     let (kept_none, _) = footfall::sim::run(
         db,
-        index,
         &scenario,
         &settings,
         2,
@@ -566,8 +562,8 @@ fn joints_measured_during_the_run_match_the_joints_kept() {
 #[test]
 fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
     use glam::Quat;
-    let (db, index) = db();
-    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
+    let db = db();
+    let lib = LocomotionData::new(db.clone()).unwrap();
     let max = lib.max_joints();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, 2).unwrap();
     for x in [0.0f32, 3.0] {
@@ -659,8 +655,8 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
 #[test]
 fn a_stick_steers_a_character_without_forcing_searches() {
     use footfall::runtime::locomotion::Stick;
-    let (db, index) = db();
-    let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
+    let db = db();
+    let lib = LocomotionData::new(db.clone()).unwrap();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, 1).unwrap();
     let id = crowd
         .spawn(Goal {
@@ -741,19 +737,14 @@ fn crowds_own_or_share_their_database_and_move_between_threads() {
     fn sendable<T: Send + 'static>() {}
     sendable::<Crowd>();
     sendable::<LocomotionData>();
-    let (db, index) = db();
+    let db = db();
     let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
-    // Two crowds share one database and index, each on its own thread, with no borrow to
-    // outlive: the same goal gives the same motion on both.
-    let run = |db: Arc<Database>, index: Arc<SearchIndex>| {
+    // Two crowds share one database, each on its own thread, with no borrow to outlive:
+    // the same goal gives the same motion on both.
+    let run = |db: Arc<Database>| {
         std::thread::spawn(move || {
-            let mut crowd = Crowd::new(
-                LocomotionData::new(db, index).unwrap(),
-                Settings::default(),
-                1,
-                1,
-            )
-            .unwrap();
+            let mut crowd =
+                Crowd::new(LocomotionData::new(db).unwrap(), Settings::default(), 1, 1).unwrap();
             let id = crowd.spawn(random_goal(7)).unwrap();
             for _ in 0..120 {
                 crowd.update(1.0 / 60.0, &ground, Budget::Unlimited);
@@ -761,10 +752,7 @@ fn crowds_own_or_share_their_database_and_move_between_threads() {
             crowd.position(id).unwrap()
         })
     };
-    let (a, b) = (
-        run(db.clone(), index.clone()),
-        run(db.clone(), index.clone()),
-    );
+    let (a, b) = (run(db.clone()), run(db.clone()));
     let (a, b) = (a.join().unwrap(), b.join().unwrap());
     assert_eq!(a, b);
     assert!(a.is_finite());
@@ -774,12 +762,11 @@ fn crowds_own_or_share_their_database_and_move_between_threads() {
     let (bytes, _) =
         bake_to_bytes(&[dir.join("walk.bvh")], &BakeConfig::default(), &|| {}).unwrap();
     let small = Database::from_bytes(&bytes).unwrap();
-    let small_index = SearchIndex::new(&small);
-    let owned = LocomotionData::new(small, small_index).unwrap();
+    let owned = LocomotionData::new(small).unwrap();
     assert!(Crowd::new(owned, Settings::default(), 1, 1).is_ok());
     let shared = Arc::new(Database::from_bytes(&bytes).unwrap());
     let crowd = Crowd::new(
-        LocomotionData::new(shared.clone(), SearchIndex::new(&shared)).unwrap(),
+        LocomotionData::new(shared.clone()).unwrap(),
         Settings::default(),
         1,
         1,
@@ -793,31 +780,19 @@ fn crowds_own_or_share_their_database_and_move_between_threads() {
     assert!(Arc::ptr_eq(crowd.data(), second.data()));
     drop((crowd, second));
     assert_eq!(Arc::strong_count(&shared), 1);
-    // An index built for another database is refused, not read out of range.
-    let other = SearchIndex::new(&Database::from_bytes(&bytes).unwrap());
-    let err = LocomotionData::new(db.clone(), other)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("built for another database"), "{err}");
 }
 
 #[test]
 fn debug_records_say_what_each_search_chose_and_why_and_agree_with_a_reference_scan() {
     use footfall::runtime::locomotion::debug::SearchOutcome;
-    let (db, index) = db();
+    let db = db();
     let ground = footfall::runtime::ground::FlatGround { height: 0.0 };
     let settings = Settings {
         debug: true,
         ..Settings::default()
     };
     let tc = settings.transition_cost;
-    let mut crowd = Crowd::new(
-        LocomotionData::new(db.clone(), index.clone()).unwrap(),
-        settings,
-        1,
-        8,
-    )
-    .unwrap();
+    let mut crowd = Crowd::new(LocomotionData::new(db.clone()).unwrap(), settings, 1, 8).unwrap();
     for i in 0..8 {
         crowd.spawn(random_goal(100 + i)).unwrap();
     }
@@ -880,7 +855,7 @@ fn debug_records_say_what_each_search_chose_and_why_and_agree_with_a_reference_s
     assert!(outcomes.contains_key("Transition") && outcomes.contains_key("First"));
     // Without `debug`, nothing is recorded.
     let mut quiet = Crowd::new(
-        LocomotionData::new(db.clone(), index.clone()).unwrap(),
+        LocomotionData::new(db.clone()).unwrap(),
         Settings::default(),
         1,
         1,

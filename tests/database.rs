@@ -116,11 +116,11 @@ fn wrong_magic_version_and_counts_have_clear_messages() {
     let e = Database::from_bytes(&bad_magic).unwrap_err().to_string();
     assert!(e.contains("not a footfall database"), "{e}");
 
-    let e = Database::from_bytes(&rewrite_header(&bytes, |h| h.version = 2.into()))
+    let e = Database::from_bytes(&rewrite_header(&bytes, |h| h.version = 3.into()))
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("format version 2") && e.contains("reads version 1"),
+        e.contains("format version 3") && e.contains("reads version 2"),
         "{e}"
     );
 
@@ -155,7 +155,7 @@ fn wrong_magic_version_and_counts_have_clear_messages() {
     assert!(e.contains("0 bytes"), "{e}");
 }
 
-const GOLDEN: &str = "tests/golden/tiny_v1.ffdb";
+const GOLDEN: &str = "tests/golden/tiny_v2.ffdb";
 
 /// Regenerates the golden file (run by hand with `--ignored` when the format version
 /// changes, and keep the old one: later versions must open it or refuse it clearly).
@@ -163,6 +163,19 @@ const GOLDEN: &str = "tests/golden/tiny_v1.ffdb";
 #[ignore]
 fn regenerate_golden() {
     std::fs::write(repo().join(GOLDEN), tiny_db()).unwrap();
+}
+
+/// Format 1 (before the search index was baked into the file) is refused, with what to do,
+/// rather than opened with an index built at load: a shipped game would pay a second-long
+/// build on every start without knowing why.
+#[test]
+fn a_version_1_file_is_refused_with_a_message_to_re_bake() {
+    let path = repo().join("tests/golden/tiny_v1.ffdb");
+    let e = Database::open(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("tiny_v1.ffdb") && e.contains("format version 1") && e.contains("re-bake"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -213,7 +226,7 @@ fn open_maps_the_file_and_matches_from_bytes() {
     let owned = Database::from_bytes(&bytes).unwrap();
     mapped.verify().unwrap();
     assert_eq!(mapped.frames(), report.frames);
-    assert_eq!(mapped.features(), owned.features());
+    assert_eq!(mapped.index().features(), owned.index().features());
     assert_eq!(mapped.frame_flags(), owned.frame_flags());
     assert_eq!(report.bytes, bytes.len());
     // No temporary file is left behind.
@@ -229,7 +242,7 @@ fn open_maps_the_file_and_matches_from_bytes() {
 fn raw(db: &Database, d: usize, frame: usize) -> f32 {
     let s = db.schema();
     let g = s.groups.iter().find(|g| g.start <= d && d < g.end).unwrap();
-    db.feature_column(d)[frame] * g.scale / g.folded_weight + s.mean[d]
+    db.feature(frame, d) * g.scale / g.folded_weight + s.mean[d]
 }
 
 #[test]
@@ -237,11 +250,12 @@ fn distance_samples_lie_where_the_root_has_travelled_that_far() {
     let (bytes, _) = bake_to_bytes(&biped_inputs(), &BakeConfig::default(), &|| {}).unwrap();
     let db = Database::from_bytes(&bytes).unwrap();
     let s = db.schema();
+    use footfall::db::format::RootColumn;
     let (x, z, yaw, dist) = (
-        db.root_column(0),
-        db.root_column(1),
-        db.root_column(2),
-        db.root_column(3),
+        db.root_column(RootColumn::X),
+        db.root_column(RootColumn::Z),
+        db.root_column(RootColumn::Yaw),
+        db.root_column(RootColumn::Distance),
     );
     let col = |name: &str| s.columns.iter().position(|c| c == name).unwrap();
     let mut checked = 0;
@@ -432,7 +446,7 @@ fn export_features_writes_a_numpy_matrix() {
     for (f, d) in [(0usize, 0usize), (65, 38), (30, 20)] {
         let i = (f * 39 + d) * 4;
         let v = f32::from_le_bytes(data[i..i + 4].try_into().unwrap());
-        assert_eq!(v, db.feature_column(d)[f]);
+        assert_eq!(v, db.feature(f, d));
     }
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(npy.with_extension("json")).unwrap())
@@ -448,7 +462,10 @@ fn export_features_writes_a_numpy_matrix() {
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["frames"], 66);
-    assert_eq!(v["sections"].as_array().unwrap().len(), 12);
+    assert_eq!(
+        v["sections"].as_array().unwrap().len(),
+        footfall::db::format::SectionKind::ALL.len()
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -510,7 +527,7 @@ fn bake_config_and_tag_sidecars() {
 fn embedded_bytes_open_without_a_file() {
     #[repr(C, align(64))]
     struct Aligned<T: ?Sized>(T);
-    static GOLDEN_BYTES: &Aligned<[u8]> = &Aligned(*include_bytes!("golden/tiny_v1.ffdb"));
+    static GOLDEN_BYTES: &Aligned<[u8]> = &Aligned(*include_bytes!("golden/tiny_v2.ffdb"));
     let db = Database::from_static(&GOLDEN_BYTES.0).unwrap();
     db.verify().unwrap();
     assert_eq!(db.frames(), 66);
@@ -519,7 +536,7 @@ fn embedded_bytes_open_without_a_file() {
     shifted[1..].copy_from_slice(&GOLDEN_BYTES.0);
     let leaked: &'static [u8] = Box::leak(shifted.into_boxed_slice());
     let copy = Database::from_static(&leaked[1..]).unwrap();
-    assert_eq!(copy.features(), db.features());
+    assert_eq!(copy.index().features(), db.index().features());
 }
 
 /// A database mixing skeletons (LAFAN1 and Bandai) is refused with a clear error unless

@@ -3,74 +3,39 @@
 
 use std::path::PathBuf;
 
-use footfall::db::format::{
-    ClipRecord, HEADER_SIZE, Header, SECTION_ALIGN, SECTION_ENTRY_SIZE, SectionEntry, SectionKind,
-    align_up,
-};
+use footfall::db::format::{ClipRecord, Counts, SectionKind};
 use footfall::db::schema::SkeletonInfo;
 use footfall::db::{Database, Schema};
-use zerocopy::{FromBytes, IntoBytes};
+use zerocopy::FromBytes;
 
 fn golden() -> Vec<u8> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_v1.ffdb");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_v2.ffdb");
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// The header and every section (kind, element size, bytes) of a database file.
-fn split(bytes: &[u8]) -> (Header, Vec<(SectionKind, u32, Vec<u8>)>) {
-    let (header, _) = Header::read_from_prefix(bytes).unwrap();
-    let at = header.table_offset.get() as usize;
-    let table = &bytes[at..at + header.section_count.get() as usize * SECTION_ENTRY_SIZE];
-    let sections = <[SectionEntry]>::ref_from_bytes(table)
-        .unwrap()
-        .iter()
-        .map(|e| {
-            let (o, l) = (e.offset.get() as usize, e.length.get() as usize);
-            let kind = SectionKind::from_u32(e.kind.get()).unwrap();
-            (kind, e.element_size.get(), bytes[o..o + l].to_vec())
-        })
+/// The counts and every section (kind, bytes) of a database file, in file order.
+fn split(bytes: &[u8]) -> (Counts, Vec<(SectionKind, Vec<u8>)>) {
+    let db = Database::from_bytes(bytes).unwrap();
+    let sections = db
+        .sections()
+        .into_iter()
+        .map(|(k, b)| (k, b.to_vec()))
         .collect();
-    (header, sections)
+    (db.counts(), sections)
 }
 
-/// Lays out `sections` after `header` (whose counts are kept) with valid offsets, file
-/// length and checksums, as the baker does.
-fn assemble(mut header: Header, sections: &[(SectionKind, u32, Vec<u8>)]) -> Vec<u8> {
-    let table_end = HEADER_SIZE + sections.len() * SECTION_ENTRY_SIZE;
-    let mut offset = align_up(table_end, SECTION_ALIGN);
-    let mut entries = Vec::new();
-    for (kind, element, data) in sections {
-        entries.push(SectionEntry {
-            kind: (*kind as u32).into(),
-            element_size: (*element).into(),
-            offset: (offset as u64).into(),
-            length: (data.len() as u64).into(),
-            checksum: xxhash_rust::xxh3::xxh3_64(data).into(),
-        });
-        offset = align_up(offset + data.len(), SECTION_ALIGN);
-    }
-    let mut bytes = vec![0u8; offset];
-    bytes[HEADER_SIZE..table_end].copy_from_slice(entries.as_bytes());
-    for ((_, _, data), e) in sections.iter().zip(&entries) {
-        let at = e.offset.get() as usize;
-        bytes[at..at + data.len()].copy_from_slice(data);
-    }
-    header.file_length = (offset as u64).into();
-    header.section_count = (sections.len() as u32).into();
-    header.table_offset = (HEADER_SIZE as u64).into();
-    header.table_checksum = xxhash_rust::xxh3::xxh3_64(entries.as_bytes()).into();
-    header.body_checksum = xxhash_rust::xxh3::xxh3_64(&bytes[HEADER_SIZE..]).into();
-    header.header_checksum = 0.into();
-    header.header_checksum = xxhash_rust::xxh3::xxh3_64(header.as_bytes()).into();
-    bytes[..HEADER_SIZE].copy_from_slice(header.as_bytes());
-    bytes
+/// The file of these counts and sections, with valid offsets, lengths and checksums (the
+/// library's own assembler, as the bake writes files).
+fn assemble(counts: Counts, sections: &[(SectionKind, Vec<u8>)]) -> Vec<u8> {
+    let refs: Vec<(SectionKind, &[u8])> = sections.iter().map(|(k, b)| (*k, &b[..])).collect();
+    footfall::db::write::assemble(counts, &refs)
 }
 
 #[test]
 fn the_test_assembler_rebuilds_a_valid_file() {
     let bytes = golden();
-    let (header, sections) = split(&bytes);
-    let again = assemble(header, &sections);
+    let (counts, sections) = split(&bytes);
+    let again = assemble(counts, &sections);
     assert!(again == bytes, "split + assemble changed the golden file");
     Database::from_bytes(&again).unwrap().verify().unwrap();
 }
@@ -80,13 +45,14 @@ fn the_test_assembler_rebuilds_a_valid_file() {
 #[test]
 fn open_says_invalid_database_once_and_names_the_file() {
     let path = std::env::temp_dir().join(format!("footfall-dbreg-{}.ffdb", std::process::id()));
+    let length = golden().len();
     std::fs::write(&path, &golden()[..200]).unwrap();
     let err = Database::open(&path).unwrap_err().to_string();
     std::fs::remove_file(&path).ok();
     assert_eq!(
         err,
         format!(
-            "invalid database: {}: file is 200 bytes but its header says 38528 (truncated or padded)",
+            "invalid database: {}: file is 200 bytes but its header says {length} (truncated or padded)",
             path.display()
         )
     );
@@ -103,11 +69,11 @@ fn open_says_invalid_database_once_and_names_the_file() {
 fn section_sizes_whose_counts_overflow_are_refused() {
     let frames: u64 = 1 << 30;
     let dims: u32 = 8;
-    let (mut header, mut sections) = split(&golden());
-    header.frames = frames.into();
-    header.padded_frames = frames.into();
-    header.dims = dims.into();
-    for (kind, _, data) in &mut sections {
+    let (mut counts, mut sections) = split(&golden());
+    counts.frames = frames as usize;
+    counts.padded = frames as usize;
+    counts.dims = dims as usize;
+    for (kind, data) in &mut sections {
         match kind {
             SectionKind::Schema => {
                 let mut s: Schema = serde_json::from_slice(data).unwrap();
@@ -140,9 +106,9 @@ fn section_sizes_whose_counts_overflow_are_refused() {
             _ => data.clear(),
         }
     }
-    let bytes = assemble(header, &sections);
+    let bytes = assemble(counts, &sections);
     let err = Database::from_bytes(&bytes)
-        .map(|db| db.feature_column(0).len())
+        .map(|db| db.feature(0, 0))
         .unwrap_err()
         .to_string();
     assert!(err.contains("section `features`"), "{err}");
@@ -155,23 +121,20 @@ fn section_sizes_whose_counts_overflow_are_refused() {
 #[test]
 fn locomotion_refuses_a_database_written_wrong() {
     use footfall::runtime::locomotion::LocomotionData;
-    use footfall::search::SearchIndex;
     let bytes = golden();
     let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
     let (legs, padded) = (db.legs(), db.padded_frames());
-    let index = SearchIndex::new(&db);
-    assert!(LocomotionData::new(db.clone(), index).is_ok());
+    assert!(LocomotionData::new(db.clone()).is_ok());
     let damaged = |kind: SectionKind, change: &dyn Fn(&mut Vec<u8>)| -> String {
-        let (header, mut sections) = split(&bytes);
-        for (k, _, data) in &mut sections {
+        let (counts, mut sections) = split(&bytes);
+        for (k, data) in &mut sections {
             if *k == kind {
                 change(data);
             }
         }
-        let file = assemble(header, &sections);
+        let file = assemble(counts, &sections);
         let db = Database::from_bytes(&file).expect("the damage passes the checksums");
-        let index = SearchIndex::new(&db);
-        match LocomotionData::new(db, index) {
+        match LocomotionData::new(db) {
             Ok(_) => panic!("{kind:?}: accepted"),
             Err(e) => e.to_string(),
         }
@@ -229,7 +192,7 @@ fn locomotion_refuses_a_database_written_wrong() {
     let e = damaged(SectionKind::Trajectories, &|d| {
         d[offset_at..offset_at + 4].copy_from_slice(&(-4.9e22f32).to_le_bytes())
     });
-    assert!(e.contains("trajectory column 1"), "{e}");
+    assert!(e.contains("trajectory column OffsetX"), "{e}");
     let e = damaged(SectionKind::Strides, &|d| {
         // Stride 0's previous footstep yaw (after foot, flags, start, end, prev x y z).
         d[28..32].copy_from_slice(&(-5.6e25f32).to_le_bytes())

@@ -13,7 +13,7 @@ use footfall::runtime::locomotion::{
     Crowd, Facing, Goal, LocomotionData, Mode, Settings, TrajectorySamples,
 };
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use footfall::sim::{self, Scenario, Summary};
 use glam::Vec3;
 
@@ -21,8 +21,8 @@ fn corpus() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus")
 }
 
-/// A database and its index, shared by the tests.
-type Shared = (Arc<Database>, Arc<SearchIndex>);
+/// A database, shared by the tests.
+type Shared = Arc<Database>;
 
 fn bake(inputs: &[PathBuf], mirror: bool) -> Shared {
     let config = BakeConfig {
@@ -30,9 +30,7 @@ fn bake(inputs: &[PathBuf], mirror: bool) -> Shared {
         ..Default::default()
     };
     let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).expect("bake");
-    let db = Database::from_bytes(&bytes).expect("open");
-    let index = SearchIndex::new(&db);
-    (Arc::new(db), Arc::new(index))
+    Arc::new(Database::from_bytes(&bytes).expect("open"))
 }
 
 /// Bandai datasets 1 and 2 (one skeleton family), mirrored.
@@ -62,8 +60,7 @@ fn scenario(name: &str) -> Scenario {
 
 fn run(db: &Shared, sc: &Scenario, settings: &Settings) -> Summary {
     let (rec, _) = sim::run(
-        &db.0,
-        &db.1,
+        db,
         sc,
         settings,
         2,
@@ -275,7 +272,7 @@ fn distance_samples_choose_closer_trajectories_than_time_samples() {
 }
 
 fn crowd_with(db: &Shared, goals: Vec<Goal>) -> Crowd {
-    let lib = LocomotionData::new(db.0.clone(), db.1.clone()).unwrap();
+    let lib = LocomotionData::new(db.clone()).unwrap();
     let mut crowd = Crowd::new(lib, Settings::default(), 1, goals.len()).unwrap();
     for g in goals {
         crowd.spawn(g).unwrap();

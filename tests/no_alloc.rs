@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::search::{
-    Budget, Filter, Kernel, Query, Request, Scratch, SearchIndex, SearchResult, Searcher,
-    Unlimited, brute_force, search,
+    Budget, Filter, Kernel, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
+    brute_force, search,
 };
 
 struct Counting;
@@ -47,40 +47,28 @@ fn searches_and_batches_do_not_allocate_per_query() {
         .collect();
     let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
     let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
-    let index = std::sync::Arc::new(SearchIndex::new(&db));
     let dims = db.dims();
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
     let queries: Vec<Vec<f32>> = (0..1000)
         .map(|i| {
             (0..dims)
-                .map(|d| db.feature_column(d)[(i * 37) % db.frames()] + 0.01)
+                .map(|d| db.feature((i * 37) % db.frames(), d) + 0.01)
                 .collect()
         })
         .collect();
-    let query = |i: usize| Query {
-        features: &queries[i],
-        multipliers: &m,
-        filter: &filter,
-        current: Some((i % db.frames()) as u32),
-        transition_cost: 0.1,
-        max_cost: f32::INFINITY,
+    let query = |i: usize| {
+        Query::new(&queries[i], &m, &filter)
+            .with_current(Some((i % db.frames()) as u32))
+            .with_transition_cost(0.1)
     };
     let mut s = Scratch::new(dims);
     // Warm up, then count.
-    let _ = search(
-        &db,
-        &index,
-        Kernel::best(),
-        &query(0),
-        &mut s,
-        &mut Unlimited,
-    );
+    let _ = search(&db, Kernel::best(), &query(0), &mut s, &mut Unlimited);
     let before = allocations();
     for i in 0..1000 {
         std::hint::black_box(search(
             &db,
-            &index,
             Kernel::best(),
             &query(i),
             &mut s,
@@ -101,24 +89,12 @@ fn searches_and_batches_do_not_allocate_per_query() {
         .collect();
     let mut results = vec![SearchResult::Deferred; 1000];
     for n in [10, 1000] {
-        searcher.search_batch(
-            &db,
-            &index,
-            &requests[..n],
-            &mut results[..n],
-            Budget::Unlimited,
-        );
+        searcher.search_batch(&db, &requests[..n], &mut results[..n], Budget::Unlimited);
     }
     let mut per_batch = |n: usize| {
         let before = allocations();
         for _ in 0..5 {
-            searcher.search_batch(
-                &db,
-                &index,
-                &requests[..n],
-                &mut results[..n],
-                Budget::Blocks(5000),
-            );
+            searcher.search_batch(&db, &requests[..n], &mut results[..n], Budget::Blocks(5000));
         }
         (allocations() - before) / 5
     };
@@ -144,9 +120,8 @@ fn crowd_frames_do_not_allocate() {
         .collect();
     let (bytes, _) = bake_to_bytes(&inputs, &BakeConfig::default(), &|| {}).unwrap();
     let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
-    let index = std::sync::Arc::new(SearchIndex::new(&db));
     for threads in [1, 2] {
-        let lib = LocomotionData::new(db.clone(), index.clone()).unwrap();
+        let lib = LocomotionData::new(db.clone()).unwrap();
         let mut crowd = Crowd::new(lib, Settings::default(), threads, 64).unwrap();
         for i in 0..64 {
             let x = (i % 8) as f32 * 2.0;

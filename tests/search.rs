@@ -9,18 +9,20 @@ use footfall::db::Database;
 use footfall::db::format::frame_flags;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::offline::synth::standard_set;
-use footfall::search::index::{f16_down, f16_up};
+use footfall::search::index::BoxSet;
+use footfall::search::index::build::{f16_down, f16_up};
 use footfall::search::kernel::ActiveDims;
 use footfall::search::{
-    Blocks, Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult,
-    Searcher, Strides, Unlimited, brute_force, search,
+    Blocks, Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher,
+    Strides, Unlimited, brute_force, search,
 };
 use half::f16;
 use proptest::prelude::*;
 
-/// The bundled bipeds, mirrored (36 clips, 11 640 frames), baked once.
-fn db() -> &'static (Database, SearchIndex, SearchIndex) {
-    static DB: OnceLock<(Database, SearchIndex, SearchIndex)> = OnceLock::new();
+/// The bundled bipeds, mirrored (36 clips, 11 640 frames), baked once (KD-tree index),
+/// and the same database with a temporal index (blocks of consecutive frames).
+fn db() -> &'static (Database, Database) {
+    static DB: OnceLock<(Database, Database)> = OnceLock::new();
     DB.get_or_init(|| {
         let inputs: Vec<PathBuf> = standard_set()
             .iter()
@@ -35,31 +37,32 @@ fn db() -> &'static (Database, SearchIndex, SearchIndex) {
         };
         let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
         let db = Database::from_bytes(&bytes).unwrap();
-        let kd = SearchIndex::with_layout(&db, Layout::KdTree);
-        assert!(
-            kd.pca.is_some(),
-            "default-weighted queries are bounded in principal axes"
-        );
+        let kd = db.index();
+        assert_eq!(kd.layout(), Layout::KdTree);
+        let pca = kd
+            .pca()
+            .expect("default-weighted queries are bounded in principal axes");
         // Boxes over the frames the usual filters admit: transitions, and transitions
         // with each planted set of the two legs.
-        let pca = kd.pca.as_ref().unwrap();
-        assert_eq!(pca.conditioned.len(), 4, "{:?}", pca.conditioned.len());
+        assert_eq!(pca.conditions().count(), 4);
         let mut locomotion = Filter::transitions();
         locomotion.require_flags |= 1 << frame_flags::PLANTED_SHIFT;
         locomotion.forbid_flags |= 2 << frame_flags::PLANTED_SHIFT;
-        for (filter, condition) in [(Filter::transitions(), 0), (locomotion, 1)] {
-            assert!(std::ptr::eq(
-                pca.levels_for(&filter),
-                pca.conditioned[condition].levels.as_slice()
-            ));
-        }
-        assert!(std::ptr::eq(
-            pca.levels_for(&Filter::default()),
-            pca.levels.as_slice()
-        ));
-        let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
-        assert!(temporal.pca.is_none());
-        (db, kd, temporal)
+        assert_eq!(
+            pca.boxes_for(&Filter::transitions()),
+            BoxSet::Conditioned(0)
+        );
+        let planted = pca.boxes_for(&locomotion);
+        let BoxSet::Conditioned(i) = planted else {
+            panic!("{planted:?}")
+        };
+        let c = pca.conditions().nth(i).unwrap();
+        assert!(c.require & (1 << frame_flags::PLANTED_SHIFT) != 0, "{c:?}");
+        assert_eq!(pca.boxes_for(&Filter::default()), BoxSet::Principal);
+        let temporal = db.with_index(Layout::Temporal).unwrap();
+        assert!(temporal.index().pca().is_none());
+        assert_eq!(temporal.index().layout(), Layout::Temporal);
+        (db, temporal)
     })
 }
 
@@ -87,13 +90,17 @@ fn random_query(rng: &mut Rng, dims: usize) -> (Vec<f32>, Vec<f32>) {
 
 #[test]
 fn every_kernel_matches_a_plain_f64_sum() {
-    let (db, _, _) = db();
+    let (db, _) = db();
     let mut rng = Rng(99);
     let dims = db.dims();
+    // The stored features: block-major in the index's slot and dimension order.
+    let index = db.index();
+    let (features, order, slot_frame) = (index.features(), index.dim_order(), index.slot_frame());
     let strides = Strides {
-        dim: db.padded_frames(),
-        block: 16,
+        dim: 16,
+        block: 16 * dims,
     };
+    let spread: Vec<f32> = order.iter().map(|&d| db.dim_spread()[d as usize]).collect();
     let mut active = ActiveDims::default();
     let mut out = [0.0f32; 16];
     let kernels: Vec<Kernel> = Kernel::available().collect();
@@ -104,13 +111,25 @@ fn every_kernel_matches_a_plain_f64_sum() {
     );
     for _ in 0..300 {
         let (q, m) = random_query(&mut rng, dims);
-        active.set(&q, &m, db.dim_spread());
+        // The query at the index's positions.
+        let (qp, mp): (Vec<f32>, Vec<f32>) = order
+            .iter()
+            .map(|&d| (q[d as usize], m[d as usize]))
+            .unzip();
+        active.set(&qp, &mp, &spread);
         let block = rng.below(db.padded_frames() / 16);
+        // Each slot's frame read through the database's own accessor (padding slots: 0).
         let reference: Vec<f64> = (0..16)
             .map(|i| {
+                let frame = slot_frame[block * 16 + i];
                 (0..dims)
                     .map(|d| {
-                        let x = db.feature_column(d)[block * 16 + i] as f64 - q[d] as f64;
+                        let v = if frame == u32::MAX {
+                            0.0
+                        } else {
+                            db.feature(frame as usize, d)
+                        };
+                        let x = v as f64 - q[d] as f64;
                         m[d] as f64 * x * x
                     })
                     .sum()
@@ -118,7 +137,7 @@ fn every_kernel_matches_a_plain_f64_sum() {
             .collect();
         let mut scalar = [0.0f32; 16];
         Kernel::Scalar.block_costs(
-            db.features(),
+            features,
             strides,
             block,
             &active,
@@ -126,14 +145,7 @@ fn every_kernel_matches_a_plain_f64_sum() {
             &mut scalar,
         );
         for &k in &kernels {
-            assert!(k.block_costs(
-                db.features(),
-                strides,
-                block,
-                &active,
-                f32::INFINITY,
-                &mut out
-            ));
+            assert!(k.block_costs(features, strides, block, &active, f32::INFINITY, &mut out));
             for i in 0..16 {
                 let err = (out[i] as f64 - reference[i]).abs();
                 assert!(
@@ -149,12 +161,12 @@ fn every_kernel_matches_a_plain_f64_sum() {
             }
             // The early exit only fires when every frame is above the bound.
             let bound = reference.iter().copied().fold(f64::INFINITY, f64::min) as f32 * 0.5;
-            let any = k.block_costs(db.features(), strides, block, &active, bound, &mut out);
+            let any = k.block_costs(features, strides, block, &active, bound, &mut out);
             assert!(!any || reference.iter().any(|&r| r as f32 <= bound * 1.0001));
             let bound =
                 reference.iter().copied().fold(f64::INFINITY, f64::min) as f32 * 1.001 + 1e-6;
             assert!(
-                k.block_costs(db.features(), strides, block, &active, bound, &mut out),
+                k.block_costs(features, strides, block, &active, bound, &mut out),
                 "{}",
                 k.name()
             );
@@ -164,10 +176,11 @@ fn every_kernel_matches_a_plain_f64_sum() {
 
 #[test]
 fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
-    let (db, kd, _) = db();
+    let (db, _) = db();
     let mut rng = Rng(7);
     let dims = db.dims();
-    let level = &kd.levels[0];
+    let index = db.index();
+    let level = index.boxes(BoxSet::Original, 0);
     let groups = level.nodes.div_ceil(16);
     let mut active = ActiveDims::default();
     let mut out = [0.0f32; 16];
@@ -197,7 +210,7 @@ fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
             })
             .collect();
         for k in Kernel::available() {
-            assert!(k.box_bounds(&level.lo, &level.hi, base, &active, f32::INFINITY, &mut out));
+            assert!(k.box_bounds(level.lo, level.hi, base, &active, f32::INFINITY, &mut out));
             for i in 0..16 {
                 let r = reference[i];
                 if r.is_nan() || r.is_infinite() {
@@ -219,10 +232,10 @@ fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
             let low = reference.iter().copied().fold(f64::INFINITY, f64::min);
             if low.is_finite() {
                 let limit = (low * 1.001 + 1e-6) as f32;
-                assert!(k.box_bounds(&level.lo, &level.hi, base, &active, limit, &mut out));
+                assert!(k.box_bounds(level.lo, level.hi, base, &active, limit, &mut out));
                 let any = k.box_bounds(
-                    &level.lo,
-                    &level.hi,
+                    level.lo,
+                    level.hi,
                     base,
                     &active,
                     (low * 0.5) as f32,
@@ -275,7 +288,7 @@ fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
 }
 
 fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
-    let (db, kd, temporal) = db();
+    let (db, temporal) = db();
     let mut rng = Rng(seed | 1);
     let dims = db.dims();
     let frames = db.frames();
@@ -285,7 +298,7 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         let q: Vec<f32> = if real {
             let f = rng.below(frames);
             (0..dims)
-                .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.2)
+                .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.2)
                 .collect()
         } else {
             (0..dims).map(|_| (rng.f() - 0.5) * 6.0).collect()
@@ -318,14 +331,14 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         };
         for k in Kernel::available() {
             let reference = brute_force(db, k, &query, &mut s);
-            for index in [kd, temporal] {
-                let pruned = search(db, index, k, &query, &mut s, &mut Unlimited);
+            for index in [db, temporal] {
+                let pruned = search(index, k, &query, &mut s, &mut Unlimited);
                 assert_eq!(
                     pruned,
                     reference,
                     "{} {:?}: {query:?}",
                     k.name(),
-                    index.layout
+                    index.index().layout()
                 );
             }
             if reference.best().is_some() {
@@ -383,7 +396,7 @@ proptest! {
 /// lowest such frame must win in the pruned search as in brute force.
 #[test]
 fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
-    let (db, kd, temporal) = db();
+    let (db, temporal) = db();
     let m = db.schema().default_multipliers();
     let filter = Filter::default();
     let mut s = Scratch::new(db.dims());
@@ -395,7 +408,7 @@ fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
         // The frame itself, and a near-duplicate (rounding in the rotated bounds matters
         // most when the best cost is tiny).
         let q: Vec<f32> = (0..db.dims())
-            .map(|d| db.feature_column(d)[f] + nudge * ((d % 3) as f32 - 1.0))
+            .map(|d| db.feature(f, d) + nudge * ((d % 3) as f32 - 1.0))
             .collect();
         for transition_cost in [0.0, 1.0, 1e3, 1e6] {
             let query = Query {
@@ -411,8 +424,8 @@ fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
                 if nudge == 0.0 && reference.best().is_some_and(|b| (b.frame as usize) < f) {
                     ties += 1;
                 }
-                for index in [kd, temporal] {
-                    let pruned = search(db, index, k, &query, &mut s, &mut Unlimited);
+                for index in [db, temporal] {
+                    let pruned = search(index, k, &query, &mut s, &mut Unlimited);
                     assert_eq!(
                         pruned,
                         reference,
@@ -429,14 +442,14 @@ fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
 
 #[test]
 fn bad_queries_and_empty_filters_have_defined_results() {
-    let (db, kd, _) = db();
+    let (db, _) = db();
     let dims = db.dims();
     let m = db.schema().default_multipliers();
     let q = vec![0.0f32; dims];
     let mut s = Scratch::new(dims);
     let run = |query: &Query, s: &mut Scratch| {
         let a = brute_force(db, Kernel::best(), query, s);
-        let b = search(db, kd, Kernel::best(), query, s, &mut Unlimited);
+        let b = search(db, Kernel::best(), query, s, &mut Unlimited);
         assert_eq!(a, b);
         a
     };
@@ -565,7 +578,7 @@ fn bad_queries_and_empty_filters_have_defined_results() {
     );
     assert_eq!(r.best().unwrap().frame, 1234);
     // The current frame seeds the search: querying its own features returns it at cost 0.
-    let own: Vec<f32> = (0..dims).map(|d| db.feature_column(d)[777]).collect();
+    let own: Vec<f32> = (0..dims).map(|d| db.feature(777, d)).collect();
     let r = run(
         &Query {
             features: &own,
@@ -577,7 +590,7 @@ fn bad_queries_and_empty_filters_have_defined_results() {
     assert_eq!(r.best().unwrap().frame, 777);
     assert_eq!(r.best().unwrap().cost, 0.0);
     // A search cut short says so.
-    let r = search(db, kd, Kernel::best(), &base, &mut s, &mut Blocks(1));
+    let r = search(db, Kernel::best(), &base, &mut s, &mut Blocks(1));
     assert!(!r.is_exact());
 }
 
@@ -602,7 +615,7 @@ fn requests<'a>(queries: &'a [Vec<f32>], m: &'a [f32], filter: &'a Filter) -> Ve
 
 #[test]
 fn batches_match_single_searches_and_respect_budgets_and_priorities() {
-    let (db, kd, _) = db();
+    let (db, _) = db();
     let dims = db.dims();
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
@@ -611,7 +624,7 @@ fn batches_match_single_searches_and_respect_budgets_and_priorities() {
         .map(|_| {
             let f = rng.below(db.frames());
             (0..dims)
-                .map(|d| db.feature_column(d)[f] + (rng.f() - 0.5) * 0.1)
+                .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.1)
                 .collect()
         })
         .collect();
@@ -619,17 +632,17 @@ fn batches_match_single_searches_and_respect_budgets_and_priorities() {
     let mut s = Scratch::new(dims);
     let single: Vec<SearchResult> = reqs
         .iter()
-        .map(|r| search(db, kd, Kernel::best(), &r.query, &mut s, &mut Unlimited))
+        .map(|r| search(db, Kernel::best(), &r.query, &mut s, &mut Unlimited))
         .collect();
     for threads in [1, 2] {
         let searcher = Searcher::new(threads, dims, 200).unwrap();
         let mut results = vec![SearchResult::Deferred; reqs.len()];
-        let stats = searcher.search_batch(db, kd, &reqs, &mut results, Budget::Unlimited);
+        let stats = searcher.search_batch(db, &reqs, &mut results, Budget::Unlimited);
         assert_eq!(results, single, "{threads} threads");
         assert_eq!(stats.exact, reqs.len());
         // A work budget: forced requests come first; nothing is lost, only deferred.
         let mut results = vec![SearchResult::Deferred; reqs.len()];
-        let stats = searcher.search_batch(db, kd, &reqs, &mut results, Budget::Blocks(300));
+        let stats = searcher.search_batch(db, &reqs, &mut results, Budget::Blocks(300));
         assert!(stats.blocks <= 300 + 64 * threads as u64, "{stats:?}");
         assert_eq!(stats.exact + stats.approximate + stats.deferred, reqs.len());
         assert!(
@@ -678,7 +691,7 @@ fn batches_match_single_searches_and_respect_budgets_and_priorities() {
             })
             .collect();
         let mut results = vec![SearchResult::Deferred; batch.len()];
-        searcher.search_batch(db, kd, &batch, &mut results, Budget::Blocks(400));
+        searcher.search_batch(db, &batch, &mut results, Budget::Blocks(400));
         for (k, &i) in pending.iter().enumerate() {
             if results[k].is_exact() || results[k].best().is_some() {
                 done[i] = true;

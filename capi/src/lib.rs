@@ -37,7 +37,7 @@ use footfall::runtime::locomotion::{
     CharacterId, Crowd, Facing, Goal, LocomotionData, Settings, Stick,
 };
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::{Quat, Vec3};
 
 /// What a call did.
@@ -550,7 +550,7 @@ pub unsafe extern "C" fn ff_database_open(
     })
 }
 
-/// Verifies (if asked), indexes and validates `db`, and writes its handle to `out`.
+/// Verifies (if asked) and validates `db`, and writes its handle to `out`.
 fn open_for_locomotion(
     db: Database,
     verify: bool,
@@ -560,8 +560,7 @@ fn open_for_locomotion(
     if verify {
         db.verify()?;
     }
-    let index = SearchIndex::new(&db);
-    let data = LocomotionData::new(db, index).map_err(|e| match e {
+    let data = LocomotionData::new(db).map_err(|e| match e {
         footfall::Error::InvalidArgument(m) => fail(
             FfStatus::FfInvalidDatabase,
             format_args!("{name}: not usable for locomotion: {m}"),
@@ -1288,8 +1287,7 @@ mod tests {
         let config = footfall::offline::bake::BakeConfig::default();
         let (bytes, _) = footfall::offline::bake::bake_to_bytes(&[walk], &config, &|| {}).unwrap();
         let db = Database::from_bytes(&bytes).unwrap();
-        let index = SearchIndex::new(&db);
-        let data = LocomotionData::new(db, index).unwrap();
+        let data = LocomotionData::new(db).unwrap();
         FfCrowd {
             busy: AtomicBool::new(false),
             poisoned: AtomicBool::new(false),

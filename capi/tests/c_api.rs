@@ -12,7 +12,7 @@ use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::ground::{Ground, Hit};
 use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::{Quat, Vec3};
 
 const CHARACTERS: usize = 4;
@@ -83,8 +83,7 @@ impl Ground for Ramp {
 fn rust_run(db: &Path) -> Vec<u8> {
     let db = Database::open(db).unwrap();
     db.verify().unwrap();
-    let index = SearchIndex::new(&db);
-    let data = Arc::new(LocomotionData::new(db, index).unwrap());
+    let data = Arc::new(LocomotionData::new(db).unwrap());
     let settings: Settings = serde_json::from_str("{\"search_interval\": 0.25}").unwrap();
     let mut crowd = Crowd::new(data.clone(), settings, 1, CHARACTERS).unwrap();
     let mut ids = Vec::new();

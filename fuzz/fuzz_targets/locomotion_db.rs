@@ -1,5 +1,5 @@
 //! Fuzzes the runtime on damaged databases: arbitrary bytes (seeded with small baked
-//! databases) opened, indexed, validated by `LocomotionData::new`, then a crowd of two characters
+//! databases) opened, validated by `LocomotionData::new`, then a crowd of two characters
 //! spawned on paths and updated for a few frames. Everything must return `Ok` or `Err`,
 //! never panic, and a crowd that runs must stay finite. Like `open_db`, each input is also
 //! tried with its header checksums recomputed, to reach what lies behind them.
@@ -10,7 +10,7 @@ use footfall::db::Database;
 use footfall::runtime::ground::FlatGround;
 use footfall::runtime::locomotion::{Crowd, Facing, Goal, LocomotionData, Settings};
 use footfall::runtime::route::Route;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use glam::Vec3;
 use libfuzzer_sys::fuzz_target;
 
@@ -29,8 +29,7 @@ fn run(data: &[u8]) {
     let Ok(db) = Database::from_bytes(data) else {
         return;
     };
-    let index = SearchIndex::new(&db);
-    let Ok(lib) = LocomotionData::new(db, index) else {
+    let Ok(lib) = LocomotionData::new(db) else {
         return;
     };
     let Ok(mut crowd) = Crowd::new(lib, Settings::default(), 1, 2) else {

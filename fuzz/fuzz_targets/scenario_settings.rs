@@ -1,7 +1,7 @@
 //! Fuzzes the simulation's inputs: arbitrary bytes split into a scenario (JSON) and
 //! settings (JSON). Parsing and validation must give `Ok` or a clear `Err`, never panic;
 //! whatever validates is run (cut to at most 20 frames and 3 characters, to keep the
-//! fuzzer fast) on a small database baked (and indexed) once from the bundled synthetic walk, and
+//! fuzzer fast) on a small database baked once from the bundled synthetic walk, and
 //! measured. The run must not panic; its summary must be writable as JSON.
 
 #![no_main]
@@ -11,23 +11,21 @@ use std::sync::{Arc, OnceLock};
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::runtime::locomotion::Settings;
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use footfall::sim::scenario::Scenario;
 use libfuzzer_sys::fuzz_target;
 
-/// The database and its index, built once (the same for every input: the inputs are the
-/// scenario and the settings).
-fn database() -> &'static (Arc<Database>, Arc<SearchIndex>) {
-    static DB: OnceLock<(Arc<Database>, Arc<SearchIndex>)> = OnceLock::new();
+/// The database, baked once (the same for every input: the inputs are the scenario and
+/// the settings).
+fn database() -> &'static Arc<Database> {
+    static DB: OnceLock<Arc<Database>> = OnceLock::new();
     DB.get_or_init(|| {
         let walk =
             std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data/synth/walk.bvh");
         let bytes = bake_to_bytes(&[walk], &BakeConfig::default(), &|| {})
             .unwrap()
             .0;
-        let db = Database::from_bytes(&bytes).unwrap();
-        let index = SearchIndex::new(&db);
-        (Arc::new(db), Arc::new(index))
+        Arc::new(Database::from_bytes(&bytes).unwrap())
     })
 }
 
@@ -56,10 +54,9 @@ fuzz_target!(|data: &[u8]| {
     }
     scenario.duration = scenario.duration.min(20.0 * scenario.dt);
     scenario.characters.truncate(3);
-    let (db, index) = database();
+    let db = database();
     let Ok((rec, _ground)) = footfall::sim::run(
         db,
-        index,
         &scenario,
         &settings,
         1,

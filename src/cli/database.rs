@@ -109,7 +109,8 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
     let per_frame = |b: usize| b as f64 / frames.max(1) as f64;
     let features: Vec<serde_json::Value> = (0..db.dims())
         .map(|d| {
-            let (mean, std, min, max) = stats(&db.feature_column(d)[..frames]);
+            let column: Vec<f32> = (0..frames).map(|f| db.feature(f, d)).collect();
+            let (mean, std, min, max) = stats(&column);
             footfall::error::check_finite(
                 [mean, std, min, max].map(|v| (s.columns[d].as_str(), v as f64)),
             )?;
@@ -222,10 +223,11 @@ pub fn export_features(path: &Path, out: &Path, json: bool) -> Result<()> {
     bytes.extend_from_slice(b"\x93NUMPY\x01\x00");
     bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
     bytes.extend_from_slice(header.as_bytes());
-    let cols: Vec<&[f32]> = (0..dims).map(|d| db.feature_column(d)).collect();
+    let mut row = vec![0.0f32; dims];
     for f in 0..frames {
-        for col in &cols {
-            bytes.extend_from_slice(&col[f].to_le_bytes());
+        db.frame_features(f, &mut row);
+        for v in &row {
+            bytes.extend_from_slice(&v.to_le_bytes());
         }
     }
     footfall::offline::write_atomically(out, &bytes)?;

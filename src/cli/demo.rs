@@ -177,12 +177,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
     }
     // Search it: the pruned search against brute force on the database's own frames with
     // noise, transitions only.
-    use footfall::search::{
-        Filter, Kernel, Query, Scratch, SearchIndex, Unlimited, brute_force, search,
-    };
-    let built = Instant::now();
-    let index = SearchIndex::new(&db);
-    let index_ms = built.elapsed().as_secs_f64() * 1e3;
+    use footfall::search::{Filter, Kernel, Query, Scratch, Unlimited, brute_force, search};
     let queries = super::search::real_queries(&db, 1000, 0.05, 11);
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
@@ -190,24 +185,17 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
     let mut scratch = Scratch::new(db.dims());
     let (mut brute_s, mut pruned_s, mut same) = (0.0f64, 0.0f64, 0usize);
     for q in &queries {
-        let query = Query {
-            features: q,
-            multipliers: &m,
-            filter: &filter,
-            current: None,
-            transition_cost: 0.0,
-            max_cost: f32::INFINITY,
-        };
+        let query = Query::new(q, &m, &filter);
         let t = Instant::now();
         let a = brute_force(&db, kernel, &query, &mut scratch);
         brute_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let b = search(&db, &index, kernel, &query, &mut scratch, &mut Unlimited);
+        let b = search(&db, kernel, &query, &mut scratch, &mut Unlimited);
         pruned_s += t.elapsed().as_secs_f64();
         same += (a == b) as usize;
     }
     say!(
-        "Searched it {} times ({} kernel, index built in {index_ms:.0} ms): brute force {:.1} µs, pruned {:.1} µs per query ({:.1}× faster), same answer {same}/{}.",
+        "Searched it {} times ({} kernel, the index baked in): brute force {:.1} µs, pruned {:.1} µs per query ({:.1}× faster), same answer {same}/{}.",
         queries.len(),
         kernel.name(),
         brute_s / queries.len() as f64 * 1e6,
@@ -215,7 +203,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
         brute_s / pruned_s.max(1e-12),
         queries.len()
     );
-    crowd(data, out_dir, &Arc::new(db), &Arc::new(index))?;
+    crowd(data, out_dir, &Arc::new(db))?;
     say!(
         "\nDone in {:.1} s. Open {} in a browser to watch both runs side by side.",
         started.elapsed().as_secs_f64(),
@@ -229,12 +217,7 @@ const DEMO_BUDGET: std::time::Duration = std::time::Duration::from_millis(1);
 
 /// Simulates the demo crowd (terrain, paths, stops, strafing) retargeted and baseline, prints
 /// the comparison and writes the viewer and plots.
-fn crowd(
-    data: &Path,
-    out_dir: &Path,
-    db: &Arc<footfall::db::Database>,
-    index: &Arc<footfall::search::SearchIndex>,
-) -> Result<()> {
+fn crowd(data: &Path, out_dir: &Path, db: &Arc<footfall::db::Database>) -> Result<()> {
     use footfall::runtime::locomotion::{Mode, Settings};
     use footfall::search::Budget;
     use footfall::sim::{self, Scenario};
@@ -258,16 +241,8 @@ fn crowd(
         debug: false,
     };
     let (dir_a, dir_b) = (out_dir.join("retargeted"), out_dir.join("baseline"));
-    let (rec, ground) = sim::run(
-        db,
-        index,
-        &scenario,
-        &retargeted,
-        2,
-        &output(&dir_a),
-        budget,
-    )?;
-    let (rec_b, _) = sim::run(db, index, &scenario, &baseline, 2, &output(&dir_b), budget)?;
+    let (rec, ground) = sim::run(db, &scenario, &retargeted, 2, &output(&dir_a), budget)?;
+    let (rec_b, _) = sim::run(db, &scenario, &baseline, 2, &output(&dir_b), budget)?;
     let a = sim::measure(&rec, &scenario, &retargeted)?;
     let b = sim::measure(&rec_b, &scenario, &baseline)?;
     let budget_ms = DEMO_BUDGET.as_secs_f64() * 1e3;
@@ -321,8 +296,8 @@ fn crowd(
         ..sim::Output::default()
     };
     let unlimited = Budget::Unlimited;
-    let (view_a, _) = sim::run(db, index, &scenario, &retargeted, 2, &keep, unlimited)?;
-    let (view_b, _) = sim::run(db, index, &scenario, &baseline, 2, &keep, unlimited)?;
+    let (view_a, _) = sim::run(db, &scenario, &retargeted, 2, &keep, unlimited)?;
+    let (view_b, _) = sim::run(db, &scenario, &baseline, 2, &keep, unlimited)?;
     let (sum_a, sum_b) = (
         sim::measure(&view_a, &scenario, &retargeted)?,
         sim::measure(&view_b, &scenario, &baseline)?,

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use footfall::db::Database;
 use footfall::search::{
-    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchIndex, SearchResult, Searcher,
-    Unlimited, brute_force, search,
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
+    brute_force, search,
 };
 use footfall::{Error, Result};
 
@@ -129,7 +129,6 @@ pub fn search_file(db_path: &Path, queries: &Path, out: &Path, o: SearchOptions)
         )));
     }
     let kernel = kernel_by_name(kernel)?;
-    let index = (!brute).then(|| SearchIndex::new(&db));
     let m = db.schema().default_multipliers();
     let filter = if transitions {
         Filter::transitions()
@@ -140,17 +139,11 @@ pub fn search_file(db_path: &Path, queries: &Path, out: &Path, o: SearchOptions)
     let mut csv = String::from("query,frame,cost,exact\n");
     let started = Instant::now();
     for (i, q) in values.chunks_exact(cols).enumerate().take(rows) {
-        let query = Query {
-            features: q,
-            multipliers: &m,
-            filter: &filter,
-            current: None,
-            transition_cost: 0.0,
-            max_cost: f32::INFINITY,
-        };
-        let r = match &index {
-            Some(ix) => search(&db, ix, kernel, &query, &mut scratch, &mut Unlimited),
-            None => brute_force(&db, kernel, &query, &mut scratch),
+        let query = Query::new(q, &m, &filter);
+        let r = if brute {
+            brute_force(&db, kernel, &query, &mut scratch)
+        } else {
+            search(&db, kernel, &query, &mut scratch, &mut Unlimited)
         };
         match r {
             SearchResult::Found { best, exact } => {
@@ -225,7 +218,7 @@ pub fn real_queries_from(
         }
         out.push(
             (0..db.dims())
-                .map(|d| db.feature_column(d)[f] + (rng.next() - 0.5) * 2.0 * noise)
+                .map(|d| db.feature(f, d) + (rng.next() - 0.5) * 2.0 * noise)
                 .collect(),
         );
     }
@@ -241,30 +234,26 @@ fn time_per_query(mut f: impl FnMut(usize), n: usize) -> f64 {
 }
 
 pub fn bench(db_path: &Path) -> Result<()> {
+    let opened = Instant::now();
     let db = Database::open(db_path)?;
+    let open_ms = opened.elapsed().as_secs_f64() * 1e3;
+    let index = db.index();
     let built = Instant::now();
-    let index = SearchIndex::new(&db);
+    let temporal = db.with_index(Layout::Temporal)?;
     let build_ms = built.elapsed().as_secs_f64() * 1e3;
-    let temporal = SearchIndex::with_layout(&db, Layout::Temporal);
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
     let queries = real_queries(&db, 1000, 0.05, 7);
     let mut s = Scratch::new(db.dims());
-    let q = |i: usize| Query {
-        features: &queries[i % queries.len()],
-        multipliers: &m,
-        filter: &filter,
-        current: None,
-        transition_cost: 0.0,
-        max_cost: f32::INFINITY,
-    };
+    let q = |i: usize| Query::new(&queries[i % queries.len()], &m, &filter);
     let kernel = Kernel::best();
     say!(
-        "{}: {} frames, {} dims; index ({:?}) built in {build_ms:.0} ms, {:.1} MB",
+        "{}: {} frames, {} dims; opened in {open_ms:.2} ms with its {:?} index baked in ({:.1} MB); \
+         the temporal baseline's index built in {build_ms:.0} ms",
         db_path.display(),
         db.frames(),
         db.dims(),
-        index.layout,
+        index.layout(),
         index.bytes() as f64 / 1e6
     );
     say!("single query (real queries: database frames with noise ±0.05), µs per query:");
@@ -283,20 +272,13 @@ pub fn bench(db_path: &Path) -> Result<()> {
     );
     let pruned_t = time_per_query(
         |i| {
-            std::hint::black_box(search(
-                &db,
-                &temporal,
-                kernel,
-                &q(i),
-                &mut s,
-                &mut Unlimited,
-            ));
+            std::hint::black_box(search(&temporal, kernel, &q(i), &mut s, &mut Unlimited));
         },
         1000,
     );
     let pruned = time_per_query(
         |i| {
-            std::hint::black_box(search(&db, &index, kernel, &q(i), &mut s, &mut Unlimited));
+            std::hint::black_box(search(&db, kernel, &q(i), &mut s, &mut Unlimited));
         },
         1000,
     );
@@ -329,7 +311,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
             let reps = (3000 / n).max(3);
             let t = Instant::now();
             for _ in 0..reps {
-                searcher.search_batch(&db, &index, &requests, &mut results, Budget::Unlimited);
+                searcher.search_batch(&db, &requests, &mut results, Budget::Unlimited);
             }
             let per = t.elapsed().as_secs_f64() / reps as f64;
             say!(
@@ -357,7 +339,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
             let searcher = Searcher::new(threads, db.dims(), 1000)?;
             let t = Instant::now();
             for _ in 0..3 {
-                searcher.search_batch(&db, &index, &requests, &mut results, Budget::Unlimited);
+                searcher.search_batch(&db, &requests, &mut results, Budget::Unlimited);
             }
             let per = t.elapsed().as_secs_f64() / 3.0;
             say!(
@@ -381,8 +363,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
     let mut served = 0usize;
     for _ in 0..200 {
         let t = Instant::now();
-        let stats =
-            searcher.search_batch(&db, &index, &requests, &mut results, Budget::Time(budget));
+        let stats = searcher.search_batch(&db, &requests, &mut results, Budget::Time(budget));
         overruns.push((t.elapsed().as_secs_f64() - budget.as_secs_f64()) * 1e6);
         served += stats.exact;
     }

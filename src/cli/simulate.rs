@@ -6,7 +6,7 @@ use std::sync::Arc;
 use footfall::Result;
 use footfall::db::Database;
 use footfall::runtime::locomotion::{Mode, Settings, TrajectorySamples};
-use footfall::search::{Budget, SearchIndex};
+use footfall::search::Budget;
 use footfall::sim::{self, Scenario};
 
 /// Options of one run.
@@ -33,7 +33,6 @@ pub fn run(o: &Options) -> Result<()> {
     if o.verify {
         db.verify()?;
     }
-    let index = Arc::new(SearchIndex::new(&db));
     let scenario = Scenario::read(o.scenario)?;
     let base = match o.settings {
         Some(p) => {
@@ -60,7 +59,6 @@ pub fn run(o: &Options) -> Result<()> {
     };
     let (rec, ground) = sim::run(
         &db,
-        &index,
         &scenario,
         &settings,
         o.threads,
@@ -86,7 +84,6 @@ pub fn run(o: &Options) -> Result<()> {
         // (With --debug both record their searches: the viewer lists them.)
         let (rec2, _) = sim::run(
             &db,
-            &index,
             &scenario,
             &other,
             o.threads,

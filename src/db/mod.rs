@@ -7,6 +7,12 @@
 
 pub mod format;
 pub mod schema;
+pub mod write;
+
+#[cfg(target_endian = "big")]
+compile_error!(
+    "footfall databases are little-endian and read in place: big-endian targets are not supported"
+);
 
 use std::path::Path;
 
@@ -14,9 +20,9 @@ use zerocopy::FromBytes;
 
 use crate::error::{Error, Result};
 use format::{
-    BLOCK, CLIP_RECORD_SIZE, ClipRecord, HEADER_SIZE, Header, MAGIC, SECTION_ALIGN,
-    SECTION_ENTRY_SIZE, STRIDE_RECORD_SIZE, SectionEntry, SectionKind, StrideRecord, VERSION,
-    align_up,
+    BLOCK, ClipRecord, Counts, HEADER_SIZE, Header, INDEX_HEADER_SIZE, IndexHeader, Layout, MAGIC,
+    MAX_BOX_SETS, RootColumn, SECTION_ALIGN, SECTION_ENTRY_SIZE, SectionEntry, SectionKind,
+    StrideRecord, TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, VERSION, align_up,
 };
 pub use schema::Schema;
 
@@ -49,11 +55,67 @@ impl Storage {
 pub struct Database {
     storage: Storage,
     header: Header,
-    /// Byte range of each section, indexed by `SectionKind as usize - 1`.
+    /// Byte range of each section, indexed by [`SectionKind::index`].
     sections: [(usize, usize); SectionKind::ALL.len()],
     checksums: [u64; SectionKind::ALL.len()],
     schema: Schema,
     dim_spread: Vec<f32>,
+    index: IndexInfo,
+}
+
+/// What `open` reads from the `Index` section: the shape of the baked search index
+/// (everything else is read in place, see [`crate::search::SearchIndex`]).
+#[derive(Debug, Clone)]
+pub(crate) struct IndexInfo {
+    pub layout: Layout,
+    pub pca_dims: usize,
+    pub box_sets: usize,
+    /// Nodes per level, finest first.
+    pub nodes: Vec<usize>,
+    /// First summary of each level in the `Summaries` section.
+    pub summary_start: Vec<usize>,
+    /// Per box set (original dimensions, then principal axes over all frames, then one per
+    /// condition) and level: the first minimum in the `Boxes` section; the level's maxima
+    /// follow its minima.
+    pub box_start: Vec<Vec<usize>>,
+    /// Position of each database dimension in the index's dimension order.
+    pub dim_position: Vec<u32>,
+    pub max_norm: f32,
+    pub locality_lo: [f32; 3],
+    pub locality_inv: [f32; 3],
+}
+
+/// Word offsets of the `Index` section's tables (after its header).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct IndexTables {
+    pub dim_order: usize,
+    pub pca_dims: usize,
+    pub rotation: usize,
+    pub multipliers: usize,
+    pub locality: usize,
+    pub conditions: usize,
+    pub end: usize,
+}
+
+impl IndexTables {
+    /// The tables' layout for `dims` dimensions, `k` principal axes and `sets` conditions.
+    pub fn new(dims: usize, k: usize, sets: usize) -> IndexTables {
+        let dim_order = INDEX_HEADER_SIZE / 4;
+        let pca_dims = dim_order + dims;
+        let rotation = pca_dims + k;
+        let multipliers = rotation + k * k;
+        let locality = multipliers + dims;
+        let conditions = locality + 3 * dims;
+        IndexTables {
+            dim_order,
+            pca_dims,
+            rotation,
+            multipliers,
+            locality,
+            conditions,
+            end: conditions + 2 * sets,
+        }
+    }
 }
 
 impl std::fmt::Debug for Database {
@@ -76,6 +138,90 @@ fn bad(msg: impl Into<String>) -> Error {
     Error::Database(msg.into())
 }
 
+/// Reads and checks the `Index` section's header and tables: in time independent of the
+/// number of frames (what the search reads per node is checked by the section sizes; the
+/// tables it indexes other arrays with are checked here).
+fn index_info(h: &IndexHeader, section: &[u8], c: &Counts) -> Result<IndexInfo> {
+    let bad_index = |what: &str| bad(format!("search index: {what}"));
+    let layout = match h.layout.get() {
+        0 => Layout::Temporal,
+        1 => Layout::KdTree,
+        n => return Err(bad_index(&format!("unknown layout {n}"))),
+    };
+    let nodes: Vec<usize> = format::level_nodes(c.padded).collect();
+    if h.levels.get() as usize != nodes.len() || h.reserved.iter().any(|&b| b != 0) {
+        return Err(bad_index("header does not match the frame count"));
+    }
+    let words: &[u32] = bytemuck::try_cast_slice(section).map_err(|_| bad_index("unaligned"))?;
+    let t = IndexTables::new(c.dims, c.pca_dims, c.box_sets);
+    let dim_order = &words[t.dim_order..t.pca_dims];
+    let mut dim_position = vec![u32::MAX; c.dims];
+    for (p, &d) in dim_order.iter().enumerate() {
+        match dim_position.get_mut(d as usize) {
+            Some(slot) if *slot == u32::MAX => *slot = p as u32,
+            _ => return Err(bad_index("dimension order is not a permutation")),
+        }
+    }
+    let pca_dims = &words[t.pca_dims..t.rotation];
+    if pca_dims.windows(2).any(|w| w[0] >= w[1]) || pca_dims.iter().any(|&d| d as usize >= c.dims) {
+        return Err(bad_index("principal dimensions out of order or range"));
+    }
+    let floats = |r: std::ops::Range<usize>| words[r].iter().map(|&w| f32::from_bits(w));
+    if floats(t.multipliers..t.locality).any(|m| !(m.is_finite() && m >= 0.0))
+        || floats(t.rotation..t.multipliers)
+            .chain(floats(t.locality..t.conditions))
+            .any(|x| !x.is_finite())
+    {
+        return Err(bad_index("multipliers or axes not finite"));
+    }
+    let max_norm = h.max_norm.get();
+    let locality_lo = h.locality_lo.map(|x| x.get());
+    let locality_inv = h.locality_inv.map(|x| x.get());
+    if !(max_norm.is_finite() && max_norm >= 0.0)
+        || locality_lo
+            .iter()
+            .chain(&locality_inv)
+            .any(|x| !x.is_finite())
+    {
+        return Err(bad_index("norm or locality range not finite"));
+    }
+    let mut summary_start = Vec::with_capacity(nodes.len());
+    let mut at = 0;
+    for &n in &nodes {
+        summary_start.push(at);
+        at += n;
+    }
+    let set_dims = std::iter::once(c.dims).chain(std::iter::repeat_n(
+        c.pca_dims,
+        if c.pca_dims > 0 { 1 + c.box_sets } else { 0 },
+    ));
+    let mut at = 0;
+    let box_start = set_dims
+        .map(|dims| {
+            nodes
+                .iter()
+                .map(|&n| {
+                    let start = at;
+                    at += 2 * n.div_ceil(format::FANOUT) * format::FANOUT * dims;
+                    start
+                })
+                .collect()
+        })
+        .collect();
+    Ok(IndexInfo {
+        layout,
+        pca_dims: c.pca_dims,
+        box_sets: c.box_sets,
+        nodes,
+        summary_start,
+        box_start,
+        dim_position,
+        max_norm,
+        locality_lo,
+        locality_inv,
+    })
+}
+
 impl Database {
     /// Memory-maps and validates a database file (a `&str`, `String`, `Path` or
     /// `PathBuf`). O(sections): the header, the section table and the schema are checked,
@@ -84,7 +230,7 @@ impl Database {
     /// ```
     /// use footfall::db::Database;
     ///
-    /// let db = Database::open("tests/golden/tiny_v1.ffdb")?; // the tests' small database
+    /// let db = Database::open("tests/golden/tiny_v2.ffdb")?; // the tests' small database
     /// db.verify()?; // every checksum, about 1 ms per 10 MB
     /// println!("{} frames in {} clips", db.frames(), db.clip_count());
     /// # Ok::<(), footfall::Error>(())
@@ -143,6 +289,12 @@ impl Database {
             return Err(bad("not a footfall database (wrong magic bytes)"));
         }
         let version = header.version.get();
+        if version == 1 {
+            return Err(bad(
+                "format version 1, written before the search index was baked into the file; \
+                 re-bake it with this footfall (`footfall bake`)",
+            ));
+        }
         if version != VERSION {
             return Err(bad(format!(
                 "format version {version}, but this build of footfall reads version {VERSION}; re-bake the database"
@@ -204,12 +356,11 @@ impl Database {
             <[SectionEntry]>::ref_from_bytes(table).map_err(|_| bad("unreadable section table"))?;
         let mut sections = [(usize::MAX, 0usize); SectionKind::ALL.len()];
         let mut checksums = [0u64; SectionKind::ALL.len()];
-        let mut previous_end = table_end;
+        let mut previous_end = HEADER_SIZE;
         for e in entries {
             let kind = SectionKind::from_u32(e.kind.get())
                 .ok_or_else(|| bad(format!("unknown section kind {}", e.kind.get())))?;
-            let slot = kind as usize - 1;
-            if sections[slot].0 != usize::MAX {
+            if sections[kind.index()].0 != usize::MAX {
                 return Err(bad(format!("section `{}` appears twice", kind.name())));
             }
             let offset =
@@ -218,10 +369,10 @@ impl Database {
                 usize::try_from(e.length.get()).map_err(|_| bad("section length too large"))?;
             let end = offset
                 .checked_add(length)
-                .filter(|&end| end <= bytes.len())
+                .filter(|&end| end <= table_offset)
                 .ok_or_else(|| {
                     bad(format!(
-                        "section `{}` runs past the end of the file",
+                        "section `{}` runs into the section table or past the end of the file",
                         kind.name()
                     ))
                 })?;
@@ -232,65 +383,71 @@ impl Database {
                 )));
             }
             previous_end = end;
-            let expected_element = match kind {
-                SectionKind::Schema | SectionKind::Poses => 1,
-                SectionKind::Clips => CLIP_RECORD_SIZE,
-                SectionKind::Strides => STRIDE_RECORD_SIZE,
-                SectionKind::FrameTags => 8,
-                _ => 4,
-            };
-            if e.element_size.get() as usize != expected_element {
+            if e.element_size.get() as usize != kind.element_size() {
                 return Err(bad(format!(
                     "section `{}` has element size {}",
                     kind.name(),
                     e.element_size.get()
                 )));
             }
-            let blocks = padded / BLOCK;
-            // Checked: on 32-bit targets these products can overflow, and a wrapped (or
-            // skipped) size check would let views index past a short section.
-            let product = |factors: &[usize]| {
-                factors
-                    .iter()
-                    .try_fold(1usize, |n, &f| n.checked_mul(f))
-                    .ok_or_else(|| {
-                        bad(format!(
-                            "section `{}`: its counts say more bytes than can be addressed",
-                            kind.name()
-                        ))
-                    })
-            };
-            let expected_length = match kind {
-                SectionKind::Schema | SectionKind::Poses => None,
-                SectionKind::Clips => Some(product(&[clips, CLIP_RECORD_SIZE])?),
-                SectionKind::Features => Some(product(&[dims, padded, 4])?),
-                SectionKind::Bounds => Some(product(&[2, dims, blocks, 4])?),
-                SectionKind::FrameFlags | SectionKind::StopDistance | SectionKind::Speed => {
-                    Some(product(&[padded, 4])?)
-                }
-                SectionKind::FrameTags => Some(product(&[padded, 8])?),
-                SectionKind::Root => Some(product(&[4, padded, 4])?),
-                SectionKind::Strides => Some(product(&[strides, STRIDE_RECORD_SIZE])?),
-                SectionKind::Trajectories => Some(product(&[7, legs, padded, 4])?),
-            };
-            if let Some(want) = expected_length
-                && want != length
-            {
-                return Err(bad(format!(
-                    "section `{}` is {length} bytes, its counts say {want}",
-                    kind.name()
-                )));
-            }
-            sections[slot] = (offset, length);
-            checksums[slot] = e.checksum.get();
+            sections[kind.index()] = (offset, length);
+            checksums[kind.index()] = e.checksum.get();
         }
         if let Some(missing) = SectionKind::ALL
             .iter()
-            .find(|k| sections[**k as usize - 1].0 == usize::MAX)
+            .find(|k| sections[k.index()].0 == usize::MAX)
         {
             return Err(bad(format!("section `{}` is missing", missing.name())));
         }
-        let (so, sl) = sections[SectionKind::Schema as usize - 1];
+        let check_lengths = |counts: &Counts, kinds: &mut dyn Iterator<Item = SectionKind>| {
+            for kind in kinds {
+                let length = sections[kind.index()].1;
+                if let Some(want) = kind.expected_length(counts)
+                    && want != length as u128
+                {
+                    return Err(bad(format!(
+                        "section `{}` is {length} bytes, its counts say {want}",
+                        kind.name()
+                    )));
+                }
+            }
+            Ok(())
+        };
+        let mut counts = Counts {
+            frames,
+            padded,
+            dims,
+            clips,
+            strides,
+            legs,
+            pca_dims: 0,
+            box_sets: 0,
+        };
+        // The sizes that follow from the header alone, then those that follow from the
+        // index's own header too.
+        let by_index = [SectionKind::Index, SectionKind::Boxes];
+        check_lengths(
+            &counts,
+            &mut SectionKind::ALL
+                .into_iter()
+                .filter(|k| !by_index.contains(k)),
+        )?;
+        let (io, il) = sections[SectionKind::Index.index()];
+        let (index_header, _) = IndexHeader::read_from_prefix(&bytes[io..io + il])
+            .map_err(|_| bad("section `index` is shorter than its header"))?;
+        counts.pca_dims = index_header.pca_dims.get() as usize;
+        counts.box_sets = index_header.box_sets.get() as usize;
+        if counts.pca_dims > dims
+            || counts.box_sets > MAX_BOX_SETS
+            || (counts.pca_dims == 0 && counts.box_sets > 0)
+        {
+            return Err(bad(format!(
+                "search index: {} principal axes of {dims} dimensions, {} box sets",
+                counts.pca_dims, counts.box_sets
+            )));
+        }
+        check_lengths(&counts, &mut by_index.into_iter())?;
+        let (so, sl) = sections[SectionKind::Schema.index()];
         let schema: Schema = serde_json::from_slice(&bytes[so..so + sl])
             .map_err(|e| bad(format!("schema is not valid: {e}")))?;
         if schema.columns.len() != dims
@@ -305,12 +462,8 @@ impl Database {
         {
             return Err(bad("schema does not match the header's counts"));
         }
-        let mut dim_spread = vec![1.0f32; dims];
-        for g in &schema.groups {
-            for v in &mut dim_spread[g.start..g.end] {
-                *v = g.folded_weight;
-            }
-        }
+        let dim_spread = schema.dim_spread();
+        let index = index_info(&index_header, &bytes[io..io + il], &counts)?;
         let db = Database {
             storage,
             header,
@@ -318,6 +471,7 @@ impl Database {
             checksums,
             schema,
             dim_spread,
+            index,
         };
         db.validate_clips()?;
         Ok(db)
@@ -373,7 +527,7 @@ impl Database {
         if xxhash_rust::xxh3::xxh3_64(&bytes[HEADER_SIZE..]) != self.header.body_checksum.get() {
             // Find the section to name it.
             for k in SectionKind::ALL {
-                if xxhash_rust::xxh3::xxh3_64(self.section(k)) != self.checksums[k as usize - 1] {
+                if xxhash_rust::xxh3::xxh3_64(self.section(k)) != self.checksums[k.index()] {
                     return Err(bad(format!(
                         "section `{}` is damaged (checksum mismatch)",
                         k.name()
@@ -387,12 +541,13 @@ impl Database {
         Ok(())
     }
 
-    fn section(&self, kind: SectionKind) -> &[u8] {
-        let (o, l) = self.sections[kind as usize - 1];
+    /// The bytes of a section (see [`mod@format`] for what each holds).
+    pub fn section(&self, kind: SectionKind) -> &[u8] {
+        let (o, l) = self.sections[kind.index()];
         &self.storage.bytes()[o..o + l]
     }
 
-    fn cast<T: bytemuck::Pod>(&self, kind: SectionKind) -> &[T] {
+    pub(crate) fn cast<T: bytemuck::Pod>(&self, kind: SectionKind) -> &[T] {
         // Sections are 64-byte aligned in storage that is 64-byte aligned, and their lengths
         // were checked against the element size at open.
         bytemuck::try_cast_slice(self.section(kind)).expect("validated at open")
@@ -434,41 +589,81 @@ impl Database {
         self.header.clips.get() as usize
     }
 
+    /// The whole file's bytes (as mapped or held).
+    pub fn bytes(&self) -> &[u8] {
+        self.storage.bytes()
+    }
+
     /// File size in bytes.
     pub fn byte_len(&self) -> usize {
         self.storage.bytes().len()
     }
 
-    /// Size of every section, in file order.
+    /// Size of every section, by kind.
     pub fn section_sizes(&self) -> Vec<(SectionKind, usize)> {
         SectionKind::ALL
             .iter()
-            .map(|&k| (k, self.sections[k as usize - 1].1))
+            .map(|&k| (k, self.sections[k.index()].1))
             .collect()
     }
 
-    /// The whole feature matrix, column-major (`dims × padded_frames`): normalised, with the
-    /// group weights folded in.
-    pub fn features(&self) -> &[f32] {
-        self.cast(SectionKind::Features)
+    /// Every section and its bytes, in file order (with [`Database::counts`], what
+    /// [`write::assemble`] takes to write the file again).
+    pub fn sections(&self) -> Vec<(SectionKind, &[u8])> {
+        let mut kinds = SectionKind::ALL;
+        kinds.sort_by_key(|k| self.sections[k.index()].0);
+        kinds.iter().map(|&k| (k, self.section(k))).collect()
     }
 
-    /// One feature dimension over all frames (padded).
-    pub fn feature_column(&self, d: usize) -> &[f32] {
-        &self.features()[d * self.padded_frames()..(d + 1) * self.padded_frames()]
+    /// The counts the file's section sizes follow from.
+    pub fn counts(&self) -> Counts {
+        Counts {
+            frames: self.frames(),
+            padded: self.padded_frames(),
+            dims: self.dims(),
+            clips: self.clip_count(),
+            strides: self.header.strides.get() as usize,
+            legs: self.legs(),
+            pca_dims: self.index.pca_dims,
+            box_sets: self.index.box_sets,
+        }
     }
 
-    /// Block minimum of dimension `d` per 16-frame block.
-    pub fn bounds_min(&self, d: usize) -> &[f32] {
-        let b = self.padded_frames() / BLOCK;
-        &self.cast::<f32>(SectionKind::Bounds)[d * b..(d + 1) * b]
+    /// The baked search index, read in place.
+    pub fn index(&self) -> crate::search::SearchIndex<'_> {
+        crate::search::SearchIndex::of(self)
     }
 
-    /// Block maximum of dimension `d` per 16-frame block.
-    pub fn bounds_max(&self, d: usize) -> &[f32] {
-        let b = self.padded_frames() / BLOCK;
+    pub(crate) fn index_info(&self) -> &IndexInfo {
+        &self.index
+    }
+
+    /// The stored (normalised, weighted) value of feature dimension `d` of `frame`; NaN for
+    /// a frame or dimension out of range. The features are stored in the search index's
+    /// order ([`SearchIndex::features`](crate::search::SearchIndex::features)).
+    #[inline]
+    pub fn feature(&self, frame: usize, d: usize) -> f32 {
         let dims = self.dims();
-        &self.cast::<f32>(SectionKind::Bounds)[(dims + d) * b..(dims + d + 1) * b]
+        let slots: &[u32] = self.cast(SectionKind::Slots);
+        let (Some(&slot), Some(&p)) = (
+            slots.get(self.padded_frames() + frame),
+            self.index.dim_position.get(d),
+        ) else {
+            return f32::NAN;
+        };
+        let slot = slot as usize;
+        let at = ((slot / BLOCK) * dims + p as usize) * BLOCK + slot % BLOCK;
+        self.cast::<f32>(SectionKind::Features)
+            .get(at)
+            .copied()
+            .unwrap_or(f32::NAN)
+    }
+
+    /// Every feature of `frame` into `out` (`dims` values; NaN for a frame out of range).
+    pub fn frame_features(&self, frame: usize, out: &mut [f32]) {
+        for (d, v) in out.iter_mut().enumerate().take(self.dims()) {
+            *v = self.feature(frame, d);
+        }
     }
 
     /// `format::frame_flags` bits per frame (padded with 0).
@@ -491,10 +686,10 @@ impl Database {
         self.cast(SectionKind::Speed)
     }
 
-    /// Root column `c`: 0 x, 1 z, 2 yaw, 3 cumulative distance (clip space).
-    pub fn root_column(&self, c: usize) -> &[f32] {
+    /// A root motion column (clip space).
+    pub fn root_column(&self, c: RootColumn) -> &[f32] {
         let p = self.padded_frames();
-        &self.cast::<f32>(SectionKind::Root)[c * p..(c + 1) * p]
+        &self.cast::<f32>(SectionKind::Root)[c as usize * p..(c as usize + 1) * p]
     }
 
     /// Clip records.
@@ -508,26 +703,26 @@ impl Database {
             .expect("validated at open")
     }
 
-    /// Trajectory column `c` of leg `leg` (0 progression, 1-3 offset x y z, 4 rotation offset).
-    pub fn trajectory_column(&self, c: usize, leg: usize) -> &[f32] {
-        assert!(c < 5 && leg < self.legs(), "no such trajectory column");
-        let p = self.padded_frames();
-        let at = (c * self.legs() + leg) * p;
-        &self.cast::<f32>(SectionKind::Trajectories)[at..at + p]
+    /// A trajectory column of leg `leg` (panics for a leg out of range).
+    pub fn trajectory_column(&self, c: TrajectoryColumn, leg: usize) -> &[f32] {
+        self.trajectory_words(c as usize, leg)
     }
 
     /// Stride index per frame of leg `leg`.
     pub fn trajectory_strides(&self, leg: usize) -> &[u32] {
-        let p = self.padded_frames();
-        let at = (5 * self.legs() + leg) * p;
-        &self.cast::<u32>(SectionKind::Trajectories)[at..at + p]
+        self.trajectory_words(TRAJECTORY_STRIDE, leg)
     }
 
     /// Sample flags per frame of leg `leg`.
     pub fn trajectory_flags(&self, leg: usize) -> &[u32] {
+        self.trajectory_words(TRAJECTORY_FLAGS, leg)
+    }
+
+    fn trajectory_words<T: bytemuck::Pod>(&self, column: usize, leg: usize) -> &[T] {
+        assert!(leg < self.legs(), "leg {leg} of {}", self.legs());
         let p = self.padded_frames();
-        let at = (6 * self.legs() + leg) * p;
-        &self.cast::<u32>(SectionKind::Trajectories)[at..at + p]
+        let at = (column * self.legs() + leg) * p;
+        &self.cast::<T>(SectionKind::Trajectories)[at..at + p]
     }
 
     /// The clip holding global `frame` and the frame's index within it.

@@ -170,6 +170,18 @@ impl Schema {
         m
     }
 
+    /// Per dimension, the group weight folded into the stored features (their typical
+    /// spread: features are normalised per group, then weighted).
+    pub fn dim_spread(&self) -> Vec<f32> {
+        let mut s = vec![1.0f32; self.columns.len()];
+        for g in &self.groups {
+            for v in &mut s[g.start..g.end] {
+                *v = g.folded_weight;
+            }
+        }
+        s
+    }
+
     /// Multipliers for new group weights: `(new / folded)²` per dimension (groups not named
     /// keep their defaults).
     pub fn multipliers_for(&self, weights: &[(&str, f32)]) -> Vec<f32> {

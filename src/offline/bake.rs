@@ -1,10 +1,10 @@
 //! Baking a database: BVH files in, one `.ffdb` file out.
 //!
 //! Per clip, in parallel (rayon): import, optional mirror, stride analysis, raw features.
-//! Then, in input order (so the bytes never depend on thread count or timing): normalise
-//! the features per group, fold the weights in, lay every per-frame quantity out as a
-//! column, build the block-bounds index, quantise the poses, and write the file through a
-//! temporary name, synced and renamed into place.
+//! Then, in input order (so the bytes never depend on thread count or timing): quantise the
+//! poses, normalise the features per group, fold the weights in, lay every per-frame
+//! quantity out as a column, build the search index, and stream each section into the file
+//! as it is made (through a temporary name, synced and renamed into place).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -16,13 +16,14 @@ use zerocopy::little_endian::{F32, I32, U32, U64};
 
 use crate::anim::{Clip, PoseColumns, Skeleton};
 use crate::db::format::{
-    self, BLOCK, ClipRecord, HEADER_SIZE, Header, MAGIC, SECTION_ALIGN, SECTION_ENTRY_SIZE,
-    SectionEntry, SectionKind, StrideRecord, VERSION, align_up, clip_flags, dequantise,
+    BLOCK, ClipRecord, Counts, Layout, RootColumn, SectionKind, StrideRecord, TRAJECTORY_COLUMNS,
+    TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, align_up, clip_flags, dequantise,
     frame_flags, quantise,
 };
 use crate::db::schema::{
     FeatureGroup, JointInfo, LegInfo, PointInfo, PoseInfo, Schema, SkeletonInfo,
 };
+use crate::db::write::DatabaseWriter;
 use crate::error::{Error, Result};
 use crate::offline::features::{ClipFeatures, FeatureConfig, clip_features, layout};
 use crate::offline::import::{ImportOptions, import_clip};
@@ -30,6 +31,7 @@ use crate::offline::mirror::mirror_clip;
 use crate::offline::rig_detect::name_words;
 use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
 use crate::offline::{ImportedClip, import_bvh};
+use crate::search::index::build::{IndexInput, build};
 
 /// Settings of a bake (`footfall bake --config CFG`, TOML).
 #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -367,7 +369,17 @@ pub fn bake_imported(
         })
         .collect::<Result<_>>()?;
     let clips = prepare_all(imported.into_iter().flatten().collect(), config);
-    write_database(&clips, config)
+    to_bytes(&clips, config)
+}
+
+/// Writes a database into memory.
+fn to_bytes(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, BakeReport)> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    let report = write_database(clips, config, &mut out).map_err(|e| match e {
+        WriteError::Bake(e) => e,
+        WriteError::Io(e) => Error::io("<memory>", e),
+    })?;
+    Ok((out.into_inner(), report))
 }
 
 fn validate_config(config: &BakeConfig) -> Result<()> {
@@ -409,13 +421,12 @@ pub struct BakeReport {
     pub max_pose_error: f32,
 }
 
-/// Bakes the BVH files `inputs` (files or folders) into database bytes. `on_clip` is
-/// called once per imported file (for a progress bar).
-pub fn bake_to_bytes(
+/// Imports, analyses and prepares every clip of `inputs`.
+fn import_all(
     inputs: &[PathBuf],
     config: &BakeConfig,
     on_clip: &(dyn Fn() + Sync),
-) -> Result<(Vec<u8>, BakeReport)> {
+) -> Result<Vec<Prepared>> {
     let files = collect_inputs(inputs)?;
     validate_config(config)?;
     let imported: Vec<Vec<Imported>> = files
@@ -426,20 +437,56 @@ pub fn bake_to_bytes(
             r
         })
         .collect::<Result<_>>()?;
-    let clips = prepare_all(imported.into_iter().flatten().collect(), config);
-    write_database(&clips, config)
+    Ok(prepare_all(
+        imported.into_iter().flatten().collect(),
+        config,
+    ))
 }
 
-/// Bakes and writes `out` atomically.
+/// Bakes the BVH files `inputs` (files or folders) into database bytes. `on_clip` is
+/// called once per imported file (for a progress bar).
+pub fn bake_to_bytes(
+    inputs: &[PathBuf],
+    config: &BakeConfig,
+    on_clip: &(dyn Fn() + Sync),
+) -> Result<(Vec<u8>, BakeReport)> {
+    to_bytes(&import_all(inputs, config, on_clip)?, config)
+}
+
+/// Bakes into `out`, streaming the sections into the file as they are made (through a
+/// temporary name, synced and renamed into place).
 pub fn bake_file(
     inputs: &[PathBuf],
     out: &Path,
     config: &BakeConfig,
     on_clip: &(dyn Fn() + Sync),
 ) -> Result<BakeReport> {
-    let (bytes, report) = bake_to_bytes(inputs, config, on_clip)?;
-    crate::offline::write_atomically(out, &bytes)?;
-    Ok(report)
+    let clips = import_all(inputs, config, on_clip)?;
+    crate::offline::write_atomically_with(out, |file| {
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
+        write_database(&clips, config, &mut w).map_err(|e| match e {
+            WriteError::Bake(e) => e,
+            WriteError::Io(e) => Error::io(out, e),
+        })
+    })
+}
+
+/// Why writing a database stopped: the inputs, or the output.
+enum WriteError {
+    Bake(Error),
+    Io(std::io::Error),
+}
+
+impl From<Error> for WriteError {
+    fn from(e: Error) -> Self {
+        WriteError::Bake(e)
+    }
+}
+
+impl From<std::io::Error> for WriteError {
+    fn from(e: std::io::Error) -> Self {
+        WriteError::Io(e)
+    }
 }
 
 /// What makes two skeletons the same: joint names, parents and exact rest offsets.
@@ -496,9 +543,16 @@ fn encode_poses(clip: &Clip, translated: &[usize]) -> (Vec<u8>, f32) {
     (bytes, err)
 }
 
-fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, BakeReport)> {
+/// Clips whose poses are encoded at once (in parallel), then written.
+const POSE_CHUNK: usize = 64;
+
+fn write_database<W: std::io::Write + std::io::Seek>(
+    clips: &[Prepared],
+    config: &BakeConfig,
+    out: W,
+) -> std::result::Result<BakeReport, WriteError> {
     if clips.is_empty() {
-        return Err(Error::InvalidArgument("nothing to bake".into()));
+        return Err(Error::InvalidArgument("nothing to bake".into()).into());
     }
     let legs = clips[0].clip.rig.legs.len();
     let leg_names: Vec<String> = clips[0]
@@ -509,9 +563,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         .map(|l| l.name.clone())
         .collect();
     if legs > 8 {
-        return Err(Error::Unsupported(format!(
-            "{legs} legs; a database holds at most 8"
-        )));
+        return Err(Error::Unsupported(format!("{legs} legs; a database holds at most 8")).into());
     }
     for c in clips {
         let names: Vec<&String> = c.clip.rig.legs.iter().map(|l| &l.name).collect();
@@ -521,7 +573,8 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 c.clip.clip.name,
                 names.len(),
                 clips[0].clip.clip.name
-            )));
+            ))
+            .into());
         }
     }
     let fc = &config.features;
@@ -530,12 +583,12 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
     debug_assert!(clips.iter().all(|c| c.features.dims == dims));
     let frames: usize = clips.iter().map(|c| c.clip.clip.frames()).sum();
     if frames == 0 {
-        return Err(Error::InvalidArgument("the inputs have no frames".into()));
+        return Err(Error::InvalidArgument("the inputs have no frames".into()).into());
     }
     if frames > u32::MAX as usize / 2 {
-        return Err(Error::Unsupported(format!(
-            "{frames} frames is too many for one database"
-        )));
+        return Err(
+            Error::Unsupported(format!("{frames} frames is too many for one database")).into(),
+        );
     }
     let padded = align_up(frames, BLOCK);
 
@@ -627,7 +680,8 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
             name(k),
             skeleton_infos[k].joints.len(),
             root(k),
-        )));
+        ))
+        .into());
     }
 
     // Tags: the frame tags that some frame has, then the most common clip tags (64 in all).
@@ -716,29 +770,58 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
     }
     let mean32: Vec<f32> = mean.iter().map(|m| *m as f32).collect();
 
+    let strides: usize = clips.iter().map(|c| c.analysis.strides.len()).sum();
+    let mut out = DatabaseWriter::new(
+        out,
+        Counts {
+            frames,
+            padded,
+            dims,
+            clips: clips.len(),
+            strides,
+            legs,
+            // Filled by the index's own sections; the header does not hold them.
+            pca_dims: 0,
+            box_sets: 0,
+        },
+    )?;
+    let mut sizes: Vec<(SectionKind, usize)> = Vec::new();
+
+    // Poses first, streamed: a chunk of clips encoded in parallel, written, dropped.
+    let mut pose_spans = Vec::with_capacity(clips.len());
+    let mut max_pose_error = 0.0f32;
+    let mut pose_bytes = 0usize;
+    out.begin(SectionKind::Poses)?;
+    for (chunk, skel) in clips.chunks(POSE_CHUNK).zip(skeleton_of.chunks(POSE_CHUNK)) {
+        let parts: Vec<(Vec<u8>, f32)> = chunk
+            .par_iter()
+            .zip(skel.par_iter())
+            .map(|(c, &s)| {
+                let translated: Vec<usize> = skeleton_infos[s].translated_joints().collect();
+                encode_poses(&c.clip.clip, &translated)
+            })
+            .collect();
+        for (bytes, err) in parts {
+            out.write(&bytes)?;
+            pose_spans.push((pose_bytes, bytes.len()));
+            pose_bytes += bytes.len();
+            max_pose_error = max_pose_error.max(err);
+        }
+    }
+    out.end()?;
+    sizes.push((SectionKind::Poses, pose_bytes));
+
     // Columns.
     let mut features = vec![0f32; dims * padded];
     let mut flags = vec![0u32; padded];
     let mut frame_tags = vec![0u64; padded];
     let mut stop = vec![0f32; padded];
     let mut speed = vec![0f32; padded];
-    let mut root = vec![0f32; 4 * padded];
-    let mut traj = vec![0u8; 7 * legs * padded * 4];
+    let mut root = vec![0f32; RootColumn::ALL.len() * padded];
+    let mut traj = vec![0u32; TRAJECTORY_COLUMNS * legs * padded];
     let mut clip_records = Vec::with_capacity(clips.len());
-    let mut stride_records: Vec<StrideRecord> = Vec::new();
+    let mut stride_records: Vec<StrideRecord> = Vec::with_capacity(strides);
     let mut clip_names = Vec::with_capacity(clips.len());
-
-    // Poses, in parallel per clip.
-    let pose_parts: Vec<(Vec<u8>, f32)> = clips
-        .par_iter()
-        .zip(skeleton_of.par_iter())
-        .map(|(c, &s)| {
-            let translated: Vec<usize> = skeleton_infos[s].translated_joints().collect();
-            encode_poses(&c.clip.clip, &translated)
-        })
-        .collect();
-    let max_pose_error = pose_parts.iter().map(|p| p.1).fold(0.0, f32::max);
-    let mut poses: Vec<u8> = Vec::new();
 
     let mut first = 0usize;
     for (ci, c) in clips.iter().enumerate() {
@@ -769,29 +852,35 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
             stop[g] = cf.stop_distance[f];
             speed[g] = cf.speed[f];
             let rm = &c.clip.root_motion;
-            root[g] = rm.position[f].x;
-            root[padded + g] = rm.position[f].z;
-            root[2 * padded + g] = rm.yaw[f];
-            root[3 * padded + g] = rm.distance[f];
+            let mut put_root = |col: RootColumn, v: f32| root[col as usize * padded + g] = v;
+            put_root(RootColumn::X, rm.position[f].x);
+            put_root(RootColumn::Z, rm.position[f].z);
+            put_root(RootColumn::Yaw, rm.yaw[f]);
+            put_root(RootColumn::Distance, rm.distance[f]);
         }
-        // Trajectories: progression, offset x y z, rotation offset, stride, flags.
-        let put = |traj: &mut Vec<u8>, col: usize, leg: usize, g: usize, bytes: [u8; 4]| {
-            let at = ((col * legs + leg) * padded + g) * 4;
-            traj[at..at + 4].copy_from_slice(&bytes);
-        };
         let first_stride = stride_records.len();
         for leg in 0..legs {
+            let mut put = |col: usize, f: usize, word: u32| {
+                traj[(col * legs + leg) * padded + first + f] = word;
+            };
             for f in 0..n {
-                let g = first + f;
                 let s = c.analysis.trajectories.sample(leg, f);
                 let si = c.analysis.trajectories.stride_of(leg, f) + first_stride;
-                put(&mut traj, 0, leg, g, s.progression.to_le_bytes());
-                put(&mut traj, 1, leg, g, s.offset.x.to_le_bytes());
-                put(&mut traj, 2, leg, g, s.offset.y.to_le_bytes());
-                put(&mut traj, 3, leg, g, s.offset.z.to_le_bytes());
-                put(&mut traj, 4, leg, g, s.rotation_offset.to_le_bytes());
-                put(&mut traj, 5, leg, g, (si as u32).to_le_bytes());
-                put(&mut traj, 6, leg, g, (s.flags as u32).to_le_bytes());
+                put(
+                    TrajectoryColumn::Progression as usize,
+                    f,
+                    s.progression.to_bits(),
+                );
+                put(TrajectoryColumn::OffsetX as usize, f, s.offset.x.to_bits());
+                put(TrajectoryColumn::OffsetY as usize, f, s.offset.y.to_bits());
+                put(TrajectoryColumn::OffsetZ as usize, f, s.offset.z.to_bits());
+                put(
+                    TrajectoryColumn::Rotation as usize,
+                    f,
+                    s.rotation_offset.to_bits(),
+                );
+                put(TRAJECTORY_STRIDE, f, si as u32);
+                put(TRAJECTORY_FLAGS, f, s.flags as u32);
             }
         }
         let st = &c.analysis.strides;
@@ -812,9 +901,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
                 reserved: [0; 8],
             });
         }
-        let (pose_bytes, _) = &pose_parts[ci];
-        let pose_offset = poses.len();
-        poses.extend_from_slice(pose_bytes);
+        let (pose_offset, pose_length) = pose_spans[ci];
         clip_records.push(ClipRecord {
             first_frame: U32::new(first as u32),
             frames: U32::new(n as u32),
@@ -831,7 +918,7 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
             first_stride: U32::new(first_stride as u32),
             strides: U32::new(st.len() as u32),
             pose_offset: U64::new(pose_offset as u64),
-            pose_length: U64::new(pose_bytes.len() as u64),
+            pose_length: U64::new(pose_length as u64),
             tags: U64::new(tag_mask(&c.tags)),
             reserved: [0; 8],
         });
@@ -849,26 +936,19 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
              away from tagged frames): shorten them or bake longer clips",
             clips.len(),
             config.features.end_zone + config.features.entry_lead
-        )));
+        ))
+        .into());
     }
-
-    // Index: per 16-frame block and dimension, min and max over real frames.
-    let blocks = padded / BLOCK;
-    let mut bounds = vec![0f32; 2 * dims * blocks];
-    for d in 0..dims {
-        let col = &features[d * padded..(d + 1) * padded];
-        for b in 0..blocks {
-            let lo = b * BLOCK;
-            let hi = ((b + 1) * BLOCK).min(frames);
-            let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
-            for &v in &col[lo..hi.max(lo)] {
-                mn = mn.min(v);
-                mx = mx.max(v);
-            }
-            bounds[d * blocks + b] = mn;
-            bounds[(dims + d) * blocks + b] = mx;
-        }
-    }
+    let mut section = |out: &mut DatabaseWriter<W>, kind: SectionKind, bytes: &[u8]| {
+        sizes.push((kind, bytes.len()));
+        out.section(kind, bytes)
+    };
+    section(&mut out, SectionKind::Root, root.as_bytes())?;
+    drop(root);
+    section(&mut out, SectionKind::Trajectories, traj.as_bytes())?;
+    drop(traj);
+    section(&mut out, SectionKind::Clips, clip_records.as_bytes())?;
+    section(&mut out, SectionKind::Strides, stride_records.as_bytes())?;
 
     let schema = Schema {
         columns,
@@ -888,115 +968,46 @@ fn write_database(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, B
         stop_speed: fc.stop_speed,
     };
     let schema_json = serde_json::to_vec(&schema).expect("schema serialises");
+    section(&mut out, SectionKind::Schema, &schema_json)?;
 
-    let f32_bytes = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
-    let sections: Vec<(SectionKind, u32, Vec<u8>)> = vec![
-        (SectionKind::Schema, 1, schema_json),
-        (
-            SectionKind::Clips,
-            format::CLIP_RECORD_SIZE as u32,
-            clip_records.as_bytes().to_vec(),
-        ),
-        (SectionKind::Features, 4, f32_bytes(&features)),
-        (SectionKind::Bounds, 4, f32_bytes(&bounds)),
-        (
-            SectionKind::FrameFlags,
-            4,
-            flags.iter().flat_map(|x| x.to_le_bytes()).collect(),
-        ),
-        (
-            SectionKind::FrameTags,
-            8,
-            frame_tags.iter().flat_map(|x| x.to_le_bytes()).collect(),
-        ),
-        (SectionKind::StopDistance, 4, f32_bytes(&stop)),
-        (SectionKind::Speed, 4, f32_bytes(&speed)),
-        (SectionKind::Root, 4, f32_bytes(&root)),
-        (
-            SectionKind::Strides,
-            format::STRIDE_RECORD_SIZE as u32,
-            stride_records.as_bytes().to_vec(),
-        ),
-        (SectionKind::Trajectories, 4, traj),
-        (SectionKind::Poses, 1, poses),
-    ];
-    let bytes = assemble(
-        &sections,
-        frames,
-        padded,
-        dims,
-        clip_records.len(),
-        stride_records.len(),
-        legs,
+    // The search index, from the frame-order columns; then those columns themselves.
+    let multipliers = schema.default_multipliers();
+    let spread = schema.dim_spread();
+    let index = build(
+        &IndexInput {
+            frames,
+            padded,
+            dims,
+            features: &features,
+            flags: &flags,
+            tags: &frame_tags,
+            stop: &stop,
+            speed: &speed,
+            multipliers: &multipliers,
+            spread: &spread,
+        },
+        Layout::KdTree,
     );
-    let report = BakeReport {
+    drop(features);
+    for (kind, bytes) in index.sections() {
+        section(&mut out, kind, bytes)?;
+    }
+    drop(index);
+    section(&mut out, SectionKind::FrameFlags, flags.as_bytes())?;
+    section(&mut out, SectionKind::FrameTags, frame_tags.as_bytes())?;
+    section(&mut out, SectionKind::StopDistance, stop.as_bytes())?;
+    section(&mut out, SectionKind::Speed, speed.as_bytes())?;
+    let (_, bytes) = out.finish()?;
+    sizes.sort_by_key(|(k, _)| *k);
+    Ok(BakeReport {
         clips: clip_records.len(),
         frames,
         dims,
-        bytes: bytes.len(),
-        sections: sections
+        bytes: bytes as usize,
+        sections: sizes
             .iter()
-            .map(|(k, _, b)| (k.name().to_string(), b.len()))
+            .map(|(k, n)| (k.name().to_string(), *n))
             .collect(),
         max_pose_error,
-    };
-    Ok((bytes, report))
-}
-
-/// Lays out header, section table and sections, and fills in the checksums.
-fn assemble(
-    sections: &[(SectionKind, u32, Vec<u8>)],
-    frames: usize,
-    padded: usize,
-    dims: usize,
-    clips: usize,
-    strides: usize,
-    legs: usize,
-) -> Vec<u8> {
-    let table_offset = HEADER_SIZE;
-    let mut offset = align_up(
-        table_offset + sections.len() * SECTION_ENTRY_SIZE,
-        SECTION_ALIGN,
-    );
-    let mut entries = Vec::with_capacity(sections.len());
-    for (kind, element, data) in sections {
-        entries.push(SectionEntry {
-            kind: U32::new(*kind as u32),
-            element_size: U32::new(*element),
-            offset: U64::new(offset as u64),
-            length: U64::new(data.len() as u64),
-            checksum: U64::new(xxhash_rust::xxh3::xxh3_64(data)),
-        });
-        offset = align_up(offset + data.len(), SECTION_ALIGN);
-    }
-    let file_length = offset;
-    let mut bytes = vec![0u8; file_length];
-    let table = entries.as_bytes();
-    bytes[table_offset..table_offset + table.len()].copy_from_slice(table);
-    for ((_, _, data), e) in sections.iter().zip(&entries) {
-        let at = e.offset.get() as usize;
-        bytes[at..at + data.len()].copy_from_slice(data);
-    }
-    let mut header = Header {
-        magic: MAGIC,
-        version: U32::new(VERSION),
-        header_size: U32::new(HEADER_SIZE as u32),
-        file_length: U64::new(file_length as u64),
-        frames: U64::new(frames as u64),
-        padded_frames: U64::new(padded as u64),
-        dims: U32::new(dims as u32),
-        clips: U32::new(clips as u32),
-        strides: U32::new(strides as u32),
-        legs: U32::new(legs as u32),
-        section_count: U32::new(sections.len() as u32),
-        reserved0: U32::new(0),
-        table_offset: U64::new(table_offset as u64),
-        table_checksum: U64::new(xxhash_rust::xxh3::xxh3_64(table)),
-        body_checksum: U64::new(xxhash_rust::xxh3::xxh3_64(&bytes[HEADER_SIZE..])),
-        header_checksum: U64::new(0),
-        reserved: [0; 32],
-    };
-    header.header_checksum = U64::new(xxhash_rust::xxh3::xxh3_64(header.as_bytes()));
-    bytes[..HEADER_SIZE].copy_from_slice(header.as_bytes());
-    bytes
+    })
 }

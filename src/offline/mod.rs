@@ -56,6 +56,15 @@ pub fn refuse_overwriting_input(out: &Path, inputs: &[&Path]) -> Result<()> {
 /// must be a regular file or not exist (a device, pipe or directory is an error, never
 /// replaced); temp files a killed earlier write of the same file left are removed.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomically_with(path, |f| f.write_all(bytes).map_err(|e| Error::io(path, e)))
+}
+
+/// [`write_atomically`] with the contents streamed by `write` into the temporary file (an
+/// error from it removes the file and leaves `path` as it was).
+pub fn write_atomically_with<T>(
+    path: &Path,
+    write: impl FnOnce(&mut std::fs::File) -> Result<T>,
+) -> Result<T> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
@@ -77,17 +86,17 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         }
     }
     let tmp = dir.join(format!("{prefix}{}", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
+    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
+    let result = write(&mut f).and_then(|value| {
+        f.sync_all()
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| Error::io(path, e))?;
+        Ok(value)
+    });
+    if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
     }
-    Ok(())
+    result
 }
 
 #[cfg(test)]

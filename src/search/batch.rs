@@ -18,7 +18,6 @@ use rayon::prelude::*;
 use crate::db::Database;
 use crate::error::{Error, Result};
 
-use super::index::SearchIndex;
 use super::kernel::Kernel;
 use super::query::{Query, SearchResult};
 use super::scan::{Allowance, Scratch, Unlimited, search};
@@ -169,7 +168,6 @@ impl Searcher {
     pub fn search_batch<R: Requests + ?Sized>(
         &self,
         db: &Database,
-        index: &SearchIndex,
         requests: &R,
         results: &mut [SearchResult],
         budget: Budget,
@@ -183,6 +181,7 @@ impl Searcher {
         // Forced first, then the longest waiting; within each, nearby queries together
         // (the index's locality key), then request order.
         let mut keys = self.keys.lock().expect("not poisoned");
+        let index = db.index();
         keys.clear();
         keys.extend((0..requests.len() as u32).map(|i| {
             let r = requests.get(i as usize);
@@ -226,7 +225,6 @@ impl Searcher {
                 }
                 *res = run_one(
                     db,
-                    index,
                     kernel,
                     &requests.get(id as usize).query,
                     s,
@@ -300,7 +298,6 @@ impl Allowance for Shared<'_> {
 
 fn run_one(
     db: &Database,
-    index: &SearchIndex,
     kernel: Kernel,
     query: &Query,
     scratch: &mut Scratch,
@@ -308,14 +305,14 @@ fn run_one(
     deadline: Option<Instant>,
 ) -> SearchResult {
     if work.load(Ordering::Relaxed) == u64::MAX && deadline.is_none() {
-        return search(db, index, kernel, query, scratch, &mut Unlimited);
+        return search(db, kernel, query, scratch, &mut Unlimited);
     }
     let mut share = Shared {
         local: 0,
         work,
         deadline,
     };
-    let result = search(db, index, kernel, query, scratch, &mut share);
+    let result = search(db, kernel, query, scratch, &mut share);
     if share.local > 0 && work.load(Ordering::Relaxed) != u64::MAX {
         work.fetch_add(share.local, Ordering::Relaxed);
     }

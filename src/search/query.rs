@@ -104,6 +104,45 @@ pub struct Query<'a> {
     pub max_cost: f32,
 }
 
+impl<'a> Query<'a> {
+    /// A query for the frame nearest `features` among those `filter` accepts: no current
+    /// frame, no transition cost, no cost limit.
+    pub fn new(features: &'a [f32], multipliers: &'a [f32], filter: &'a Filter) -> Query<'a> {
+        Query {
+            features,
+            multipliers,
+            filter,
+            current: None,
+            transition_cost: 0.0,
+            max_cost: f32::INFINITY,
+        }
+    }
+
+    /// The same query with the frame playing now (see [`Query::current`]).
+    pub fn with_current(self, frame: Option<u32>) -> Query<'a> {
+        Query {
+            current: frame,
+            ..self
+        }
+    }
+
+    /// The same query with a transition cost (see [`Query::transition_cost`]).
+    pub fn with_transition_cost(self, cost: f32) -> Query<'a> {
+        Query {
+            transition_cost: cost,
+            ..self
+        }
+    }
+
+    /// The same query with a cost limit (see [`Query::max_cost`]).
+    pub fn with_max_cost(self, cost: f32) -> Query<'a> {
+        Query {
+            max_cost: cost,
+            ..self
+        }
+    }
+}
+
 /// The chosen frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Match {

@@ -3,7 +3,7 @@
 use crate::db::Database;
 use crate::db::format::BLOCK;
 
-use super::index::{FANOUT, Level, SearchIndex, rotate};
+use super::index::{BoxSet, FANOUT, LevelBoxes, SearchIndex, rotate};
 use super::kernel::{ActiveDims, Kernel, Strides};
 use super::query::{Match, Query, SearchResult};
 
@@ -89,9 +89,8 @@ impl Best {
 }
 
 struct Ctx<'a> {
-    db: &'a Database,
-    /// Frame of each slot, when the data is in an index's order.
-    slot_frame: Option<&'a [u32]>,
+    index: SearchIndex<'a>,
+    slot_frame: &'a [u32],
     features: &'a [f32],
     strides: Strides,
     frames: u32,
@@ -101,8 +100,6 @@ struct Ctx<'a> {
     speed: &'a [f32],
     kernel: Kernel,
     query: &'a Query<'a>,
-    /// Blocks are scored with `Scratch::indexed` (the index's dimension order).
-    indexed: bool,
     /// The filter accepts every frame (node summaries need not be checked).
     trivial_filter: bool,
 }
@@ -120,41 +117,27 @@ fn valid(db: &Database, q: &Query) -> bool {
 }
 
 impl<'a> Ctx<'a> {
+    /// A search of the database's index (its features and filter channels in slot
+    /// order), with `scratch.indexed` set for the query.
     fn new(db: &'a Database, kernel: Kernel, query: &'a Query<'a>) -> Ctx<'a> {
+        let index = db.index();
         Ctx {
-            db,
-            slot_frame: None,
-            features: db.features(),
+            index,
+            slot_frame: index.slot_frame(),
+            features: index.features(),
             strides: Strides {
-                dim: db.padded_frames(),
-                block: BLOCK,
+                dim: BLOCK,
+                block: BLOCK * index.dims(),
             },
             frames: db.frames() as u32,
-            flags: db.frame_flags(),
-            tags: db.frame_tags(),
-            stop: db.stop_distance(),
-            speed: db.speed(),
+            flags: index.flags(),
+            tags: index.tags(),
+            stop: index.stop(),
+            speed: index.speed(),
             kernel,
             query,
-            indexed: false,
             trivial_filter: *query.filter == super::query::Filter::default(),
         }
-    }
-
-    /// The same search over an index's reordered copy of the data.
-    fn over_index(mut self, index: &'a SearchIndex) -> Ctx<'a> {
-        self.slot_frame = Some(&index.slot_frame);
-        self.features = &index.features;
-        self.strides = Strides {
-            dim: BLOCK,
-            block: BLOCK * index.dims,
-        };
-        self.flags = &index.flags;
-        self.tags = &index.tags;
-        self.stop = &index.stop;
-        self.speed = &index.speed;
-        self.indexed = true;
-        self
     }
 
     /// Whether the filter accepts the frame in `slot`.
@@ -169,27 +152,26 @@ impl<'a> Ctx<'a> {
         )
     }
 
-    /// Seeds the best with the current frame, if the filter accepts it (always scored in
-    /// the database's own order, with the same kernel, so its cost is bit-identical).
+    /// Seeds the best with the current frame, if the filter accepts it (scored in its
+    /// block with the same kernel as every other frame, so its cost is bit-identical).
     fn seed(&self, scratch: &mut Scratch) -> Best {
         let mut best = Best::within(self.query.max_cost);
-        let db = self.db;
         if let Some(c) = self.query.current {
-            let i = c as usize;
-            let ok = self.query.filter.admits(db, i);
-            if ok {
+            let slot = self
+                .index
+                .frame_slot()
+                .get(c as usize)
+                .map_or(usize::MAX, |&s| s as usize);
+            if slot < self.slot_frame.len() && self.accepts(slot, c) {
                 self.kernel.block_costs(
-                    db.features(),
-                    Strides {
-                        dim: db.padded_frames(),
-                        block: BLOCK,
-                    },
-                    i / BLOCK,
-                    &scratch.active,
+                    self.features,
+                    self.strides,
+                    slot / BLOCK,
+                    &scratch.indexed,
                     f32::INFINITY,
                     &mut scratch.costs,
                 );
-                best.offer(scratch.costs[i % BLOCK], c);
+                best.offer(scratch.costs[slot % BLOCK], c);
             }
         }
         best
@@ -213,16 +195,11 @@ impl<'a> Ctx<'a> {
         // A frame is offered when `cost + bias` may tie or beat the best (the exact
         // comparison happens in `offer`).
         let bound = room(best.cost, self.query.transition_cost) * (1.0 + 1e-6) + f32::MIN_POSITIVE;
-        let active = if self.indexed {
-            &scratch.indexed
-        } else {
-            &scratch.active
-        };
         if !self.kernel.block_costs(
             self.features,
             self.strides,
             block,
-            active,
+            &scratch.indexed,
             bound,
             &mut scratch.costs,
         ) {
@@ -231,10 +208,7 @@ impl<'a> Ctx<'a> {
         let first = block * BLOCK;
         for (i, &c) in scratch.costs.iter().enumerate() {
             let slot = first + i;
-            let f = match self.slot_frame {
-                Some(map) => map[slot],
-                None => slot as u32,
-            };
+            let f = self.slot_frame[slot];
             if f >= self.frames || c > bound || Some(f) == self.query.current {
                 continue;
             }
@@ -259,8 +233,8 @@ impl<'a> Ctx<'a> {
     }
 }
 
-/// The reference: scores every frame (with the kernel's early exit) and applies the filter
-/// frame by frame.
+/// The reference: scores every frame (with the kernel's early exit, in the index's slot
+/// order) and applies the filter frame by frame.
 pub fn brute_force(
     db: &Database,
     kernel: Kernel,
@@ -276,6 +250,9 @@ pub fn brute_force(
     scratch.blocks_scored = 0;
     scratch.nodes_bounded = 0;
     let ctx = Ctx::new(db, kernel, query);
+    scratch
+        .indexed
+        .remap(&scratch.active, ctx.index.dim_position());
     let mut best = ctx.seed(scratch);
     for block in 0..db.padded_frames() / BLOCK {
         ctx.scan_block(block, &mut best, scratch);
@@ -288,8 +265,7 @@ pub fn brute_force(
 #[inline]
 fn bound_nodes(
     kernel: Kernel,
-    level: &Level,
-    dims: usize,
+    level: &LevelBoxes,
     range: std::ops::Range<usize>,
     active: &ActiveDims,
     limit: f32,
@@ -298,8 +274,8 @@ fn bound_nodes(
     let first_group = range.start / FANOUT;
     let mut lanes = [0.0f32; FANOUT];
     for (g, out) in out[..range.len()].chunks_mut(FANOUT).enumerate() {
-        let base = (first_group + g) * dims * FANOUT;
-        if kernel.box_bounds(&level.lo, &level.hi, base, active, limit, &mut lanes) {
+        let base = (first_group + g) * level.dims * FANOUT;
+        if kernel.box_bounds(level.lo, level.hi, base, active, limit, &mut lanes) {
             out.copy_from_slice(&lanes[..out.len()]);
         } else {
             out.fill(f32::INFINITY);
@@ -345,13 +321,12 @@ impl Allowance for Blocks {
 /// first, the result is the best found so far, marked not exact.
 pub fn search(
     db: &Database,
-    index: &SearchIndex,
     kernel: Kernel,
     query: &Query,
     scratch: &mut Scratch,
     allowance: &mut impl Allowance,
 ) -> SearchResult {
-    if !valid(db, query) || index.dims != db.dims() || index.frames != db.frames() {
+    if !valid(db, query) {
         return SearchResult::InvalidQuery;
     }
     scratch
@@ -359,18 +334,16 @@ pub fn search(
         .set(query.features, query.multipliers, db.dim_spread());
     scratch.blocks_scored = 0;
     scratch.nodes_bounded = 0;
-    let ctx = Ctx::new(db, kernel, query).over_index(index);
+    let ctx = Ctx::new(db, kernel, query);
+    let index = ctx.index;
     // Bound with principal-axis boxes when the query uses the multipliers they are for.
-    let pca = index
-        .pca
-        .as_ref()
-        .filter(|p| p.multipliers.as_slice() == query.multipliers);
-    scratch.indexed.remap(&scratch.active, &index.dim_position);
+    let pca = index.pca().filter(|p| p.multipliers == query.multipliers);
+    scratch.indexed.remap(&scratch.active, index.dim_position());
     if let Some(p) = pca {
         let k = p.k();
         scratch.rotated_query.resize(k, 0.0);
         rotate(
-            &p.rotation,
+            p.rotation,
             k,
             |j| query.features[p.dims[j] as usize],
             &mut scratch.rotated_query,
@@ -378,17 +351,15 @@ pub fn search(
         scratch.rotated.set_unit(&scratch.rotated_query);
     }
     let mut best = ctx.seed(scratch);
-    let top = index.levels.len() - 1;
+    let top = index.levels() - 1;
     let bounds = match pca {
         Some(p) => Bounds {
-            levels: p.levels_for(query.filter),
-            dims: p.k(),
+            set: p.boxes_for(query.filter),
             rotated: true,
             slack: p.rounding_slack(query.features),
         },
         None => Bounds {
-            levels: &index.levels,
-            dims: index.dims,
+            set: BoxSet::Original,
             rotated: false,
             slack: 0.0,
         },
@@ -396,9 +367,8 @@ pub fn search(
     let exact = descend(
         &bounds,
         &ctx,
-        index,
         top,
-        0..index.levels[top].nodes,
+        0..index.nodes(top),
         &mut best,
         scratch,
         allowance,
@@ -417,9 +387,8 @@ fn room(best: f32, bias: f32) -> f32 {
 }
 
 /// Which boxes bound the nodes: the original ones, or the principal-axis ones.
-struct Bounds<'a> {
-    levels: &'a [Level],
-    dims: usize,
+struct Bounds {
+    set: BoxSet,
     rotated: bool,
     /// How far rounding may have moved the query and the frames in the boxes' coordinates
     /// (Euclidean, a bound): 0 for the original coordinates, where a box's bound and its
@@ -427,7 +396,7 @@ struct Bounds<'a> {
     slack: f32,
 }
 
-impl Bounds<'_> {
+impl Bounds {
     /// The largest box bound that may hold a frame tying or beating `best`: the room left
     /// by the bias, the relative margin, and the rounding slack (a bound `b` holds frames
     /// at distance at least `(√b − slack)²`).
@@ -455,7 +424,6 @@ impl Bounds<'_> {
 fn descend(
     bounds: &Bounds,
     ctx: &Ctx,
-    index: &SearchIndex,
     level: usize,
     range: std::ops::Range<usize>,
     best: &mut Best,
@@ -464,8 +432,8 @@ fn descend(
 ) -> bool {
     const MAX: usize = 64;
     debug_assert!(range.len() <= MAX);
-    let lv = &index.levels[level];
-    let bx = &bounds.levels[level];
+    let summaries = ctx.index.summaries(level);
+    let bx = ctx.index.boxes(bounds.set, level);
     let mut lb = [0.0f32; MAX];
     let active = if bounds.rotated {
         &scratch.rotated
@@ -475,15 +443,7 @@ fn descend(
     let bias = ctx.query.transition_cost;
     // Nodes with a bound above this cannot hold a frame that ties or beats the best.
     let limit = bounds.limit(best.cost, bias);
-    bound_nodes(
-        ctx.kernel,
-        bx,
-        bounds.dims,
-        range.clone(),
-        active,
-        limit,
-        &mut lb,
-    );
+    bound_nodes(ctx.kernel, &bx, range.clone(), active, limit, &mut lb);
     scratch.nodes_bounded += range.len() as u64;
     // Candidates: nodes whose bound may beat the best so far and whose frames the filter
     // may accept; visited nearest first.
@@ -496,9 +456,9 @@ fn descend(
             && if ctx.trivial_filter {
                 // Only nodes without frames (empty boxes) are infinitely far, unless the
                 // query's values overflow the bound; then the summary decides.
-                bound < f32::INFINITY || lv.summary[range.start + i].frames > 0
+                bound < f32::INFINITY || summaries[range.start + i].frames > 0
             } else {
-                lv.may_pass(range.start + i, ctx.query.filter)
+                summaries[range.start + i].may_pass(ctx.query.filter)
             }
         {
             order[n] = (u64::from(bound.to_bits()) << 8) | i as u64;
@@ -528,24 +488,15 @@ fn descend(
         } else {
             if let Some(&next) = order.get(j + 1) {
                 // The next candidate's children: the start of their boxes' streams.
-                let bx = &bounds.levels[level - 1];
-                let at = (range.start + child(next)) * bounds.dims * FANOUT;
+                let bx = ctx.index.boxes(bounds.set, level - 1);
+                let at = (range.start + child(next)) * bx.dims * FANOUT;
                 let lead = PREFETCH_DIMS * FANOUT;
-                prefetch(&bx.lo, at..at + lead);
-                prefetch(&bx.hi, at..at + lead);
+                prefetch(bx.lo, at..at + lead);
+                prefetch(bx.hi, at..at + lead);
             }
-            let below = index.levels[level - 1].nodes;
+            let below = ctx.index.nodes(level - 1);
             let kids = node * FANOUT..((node + 1) * FANOUT).min(below);
-            if !descend(
-                bounds,
-                ctx,
-                index,
-                level - 1,
-                kids,
-                best,
-                scratch,
-                allowance,
-            ) {
+            if !descend(bounds, ctx, level - 1, kids, best, scratch, allowance) {
                 return false;
             }
         }

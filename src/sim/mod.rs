@@ -33,7 +33,7 @@ use crate::db::Database;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
 use crate::runtime::locomotion::{Crowd, LocomotionData, Settings};
-use crate::search::{Budget, SearchIndex};
+use crate::search::Budget;
 
 pub use scenario::Scenario;
 
@@ -302,7 +302,6 @@ impl CsvFiles {
 /// `output` asks for as it goes and keeping the frames it asks to keep.
 pub fn run(
     db: &Arc<Database>,
-    index: &Arc<SearchIndex>,
     scenario: &Scenario,
     settings: &Settings,
     threads: usize,
@@ -311,7 +310,7 @@ pub fn run(
 ) -> Result<(Recording, Box<dyn Ground>)> {
     scenario.validate().map_err(Error::InvalidArgument)?;
     let ground = scenario.build_ground();
-    let lib = LocomotionData::new(Arc::clone(db), Arc::clone(index))?;
+    let lib = LocomotionData::new(Arc::clone(db))?;
     let legs = lib.legs();
     let mut settings = settings.clone();
     settings.joints = true;

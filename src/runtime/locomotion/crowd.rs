@@ -98,10 +98,9 @@ pub struct FrameStats {
 /// use footfall::prelude::*;
 /// use glam::Vec3;
 ///
-/// let db = Database::open("tests/golden/tiny_v1.ffdb")?; // the tests' small database
-/// let index = SearchIndex::new(&db);
-/// // Validated once; owns the database and the index (or shares them: pass `Arc`s).
-/// let data = LocomotionData::new(db, index)?;
+/// let db = Database::open("tests/golden/tiny_v2.ffdb")?; // the tests' small database
+/// // Validated once; owns the database, its search index baked in (or shares it: pass an `Arc`).
+/// let data = LocomotionData::new(db)?;
 /// let mut crowd = Crowd::new(data, Settings::default(), 2, 100)?;
 /// let points = [Vec3::ZERO, Vec3::new(0.0, 0.0, 5.0), Vec3::new(3.0, 0.0, 8.0)];
 /// let id = crowd.spawn(Goal {
@@ -766,9 +765,9 @@ impl Crowd {
                 );
             }
         } else if !self.pending.is_empty() {
-            let b =
-                self.searcher
-                    .search_batch(&lib.db, &lib.index, &view, &mut self.results, budget);
+            let b = self
+                .searcher
+                .search_batch(&lib.db, &view, &mut self.results, budget);
             stats.blocks = b.blocks;
             // The wait is bounded: requests that would wait past `max_wait` run now, whatever
             // the budget (there are few: deferred ones are first in line next frame).
@@ -792,7 +791,6 @@ impl Crowd {
                     .resize(self.overdue.len(), SearchResult::Deferred);
                 let b = self.searcher.search_batch(
                     &lib.db,
-                    &lib.index,
                     &view,
                     &mut self.overdue_results,
                     Budget::Unlimited,
@@ -922,10 +920,7 @@ impl Crowd {
                     filter: debug::describe(&self.filters[c]),
                     desired: debug::trajectory(lib, traj.clone(), |d| query[d]),
                     matched: chosen.map_or_else(Vec::new, |f| {
-                        let features = lib.db.features();
-                        debug::trajectory(lib, traj.clone(), |d| {
-                            features[d * lib.padded + f as usize]
-                        })
+                        debug::trajectory(lib, traj.clone(), |d| lib.db.feature(f as usize, d))
                     }),
                     query: query.to_vec(),
                 });

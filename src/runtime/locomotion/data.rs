@@ -10,10 +10,9 @@ use glam::{Quat, Vec3};
 use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
 use crate::db::Database;
-use crate::db::format::StrideRecord;
+use crate::db::format::{RootColumn, StrideRecord, TrajectoryColumn};
 use crate::db::schema::SkeletonInfo;
 use crate::error::{Error, Result};
-use crate::search::SearchIndex;
 
 use super::TrajectorySamples;
 
@@ -138,16 +137,14 @@ pub(crate) fn joint_alignment(
     (Quat::from_rotation_arc((guess * b0).normalize(), a0) * guess).normalize()
 }
 
-/// A database ready for locomotion: the database and its search index (owned or shared
-/// through `Arc`), validated once, with what the frame loop derives from them (feature
+/// A database ready for locomotion: the database (owned or shared through `Arc`, its
+/// search index baked in), validated once, with what the frame loop derives from them (feature
 /// normalisation, leg rigs, skeleton alignments). A [`Crowd`](super::Crowd) is made from one.
 #[derive(Debug)]
 pub struct LocomotionData {
     pub(crate) db: Arc<Database>,
-    pub(crate) index: Arc<SearchIndex>,
     pub(crate) dims: usize,
     pub(crate) legs: usize,
-    pub(crate) padded: usize,
     pub(crate) trajectory: Range<usize>,
     pub(crate) facing: Range<usize>,
     pub(crate) time: Range<usize>,
@@ -166,25 +163,13 @@ pub struct LocomotionData {
 impl LocomotionData {
     /// Reads what the runtime needs from `db` and checks every value the frame loop reads
     /// (indices in range, values finite and in their domain; the trajectory groups, 1 to 8
-    /// legs) and that `index` was built for `db`.
+    /// legs, the search index's slot maps).
     ///
-    /// The library owns (or shares) the database and the index: pass them by value, or an
-    /// `Arc` to share them with other libraries or threads.
-    pub fn new(
-        db: impl Into<Arc<Database>>,
-        index: impl Into<Arc<SearchIndex>>,
-    ) -> Result<LocomotionData> {
-        let (db, index) = (db.into(), index.into());
+    /// The library owns (or shares) the database: pass it by value, or an `Arc` to share
+    /// it with other libraries or threads.
+    pub fn new(db: impl Into<Arc<Database>>) -> Result<LocomotionData> {
+        let db = db.into();
         validate(&db)?;
-        if index.frames != db.frames() || index.dims != db.dims() {
-            return Err(Error::InvalidArgument(format!(
-                "the search index was built for another database ({} frames of {} dimensions; the database has {} of {})",
-                index.frames,
-                index.dims,
-                db.frames(),
-                db.dims()
-            )));
-        }
         let schema = db.schema();
         let group = |name: &str| -> Result<Range<usize>> {
             schema
@@ -332,13 +317,11 @@ impl LocomotionData {
             schema.times.clone(),
             schema.mean.clone(),
         );
-        let (padded, stop_speed) = (db.padded_frames(), schema.stop_speed);
+        let stop_speed = schema.stop_speed;
         let mut lib = LocomotionData {
             db,
-            index,
             dims,
             legs,
-            padded,
             trajectory,
             facing,
             time,
@@ -359,11 +342,6 @@ impl LocomotionData {
     /// The database (an `Arc`: clone it to share the database).
     pub fn database(&self) -> &Arc<Database> {
         &self.db
-    }
-
-    /// The search index (an `Arc`: clone it to share the index).
-    pub fn index(&self) -> &Arc<SearchIndex> {
-        &self.index
     }
 
     /// Fills every skeleton's frame alignments to the others of its family.
@@ -422,7 +400,7 @@ impl LocomotionData {
                 if !k.is_multiple_of(every) || self.db.pose(c, f, &mut rot, &mut pos).is_err() {
                     continue;
                 }
-                let yaw = self.db.root_column(2)[span.first + f];
+                let yaw = self.db.root_column(RootColumn::Yaw)[span.first + f];
                 let inv = yaw_quat(-yaw);
                 for &r in &rig.roots {
                     rot[r] = inv * rot[r];
@@ -498,7 +476,7 @@ impl LocomotionData {
     /// The raw value of dimension `d` of `frame`.
     #[inline]
     pub(crate) fn raw(&self, d: usize, frame: usize) -> f32 {
-        self.denormalise(d, self.db.features()[d * self.padded + frame])
+        self.denormalise(d, self.db.feature(frame, d))
     }
 
     /// The raw value of a normalised value of dimension `d` (the inverse of `normalise`).
@@ -525,21 +503,21 @@ impl LocomotionData {
     #[inline]
     pub(crate) fn root_at(&self, span: &ClipSpan, t: f32) -> RootSample {
         let (g0, g1, u) = span.frames_at(t);
-        let col = |c: usize| {
+        let col = |c: RootColumn| {
             let v = self.db.root_column(c);
             v[g0] + (v[g1] - v[g0]) * u
         };
         RootSample {
-            position: Vec3::new(col(0), 0.0, col(1)),
-            yaw: col(2),
-            distance: col(3),
+            position: Vec3::new(col(RootColumn::X), 0.0, col(RootColumn::Z)),
+            yaw: col(RootColumn::Yaw),
+            distance: col(RootColumn::Distance),
         }
     }
 
     /// The distance the clip's root travels from local time `t` to global frame `end`
     /// (which may lie past the clip's end for a looping clip's wrapping stride).
     pub(crate) fn distance_to(&self, span: &ClipSpan, t: f32, end: i64) -> f32 {
-        let dist = self.db.root_column(3);
+        let dist = self.db.root_column(RootColumn::Distance);
         let last = span.first + span.frames - 1;
         let now = self.root_at(span, t).distance;
         let end_local = end - span.first as i64;
@@ -729,12 +707,20 @@ fn validate(db: &Database) -> Result<()> {
     // Values in their domain, not only finite: a damaged byte can make a finite 1e25 that
     // turns into NaN three operations later.
     let within = |v: f32, limit: f32| v.is_finite() && v.abs() <= limit;
-    for c in 0..4 {
+    for c in RootColumn::ALL {
         if let Some(f) = db.root_column(c)[..frames]
             .iter()
             .position(|&v| !within(v, MAX_TRANSLATION * 10.0))
         {
-            return bad(format!("root motion column {c} at frame {f}"));
+            return bad(format!("root motion column {c:?} at frame {f}"));
+        }
+    }
+    // The search index's slot maps: each frame's features are read through them.
+    let index = db.index();
+    let slot_frame = index.slot_frame();
+    for (f, &slot) in index.frame_slot()[..frames].iter().enumerate() {
+        if slot_frame.get(slot as usize) != Some(&(f as u32)) {
+            return bad(format!("search index: frame {f} has no slot"));
         }
     }
     let strides = db.strides();
@@ -761,12 +747,18 @@ fn validate(db: &Database) -> Result<()> {
             return bad(format!("leg {leg} frame {f}: stride index out of range"));
         }
         // Progression, offset x y z (metres), rotation offset (radians).
-        for (col, limit) in [(0, 100.0), (1, 1e3), (2, 1e3), (3, 1e3), (4, 100.0)] {
+        for (col, limit) in [
+            (TrajectoryColumn::Progression, 100.0),
+            (TrajectoryColumn::OffsetX, 1e3),
+            (TrajectoryColumn::OffsetY, 1e3),
+            (TrajectoryColumn::OffsetZ, 1e3),
+            (TrajectoryColumn::Rotation, 100.0),
+        ] {
             if let Some(f) = db.trajectory_column(col, leg)[..frames]
                 .iter()
                 .position(|&v| !within(v, limit))
             {
-                return bad(format!("leg {leg} frame {f}: trajectory column {col}"));
+                return bad(format!("leg {leg} frame {f}: trajectory column {col:?}"));
             }
         }
     }

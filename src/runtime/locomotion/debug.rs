@@ -180,9 +180,8 @@ fn cost(
     frame: usize,
     dims: std::ops::Range<usize>,
 ) -> f32 {
-    let features = lib.db.features();
     dims.map(|d| {
-        let x = features[d * lib.padded + frame] - query[d];
+        let x = lib.db.feature(frame, d) - query[d];
         m[d] * x * x
     })
     .sum()

@@ -25,13 +25,14 @@ pub(super) struct Samples {
 
 pub(super) fn read_sample(lib: &LocomotionData, leg: usize, g: usize) -> (usize, TrajectorySample) {
     let db = &*lib.db;
-    let col = |c: usize| db.trajectory_column(c, leg)[g];
+    use crate::db::format::TrajectoryColumn as C;
+    let col = |c: C| db.trajectory_column(c, leg)[g];
     (
         db.trajectory_strides(leg)[g] as usize,
         TrajectorySample {
-            progression: col(0),
-            offset: Vec3::new(col(1), col(2), col(3)),
-            rotation_offset: col(4),
+            progression: col(C::Progression),
+            offset: Vec3::new(col(C::OffsetX), col(C::OffsetY), col(C::OffsetZ)),
+            rotation_offset: col(C::Rotation),
             flags: db.trajectory_flags(leg)[g] as u8,
         },
     )

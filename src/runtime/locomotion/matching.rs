@@ -57,10 +57,7 @@ pub(super) fn build_query(
     filter: &mut Filter,
 ) {
     let f = pb.frame as usize;
-    let features = lib.db.features();
-    for (d, v) in q.iter_mut().enumerate() {
-        *v = features[d * lib.padded + f];
-    }
+    lib.db.frame_features(f, q);
     let inv = yaw_quat(-body.yaw.value);
     let here = body.position;
     for (i, &dist) in lib.distances.iter().enumerate() {
@@ -90,7 +87,7 @@ pub(super) fn build_query(
         // Bad input upstream (it cannot come from a valid path): search on the pose alone.
         for (d, v) in q.iter_mut().enumerate() {
             if !v.is_finite() {
-                *v = features[d * lib.padded + f];
+                *v = lib.db.feature(f, d);
             }
         }
     }
@@ -184,10 +181,9 @@ pub(super) fn current_cost(
     multipliers: &[f32],
     frame: u32,
 ) -> f32 {
-    let features = lib.db.features();
     let mut cost = 0.0;
     for (d, (q, m)) in query.iter().zip(multipliers).enumerate() {
-        let v = q - features[d * lib.padded + frame as usize];
+        let v = q - lib.db.feature(frame as usize, d);
         cost += m * v * v;
     }
     if cost.is_finite() {
@@ -225,7 +221,6 @@ mod tests {
     use crate::runtime::locomotion::Facing;
     use crate::runtime::route::Route;
     use crate::runtime::spring::Spring;
-    use crate::search::SearchIndex;
 
     fn synth_db(names: &[&str]) -> Vec<u8> {
         let inputs: Vec<std::path::PathBuf> = names
@@ -246,8 +241,7 @@ mod tests {
     fn a_clips_own_path_gives_its_own_trajectory_features() {
         let bytes = synth_db(&["turn_right_90", "walk", "strafe_left", "start_stop"]);
         let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
-        let index = SearchIndex::new(&db);
-        let lib = LocomotionData::new(db.clone(), index).unwrap();
+        let lib = LocomotionData::new(db.clone()).unwrap();
         for clip in 0..db.clip_count() {
             let span = lib.clip_span(clip);
             for local in [0usize, 20, 50] {

@@ -89,7 +89,7 @@ pub(super) fn advance(
     if t > span.last() {
         if span.looping && span.frames > 1 && t >= span.frames as f32 {
             t -= span.frames as f32;
-            let dist = lib.db.root_column(3);
+            let dist = lib.db.root_column(crate::db::format::RootColumn::Distance);
             let last = span.first + span.frames - 1;
             let step = (dist[last] - dist[last - 1]).max(0.0);
             travelled = (dist[last] - old.distance).max(0.0)

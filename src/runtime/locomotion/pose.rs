@@ -266,7 +266,6 @@ mod tests {
     use super::*;
     use crate::db::Database;
     use crate::offline::bake::{BakeConfig, bake_to_bytes};
-    use crate::search::SearchIndex;
 
     /// A transition between a LAFAN1 take and its mirror image (the same joints, every rest
     /// offset reflected, so other joint frames) starts where the pose was going: every joint
@@ -282,8 +281,7 @@ mod tests {
         };
         let (bytes, _) = bake_to_bytes(&[take], &config, &|| {}).unwrap();
         let db = std::sync::Arc::new(Database::from_bytes(&bytes).unwrap());
-        let index = SearchIndex::new(&db);
-        let lib = LocomotionData::new(db.clone(), index).unwrap();
+        let lib = LocomotionData::new(db.clone()).unwrap();
         let (a, b) = (0, 1);
         let (sa, sb) = (lib.clip_span(a), lib.clip_span(b));
         assert_ne!(sa.skeleton, sb.skeleton, "the mirror has its own skeleton");
