@@ -9,12 +9,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::Vec3;
+use glam::{Quat, Vec3};
 use rayon::prelude::*;
 use zerocopy::IntoBytes;
 use zerocopy::little_endian::{F32, I32, U32, U64};
 
-use crate::anim::{Clip, PoseColumns, Skeleton};
+use crate::anim::fk::pose_to_model;
+use crate::anim::{Clip, Skeleton};
 use crate::db::format::{
     BLOCK, ClipRecord, Counts, Layout, RootColumn, SectionKind, StrideRecord, TRAJECTORY_COLUMNS,
     TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, align_up, clip_flags, dequantise,
@@ -505,41 +506,49 @@ fn skeleton_key(s: &Skeleton) -> SkeletonKey {
         .collect()
 }
 
-/// Per-clip pose bytes and the largest joint error they introduce.
+/// Per-clip pose bytes and the largest joint error they introduce (both poses, original and
+/// decoded, taken to model space frame by frame: no whole-clip copies).
 fn encode_poses(clip: &Clip, translated: &[usize]) -> (Vec<u8>, f32) {
     let n = clip.frames();
     let joints = clip.skeleton.joint_count();
     let mut bytes = Vec::with_capacity(align_up(n * (8 * joints + 12 * translated.len()), 8));
-    let mut decoded = PoseColumns::identity(joints, n);
+    let parents: Vec<Option<usize>> = clip.skeleton.joints.iter().map(|j| j.parent).collect();
+    let order: Vec<usize> = (0..joints).collect();
+    let rest: Vec<Vec3> = clip.skeleton.joints.iter().map(|j| j.offset).collect();
+    let mut is_translated = vec![false; joints];
+    for &j in translated {
+        is_translated[j] = true;
+    }
+    let (mut rot, mut pos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let (mut drot, mut dpos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let (mut mrot, mut mpos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let (mut nrot, mut npos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let mut err = 0.0f32;
     for f in 0..n {
         for j in 0..joints {
             let q = quantise(clip.local.rotation(j, f));
             for c in q {
                 bytes.extend_from_slice(&c.to_le_bytes());
             }
-            decoded.set(j, f, dequantise(q), clip.skeleton.joints[j].offset);
+            rot[j] = clip.local.rotation(j, f);
+            pos[j] = clip.local.translation(j, f);
+            drot[j] = dequantise(q);
+            dpos[j] = if is_translated[j] { pos[j] } else { rest[j] };
+        }
+        pose_to_model(&parents, &order, &rot, &pos, &mut mrot, &mut mpos);
+        pose_to_model(&parents, &order, &drot, &dpos, &mut nrot, &mut npos);
+        for (a, b) in mpos.iter().zip(&npos) {
+            err = err.max((*a - *b).length());
         }
     }
     for f in 0..n {
         for &j in translated {
-            let t = clip.local.translation(j, f);
-            for c in t.to_array() {
+            for c in clip.local.translation(j, f).to_array() {
                 bytes.extend_from_slice(&c.to_le_bytes());
             }
-            decoded.set_translation(j, f, t);
         }
     }
     bytes.resize(align_up(bytes.len(), 8), 0);
-    let mut a = PoseColumns::default();
-    let mut b = PoseColumns::default();
-    crate::anim::fk::forward_kinematics(&clip.skeleton, &clip.local, &mut a);
-    crate::anim::fk::forward_kinematics(&clip.skeleton, &decoded, &mut b);
-    let mut err = 0.0f32;
-    for f in 0..n {
-        for j in 0..joints {
-            err = err.max((a.translation(j, f) - b.translation(j, f)).length());
-        }
-    }
     (bytes, err)
 }
 

@@ -3,6 +3,7 @@
 //! the node summaries, as the sections the file stores them in.
 
 use half::f16;
+use rayon::prelude::*;
 use zerocopy::IntoBytes;
 use zerocopy::little_endian::{F32, U32};
 
@@ -148,18 +149,23 @@ fn boxes(
         let mut lo = vec![f32::INFINITY; dims * groups * FANOUT];
         let mut hi = vec![f32::NEG_INFINITY; dims * groups * FANOUT];
         for n in 0..count {
-            for d in 0..dims {
-                let at = box_at(d, n, dims);
-                if li == 0 {
-                    for slot in n * BLOCK..(n + 1) * BLOCK {
-                        if !include(slot) {
-                            continue;
-                        }
+            if li == 0 {
+                for slot in n * BLOCK..(n + 1) * BLOCK {
+                    if !include(slot) {
+                        continue;
+                    }
+                    for d in 0..dims {
+                        let at = box_at(d, n, dims);
                         let v = coord(slot, d);
                         lo[at] = lo[at].min(v);
                         hi[at] = hi[at].max(v);
                     }
-                } else {
+                }
+                continue;
+            }
+            for d in 0..dims {
+                let at = box_at(d, n, dims);
+                {
                     // The children's half-precision boxes already enclose their frames.
                     let below = &out[li - 1];
                     for c in n * FANOUT..((n + 1) * FANOUT).min(nodes[li - 1]) {
@@ -297,7 +303,23 @@ pub fn build(input: &IndexInput, layout: Layout) -> BuiltIndex {
         (Layout::KdTree, Some((dims_a, _, _, rotated))) => {
             kd::kd_slots(frames, padded, rotated, &vec![1.0; dims_a.len()])
         }
-        (Layout::KdTree, None) => kd::kd_slots(frames, padded, input.features, input.multipliers),
+        (Layout::KdTree, None) => {
+            // The weighted dimensions, frame-major.
+            let split: Vec<usize> = (0..dims).filter(|&d| input.multipliers[d] > 0.0).collect();
+            let weights: Vec<f32> = split.iter().map(|&d| input.multipliers[d]).collect();
+            let mut points = vec![0.0f32; split.len() * frames];
+            if !split.is_empty() {
+                points
+                    .par_chunks_mut(split.len())
+                    .enumerate()
+                    .for_each(|(f, p)| {
+                        for (v, &d) in p.iter_mut().zip(&split) {
+                            *v = input.column(d)[f];
+                        }
+                    });
+            }
+            kd::kd_slots(frames, padded, &points, &weights)
+        }
     };
     let mut frame_slot = vec![u32::MAX; padded];
     for (slot, &f) in slot_frame.iter().enumerate() {
@@ -311,14 +333,19 @@ pub fn build(input: &IndexInput, layout: Layout) -> BuiltIndex {
     let mut dim_order = default.dims().to_vec();
     dim_order.extend((0..dims as u32).filter(|&d| m[d as usize] <= 0.0));
     let mut features = vec![0.0f32; dims * padded];
-    for (p, &d) in dim_order.iter().enumerate() {
-        let col = input.column(d as usize);
-        for (slot, &f) in slot_frame.iter().enumerate() {
-            if f != u32::MAX {
-                features[((slot / BLOCK) * dims + p) * BLOCK + slot % BLOCK] = col[f as usize];
+    features
+        .par_chunks_mut(dims * BLOCK)
+        .zip(slot_frame.par_chunks(BLOCK))
+        .for_each(|(block, frames)| {
+            for (p, &d) in dim_order.iter().enumerate() {
+                let col = input.column(d as usize);
+                for (i, &f) in frames.iter().enumerate() {
+                    if f != u32::MAX {
+                        block[p * BLOCK + i] = col[f as usize];
+                    }
+                }
             }
-        }
-    }
+        });
     let gather = |col: &[u32]| -> Vec<u32> {
         slot_frame
             .iter()
@@ -379,27 +406,40 @@ pub fn build(input: &IndexInput, layout: Layout) -> BuiltIndex {
     let summaries: Vec<Summary> = levels.into_iter().flatten().collect();
 
     let real = |slot: usize| slot_frame[slot] != u32::MAX;
-    let original = boxes(&nodes, dims, real, |slot, p| {
-        features[((slot / BLOCK) * dims + p) * BLOCK + slot % BLOCK]
-    });
-    let mut sets = vec![original];
+    let original = || {
+        boxes(&nodes, dims, real, |slot, p| {
+            features[((slot / BLOCK) * dims + p) * BLOCK + slot % BLOCK]
+        })
+    };
     let top = nodes.len() - 1;
     let mut tables_pca: (Vec<u32>, Vec<f32>, Vec<FlagCondition>, f32) =
         (Vec::new(), Vec::new(), Vec::new(), 0.0);
     let (loc_weights, loc_lo, loc_inv);
+    let mut sets;
     if let Some((dims_a, rotation, _, rotated)) = axes {
         let k = dims_a.len();
-        let rotated_at = |slot: usize, d: usize| rotated[d * padded + slot_frame[slot] as usize];
-        sets.push(boxes(&nodes, k, real, rotated_at));
+        let rotated_at = |slot: usize, d: usize| rotated[slot_frame[slot] as usize * k + d];
         let conds = conditions(&input.flags[..frames]);
-        for c in &conds {
-            sets.push(boxes(
-                &nodes,
-                k,
-                |slot| real(slot) && c.admits(flags[slot]),
-                rotated_at,
-            ));
-        }
+        // Every box set at once (each on its own), in set order.
+        let everything = FlagCondition {
+            require: 0,
+            forbid: 0,
+        };
+        let principal: Vec<Vec<Boxes>> = std::iter::once(everything)
+            .chain(conds.iter().copied())
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map(|c| {
+                boxes(
+                    &nodes,
+                    k,
+                    |slot| real(slot) && c.admits(flags[slot]),
+                    rotated_at,
+                )
+            })
+            .collect();
+        sets = vec![original()];
+        sets.extend(principal);
         let max_norm = (0..frames)
             .map(|f| {
                 dims_a
@@ -418,6 +458,7 @@ pub fn build(input: &IndexInput, layout: Layout) -> BuiltIndex {
         });
         tables_pca = (dims_a, rotation, conds, max_norm);
     } else {
+        sets = vec![original()];
         (loc_weights, loc_lo, loc_inv) = locality(dims, &sets[0][top], nodes[top], dims, |a, d| {
             if dim_order.get(a).is_some_and(|&x| x as usize == d) {
                 1.0

@@ -1,5 +1,7 @@
 //! Principal axes of the enabled feature dimensions (for the index's rotated boxes).
 
+use rayon::prelude::*;
+
 use super::build::IndexInput;
 use super::rotate;
 
@@ -66,7 +68,7 @@ fn symmetric_eigenvectors(mut a: Vec<f64>, k: usize) -> Vec<f64> {
 }
 
 /// Enabled dimensions, rotation (`k × k`), the multipliers it is for, and every frame's
-/// rotated coordinates (column-major, `k × padded`).
+/// rotated coordinates (frame-major: frame `f`'s `k` coordinates at `f·k`).
 pub(super) type Axes = (Vec<u32>, Vec<f32>, Vec<f32>, Vec<f32>);
 
 /// The principal axes of the enabled dimensions and every frame's rotated coordinates;
@@ -90,16 +92,30 @@ pub(super) fn principal_axes(input: &IndexInput) -> Option<Axes> {
         .iter()
         .map(|c| samples.iter().map(|&f| c[f] as f64).sum::<f64>() / n)
         .collect();
-    let mut cov = vec![0.0f64; k * k];
-    let mut x = vec![0.0f64; k];
-    for &f in &samples {
-        for i in 0..k {
-            x[i] = cols[i][f] as f64 - mean[i];
-        }
-        for i in 0..k {
-            for j in i..k {
-                cov[i * k + j] += x[i] * x[j];
+    // Partial sums over fixed chunks of samples, in parallel, added in chunk order: the
+    // same bits on any number of threads.
+    let partials: Vec<Vec<f64>> = samples
+        .par_chunks(4096)
+        .map(|chunk| {
+            let mut cov = vec![0.0f64; k * k];
+            let mut x = vec![0.0f64; k];
+            for &f in chunk {
+                for i in 0..k {
+                    x[i] = cols[i][f] as f64 - mean[i];
+                }
+                for i in 0..k {
+                    for j in i..k {
+                        cov[i * k + j] += x[i] * x[j];
+                    }
+                }
             }
+            cov
+        })
+        .collect();
+    let mut cov = vec![0.0f64; k * k];
+    for p in &partials {
+        for (c, v) in cov.iter_mut().zip(p) {
+            *c += v;
         }
     }
     for i in 0..k {
@@ -111,14 +127,13 @@ pub(super) fn principal_axes(input: &IndexInput) -> Option<Axes> {
     let rotation: Vec<f32> = (0..k * k)
         .map(|at| rot64[(at % k) * k + at / k] as f32)
         .collect();
+    // Frame by frame in parallel, with the function queries are rotated with (so frames
+    // and queries round alike); frame-major, so a frame's coordinates are contiguous.
     let mut rotated = vec![0.0f32; k * padded];
-    let mut r = vec![0.0f32; k];
-    for f in 0..frames {
-        rotate(&rotation, k, |j| cols[j][f], &mut r);
-        for (i, &v) in r.iter().enumerate() {
-            rotated[i * padded + f] = v;
-        }
-    }
+    rotated[..k * frames]
+        .par_chunks_mut(k)
+        .enumerate()
+        .for_each(|(f, out)| rotate(&rotation, k, |j| cols[j][f], out));
     Some((dims, rotation, m, rotated))
 }
 
