@@ -334,8 +334,12 @@ fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
     let analysis = analyse(&c.clip, &AnalysisOptions::default());
     let features = clip_features(&c.clip, &analysis, &config.features);
     let frame_tags = frame_tag_bits(&c.clip, &analysis.plants);
+    // The model-space poses served the analysis and the features; the file stores the
+    // local ones.
+    let mut clip = c.clip;
+    clip.model = crate::anim::PoseColumns::default();
     Prepared {
-        clip: c.clip,
+        clip,
         analysis,
         features,
         tags: c.tags,
