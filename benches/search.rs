@@ -15,8 +15,8 @@ use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_imported, bake_to_bytes};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::search::{
-    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
-    brute_force, search,
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, brute_force,
+    search,
 };
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 
@@ -128,7 +128,7 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
     g.bench_function("pruned", |b| {
         b.iter(|| {
             i += 1;
-            black_box(search(db, k, &query(i), &mut s, &mut Unlimited))
+            black_box(search(db, k, &query(i), &mut s, Budget::Unlimited))
         })
     });
     // The peer: kiddo on the same points (the active dimensions, already weighted).
@@ -151,7 +151,7 @@ fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {
             k,
             &Query::new(full, &m, &filter),
             &mut s,
-            &mut Unlimited,
+            Budget::Unlimited,
         );
         let ours = ours.best().unwrap();
         assert!(
@@ -278,7 +278,7 @@ fn growth(c: &mut Criterion) {
             b.iter(|| {
                 i += 1;
                 let q = Query::new(&qs[i % 256], &m, &filter);
-                black_box(search(&db, k, &q, &mut s, &mut Unlimited))
+                black_box(search(&db, k, &q, &mut s, Budget::Unlimited))
             })
         });
         g.finish();
@@ -302,7 +302,7 @@ fn growth(c: &mut Criterion) {
                     k,
                     &q,
                     &mut Scratch::new(db.dims()),
-                    &mut Unlimited,
+                    Budget::Unlimited,
                 ))
             })
         });
@@ -322,7 +322,7 @@ fn growth(c: &mut Criterion) {
                             k,
                             &q,
                             &mut Scratch::new(db.dims()),
-                            &mut Unlimited,
+                            Budget::Unlimited,
                         ))
                     })
                 },

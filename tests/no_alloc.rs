@@ -8,8 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_to_bytes};
 use footfall::search::{
-    Budget, Filter, Kernel, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
-    brute_force, search,
+    Budget, Filter, Kernel, Query, Request, Scratch, SearchResult, Searcher, brute_force, search,
 };
 
 struct Counting;
@@ -64,7 +63,7 @@ fn searches_and_batches_do_not_allocate_per_query() {
     };
     let mut s = Scratch::new(dims);
     // Warm up, then count.
-    let _ = search(&db, Kernel::best(), &query(0), &mut s, &mut Unlimited);
+    let _ = search(&db, Kernel::best(), &query(0), &mut s, Budget::Unlimited);
     let before = allocations();
     for i in 0..1000 {
         std::hint::black_box(search(
@@ -72,7 +71,7 @@ fn searches_and_batches_do_not_allocate_per_query() {
             Kernel::best(),
             &query(i),
             &mut s,
-            &mut Unlimited,
+            Budget::Unlimited,
         ));
         std::hint::black_box(brute_force(&db, Kernel::best(), &query(i), &mut s));
     }

@@ -3,6 +3,7 @@
 //! random weights and filters, defined results for bad input, and batches within budgets.
 
 use std::path::PathBuf;
+use std::time::Duration;
 use std::sync::OnceLock;
 
 use footfall::db::Database;
@@ -13,8 +14,8 @@ use footfall::search::index::BoxSet;
 use footfall::search::index::build::{f16_down, f16_up};
 use footfall::search::kernel::ActiveDims;
 use footfall::search::{
-    Blocks, Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher,
-    Strides, Unlimited, brute_force, search,
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Strides,
+    brute_force, search,
 };
 use half::f16;
 use proptest::prelude::*;
@@ -332,7 +333,7 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         for k in Kernel::available() {
             let reference = brute_force(db, k, &query, &mut s);
             for index in [db, temporal] {
-                let pruned = search(index, k, &query, &mut s, &mut Unlimited);
+                let pruned = search(index, k, &query, &mut s, Budget::Unlimited);
                 assert_eq!(
                     pruned,
                     reference,
@@ -425,7 +426,7 @@ fn ties_under_a_large_transition_cost_go_to_the_lowest_frame() {
                     ties += 1;
                 }
                 for index in [db, temporal] {
-                    let pruned = search(index, k, &query, &mut s, &mut Unlimited);
+                    let pruned = search(index, k, &query, &mut s, Budget::Unlimited);
                     assert_eq!(
                         pruned,
                         reference,
@@ -449,7 +450,7 @@ fn bad_queries_and_empty_filters_have_defined_results() {
     let mut s = Scratch::new(dims);
     let run = |query: &Query, s: &mut Scratch| {
         let a = brute_force(db, Kernel::best(), query, s);
-        let b = search(db, Kernel::best(), query, s, &mut Unlimited);
+        let b = search(db, Kernel::best(), query, s, Budget::Unlimited);
         assert_eq!(a, b);
         a
     };
@@ -590,8 +591,14 @@ fn bad_queries_and_empty_filters_have_defined_results() {
     assert_eq!(r.best().unwrap().frame, 777);
     assert_eq!(r.best().unwrap().cost, 0.0);
     // A search cut short says so.
-    let r = search(db, Kernel::best(), &base, &mut s, &mut Blocks(1));
+    let r = search(db, Kernel::best(), &base, &mut s, Budget::Blocks(1));
     assert!(!r.is_exact());
+    // A time budget already spent stops at the first block; a generous one completes,
+    // with brute force's answer.
+    let r = search(db, Kernel::best(), &base, &mut s, Budget::Time(Duration::ZERO));
+    assert!(!r.is_exact());
+    let r = search(db, Kernel::best(), &base, &mut s, Budget::Time(Duration::from_secs(60)));
+    assert_eq!(r, brute_force(db, Kernel::best(), &base, &mut s));
 }
 
 fn requests<'a>(queries: &'a [Vec<f32>], m: &'a [f32], filter: &'a Filter) -> Vec<Request<'a>> {
@@ -632,7 +639,7 @@ fn batches_match_single_searches_and_respect_budgets_and_priorities() {
     let mut s = Scratch::new(dims);
     let single: Vec<SearchResult> = reqs
         .iter()
-        .map(|r| search(db, Kernel::best(), &r.query, &mut s, &mut Unlimited))
+        .map(|r| search(db, Kernel::best(), &r.query, &mut s, Budget::Unlimited))
         .collect();
     for threads in [1, 2] {
         let searcher = Searcher::new(threads, dims, 200).unwrap();

@@ -177,7 +177,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
     }
     // Search it: the pruned search against brute force on the database's own frames with
     // noise, transitions only.
-    use footfall::search::{Filter, Kernel, Query, Scratch, Unlimited, brute_force, search};
+    use footfall::search::{Budget, Filter, Kernel, Query, Scratch, brute_force, search};
     let queries = super::search::real_queries(&db, 1000, 0.05, 11);
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
@@ -190,7 +190,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
         let a = brute_force(&db, kernel, &query, &mut scratch);
         brute_s += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let b = search(&db, kernel, &query, &mut scratch, &mut Unlimited);
+        let b = search(&db, kernel, &query, &mut scratch, Budget::Unlimited);
         pruned_s += t.elapsed().as_secs_f64();
         same += (a == b) as usize;
     }

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 
 use footfall::db::Database;
 use footfall::search::{
-    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Unlimited,
-    brute_force, search,
+    Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, brute_force,
+    search,
 };
 use footfall::{Error, Result};
 
@@ -143,7 +143,7 @@ pub fn search_file(db_path: &Path, queries: &Path, out: &Path, o: SearchOptions)
         let r = if brute {
             brute_force(&db, kernel, &query, &mut scratch)
         } else {
-            search(&db, kernel, &query, &mut scratch, &mut Unlimited)
+            search(&db, kernel, &query, &mut scratch, Budget::Unlimited)
         };
         match r {
             SearchResult::Found { best, exact } => {
@@ -272,13 +272,13 @@ pub fn bench(db_path: &Path) -> Result<()> {
     );
     let pruned_t = time_per_query(
         |i| {
-            std::hint::black_box(search(&temporal, kernel, &q(i), &mut s, &mut Unlimited));
+            std::hint::black_box(search(&temporal, kernel, &q(i), &mut s, Budget::Unlimited));
         },
         1000,
     );
     let pruned = time_per_query(
         |i| {
-            std::hint::black_box(search(&db, kernel, &q(i), &mut s, &mut Unlimited));
+            std::hint::black_box(search(&db, kernel, &q(i), &mut s, Budget::Unlimited));
         },
         1000,
     );

@@ -20,7 +20,7 @@ use crate::error::{Error, Result};
 
 use super::kernel::Kernel;
 use super::query::{Query, SearchResult};
-use super::scan::{Allowance, Scratch, Unlimited, search};
+use super::scan::{Allowance, Scratch, Unlimited, search_with};
 
 /// One request of a batch.
 #[derive(Debug, Clone, Copy)]
@@ -64,7 +64,7 @@ impl Requests for Vec<Request<'_>> {
     }
 }
 
-/// How much a batch may do.
+/// How much a search or a batch may do (the one budget type of the search API).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Budget {
     /// Everything, exactly.
@@ -305,14 +305,14 @@ fn run_one(
     deadline: Option<Instant>,
 ) -> SearchResult {
     if work.load(Ordering::Relaxed) == u64::MAX && deadline.is_none() {
-        return search(db, kernel, query, scratch, &mut Unlimited);
+        return search_with(db, kernel, query, scratch, &mut Unlimited);
     }
     let mut share = Shared {
         local: 0,
         work,
         deadline,
     };
-    let result = search(db, kernel, query, scratch, &mut share);
+    let result = search_with(db, kernel, query, scratch, &mut share);
     if share.local > 0 && work.load(Ordering::Relaxed) != u64::MAX {
         work.fetch_add(share.local, Ordering::Relaxed);
     }

@@ -18,4 +18,4 @@ pub use index::{Layout, SearchIndex};
 pub use kernel::Kernel;
 pub use kernel::Strides;
 pub use query::{Filter, Match, Query, SearchResult};
-pub use scan::{Allowance, Blocks, Scratch, Unlimited, brute_force, search};
+pub use scan::{Scratch, brute_force, search};

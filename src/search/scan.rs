@@ -1,8 +1,11 @@
 //! One query: brute force (the reference) and the pruned, exact search.
 
+use std::time::Instant;
+
 use crate::db::Database;
 use crate::db::format::BLOCK;
 
+use super::batch::Budget;
 use super::index::{BoxSet, FANOUT, LevelBoxes, SearchIndex, rotate};
 use super::kernel::{ActiveDims, Kernel, Strides};
 use super::query::{Match, Query, SearchResult};
@@ -284,14 +287,14 @@ fn bound_nodes(
 }
 
 /// How much work a search may still do: asked before every block it scores.
-pub trait Allowance {
+pub(crate) trait Allowance {
     /// Whether one more block may be scored.
     fn next_block(&mut self) -> bool;
 }
 
 /// No limit: the search always completes.
 #[derive(Debug, Clone, Copy, Default)]
-pub struct Unlimited;
+pub(crate) struct Unlimited;
 
 impl Allowance for Unlimited {
     #[inline]
@@ -302,7 +305,7 @@ impl Allowance for Unlimited {
 
 /// At most this many blocks.
 #[derive(Debug, Clone, Copy)]
-pub struct Blocks(pub u64);
+pub(crate) struct Blocks(pub u64);
 
 impl Allowance for Blocks {
     #[inline]
@@ -315,11 +318,55 @@ impl Allowance for Blocks {
     }
 }
 
+/// Until a deadline, checked every [`DEADLINE_CHECK`] blocks.
+struct Deadline {
+    at: Instant,
+    left: u32,
+}
+
+/// Blocks scored between two looks at the clock of a time budget.
+const DEADLINE_CHECK: u32 = 16;
+
+impl Allowance for Deadline {
+    #[inline]
+    fn next_block(&mut self) -> bool {
+        if self.left == 0 {
+            if Instant::now() >= self.at {
+                return false;
+            }
+            self.left = DEADLINE_CHECK;
+        }
+        self.left -= 1;
+        true
+    }
+}
+
 /// The pruned, exact search: best-first descent of the index, skipping every node whose
 /// box is farther than the best cost so far or whose frames the filter rules out. Returns
-/// the same frame and cost as [`brute_force`] with the same kernel. If `allowance` runs out
+/// the same frame and cost as [`brute_force`] with the same kernel. If the budget runs out
 /// first, the result is the best found so far, marked not exact.
 pub fn search(
+    db: &Database,
+    kernel: Kernel,
+    query: &Query,
+    scratch: &mut Scratch,
+    budget: Budget,
+) -> SearchResult {
+    match budget {
+        Budget::Unlimited => search_with(db, kernel, query, scratch, &mut Unlimited),
+        Budget::Blocks(n) => search_with(db, kernel, query, scratch, &mut Blocks(n)),
+        Budget::Time(t) => {
+            let mut deadline = Deadline {
+                at: Instant::now() + t,
+                left: 0,
+            };
+            search_with(db, kernel, query, scratch, &mut deadline)
+        }
+    }
+}
+
+/// [`search`] within any allowance (a batch's share of its budget).
+pub(crate) fn search_with(
     db: &Database,
     kernel: Kernel,
     query: &Query,
