@@ -14,6 +14,7 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use footfall::db::Database;
 use footfall::offline::bake::{BakeConfig, bake_imported, bake_to_bytes};
 use footfall::offline::{ImportOptions, import_bvh};
+use footfall::search::sample::real_queries;
 use footfall::search::{
     Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, brute_force,
     search,
@@ -64,36 +65,14 @@ fn synthetic_db(frames: usize) -> Database {
     Database::from_bytes(&bake_imported(all, &BakeConfig::default()).unwrap().0).unwrap()
 }
 
-struct Rng(u64);
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
-
 /// Real queries: database frames with noise ±0.05.
 fn queries(db: &Database, n: usize) -> Vec<Vec<f32>> {
-    queries_where(db, n, |_| true)
+    real_queries(db, n, 0.05, 0x9e37_79b9_7f4a_7c15, |_| true)
 }
 
 /// Real queries from the frames `from` accepts.
 fn queries_where(db: &Database, n: usize, from: impl Fn(usize) -> bool) -> Vec<Vec<f32>> {
-    let mut rng = Rng(0x9e3779b97f4a7c15);
-    let mut out = Vec::with_capacity(n);
-    while out.len() < n {
-        let f = ((rng.f() * db.frames() as f32) as usize).min(db.frames() - 1);
-        if from(f) {
-            out.push(
-                (0..db.dims())
-                    .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.1)
-                    .collect(),
-            );
-        }
-    }
-    out
+    real_queries(db, n, 0.05, 0x9e37_79b9_7f4a_7c15, from)
 }
 
 fn single(c: &mut Criterion, name: &str, db: &Database, with_scalar: bool) {

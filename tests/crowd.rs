@@ -48,13 +48,8 @@ fn terrain() -> Heightfield {
 
 /// A deterministic random path.
 fn random_goal(seed: u64) -> Goal {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut r = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut rng = footfall::search::sample::XorShift::from_index(seed);
+    let mut r = move || rng.unit();
     let mut p = Vec3::new(r() * 30.0 - 15.0, 0.0, r() * 30.0 - 15.0);
     let mut a = r() * std::f32::consts::TAU;
     let mut points = vec![p];

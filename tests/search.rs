@@ -3,8 +3,8 @@
 //! random weights and filters, defined results for bad input, and batches within budgets.
 
 use std::path::PathBuf;
-use std::time::Duration;
 use std::sync::OnceLock;
+use std::time::Duration;
 
 use footfall::db::Database;
 use footfall::db::format::frame_flags;
@@ -13,6 +13,7 @@ use footfall::offline::synth::standard_set;
 use footfall::search::index::BoxSet;
 use footfall::search::index::build::{f16_down, f16_up};
 use footfall::search::kernel::ActiveDims;
+use footfall::search::sample::XorShift;
 use footfall::search::{
     Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, Strides,
     brute_force, search,
@@ -67,24 +68,19 @@ fn db() -> &'static (Database, Database) {
     })
 }
 
-struct Rng(u64);
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn below(&mut self, n: usize) -> usize {
-        ((self.f() * n as f32) as usize).min(n - 1)
-    }
-}
+type Rng = XorShift;
 
 /// A random query and multipliers (a fifth of them 0) for the kernel tests.
 fn random_query(rng: &mut Rng, dims: usize) -> (Vec<f32>, Vec<f32>) {
-    let q = (0..dims).map(|_| (rng.f() - 0.5) * 4.0).collect();
+    let q = (0..dims).map(|_| (rng.unit() - 0.5) * 4.0).collect();
     let m = (0..dims)
-        .map(|_| if rng.f() < 0.2 { 0.0 } else { rng.f() * 2.0 })
+        .map(|_| {
+            if rng.unit() < 0.2 {
+                0.0
+            } else {
+                rng.unit() * 2.0
+            }
+        })
         .collect();
     (q, m)
 }
@@ -92,7 +88,7 @@ fn random_query(rng: &mut Rng, dims: usize) -> (Vec<f32>, Vec<f32>) {
 #[test]
 fn every_kernel_matches_a_plain_f64_sum() {
     let (db, _) = db();
-    let mut rng = Rng(99);
+    let mut rng = Rng::new(99);
     let dims = db.dims();
     // The stored features: block-major in the index's slot and dimension order.
     let index = db.index();
@@ -178,7 +174,7 @@ fn every_kernel_matches_a_plain_f64_sum() {
 #[test]
 fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
     let (db, _) = db();
-    let mut rng = Rng(7);
+    let mut rng = Rng::new(7);
     let dims = db.dims();
     let index = db.index();
     let level = index.boxes(BoxSet::Original, 0);
@@ -251,16 +247,16 @@ fn every_kernel_bounds_boxes_like_a_plain_f64_sum() {
 /// A random filter over the database's channels.
 fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
     let mut f = Filter::default();
-    if rng.f() < 0.5 {
+    if rng.unit() < 0.5 {
         f.require_flags |= frame_flags::TRANSITION_ALLOWED;
     }
-    if rng.f() < 0.5 {
+    if rng.unit() < 0.5 {
         f.forbid_flags |= frame_flags::END_ZONE;
     }
-    if rng.f() < 0.3 {
+    if rng.unit() < 0.3 {
         f.forbid_flags |= frame_flags::MIRRORED;
     }
-    let r = rng.f();
+    let r = rng.unit();
     if r < 0.2 {
         f.require_flags |= 1 << (frame_flags::PLANTED_SHIFT + rng.below(2) as u32);
     } else if r < 0.5 {
@@ -269,19 +265,19 @@ fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
         f.require_flags |= set << frame_flags::PLANTED_SHIFT;
         f.forbid_flags |= (3 & !set) << frame_flags::PLANTED_SHIFT;
     }
-    if rng.f() < 0.3 {
+    if rng.unit() < 0.3 {
         f.any_tags = 1 << rng.below(tags);
     }
-    if rng.f() < 0.2 {
+    if rng.unit() < 0.2 {
         f.forbid_tags = 1 << rng.below(tags);
     }
-    if rng.f() < 0.3 {
-        f.stop_distance = (rng.f() * 3.0)..f32::INFINITY;
+    if rng.unit() < 0.3 {
+        f.stop_distance = (rng.unit() * 3.0)..f32::INFINITY;
     }
-    if rng.f() < 0.2 {
-        f.speed = (rng.f() * 1.5)..(1.5 + rng.f() * 4.0);
+    if rng.unit() < 0.2 {
+        f.speed = (rng.unit() * 1.5)..(1.5 + rng.unit() * 4.0);
     }
-    if rng.f() < 0.4 {
+    if rng.unit() < 0.4 {
         let c = rng.below(frames) as u32;
         f.exclude[0] = c.saturating_sub(20)..c + 20;
     }
@@ -290,7 +286,7 @@ fn random_filter(rng: &mut Rng, frames: usize, tags: usize) -> Filter {
 
 fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
     let (db, temporal) = db();
-    let mut rng = Rng(seed | 1);
+    let mut rng = Rng::new(seed | 1);
     let dims = db.dims();
     let frames = db.frames();
     let mut s = Scratch::new(dims);
@@ -299,26 +295,36 @@ fn check_exact(seed: u64, queries: usize, real: bool) -> usize {
         let q: Vec<f32> = if real {
             let f = rng.below(frames);
             (0..dims)
-                .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.2)
+                .map(|d| db.feature(f, d) + (rng.unit() - 0.5) * 0.2)
                 .collect()
         } else {
-            (0..dims).map(|_| (rng.f() - 0.5) * 6.0).collect()
+            (0..dims).map(|_| (rng.unit() - 0.5) * 6.0).collect()
         };
         // Half the queries use the schema's default multipliers (the index bounds those with
         // principal-axis boxes), half random ones (original-space boxes).
-        let m: Vec<f32> = if rng.f() < 0.5 {
+        let m: Vec<f32> = if rng.unit() < 0.5 {
             db.schema().default_multipliers()
         } else {
             (0..dims)
-                .map(|_| if rng.f() < 0.15 { 0.0 } else { rng.f() * 3.0 })
+                .map(|_| {
+                    if rng.unit() < 0.15 {
+                        0.0
+                    } else {
+                        rng.unit() * 3.0
+                    }
+                })
                 .collect()
         };
         let filter = random_filter(&mut rng, frames, db.schema().tags.len());
-        let current = (rng.f() < 0.5).then(|| rng.below(frames) as u32);
-        let transition_cost = if rng.f() < 0.5 { rng.f() * 0.5 } else { 0.0 };
+        let current = (rng.unit() < 0.5).then(|| rng.below(frames) as u32);
+        let transition_cost = if rng.unit() < 0.5 {
+            rng.unit() * 0.5
+        } else {
+            0.0
+        };
         // A third of the queries only take frames up to a cost (often none: NoMatch).
-        let max_cost = if rng.f() < 0.33 {
-            rng.f() * 3.0
+        let max_cost = if rng.unit() < 0.33 {
+            rng.unit() * 3.0
         } else {
             f32::INFINITY
         };
@@ -595,9 +601,21 @@ fn bad_queries_and_empty_filters_have_defined_results() {
     assert!(!r.is_exact());
     // A time budget already spent stops at the first block; a generous one completes,
     // with brute force's answer.
-    let r = search(db, Kernel::best(), &base, &mut s, Budget::Time(Duration::ZERO));
+    let r = search(
+        db,
+        Kernel::best(),
+        &base,
+        &mut s,
+        Budget::Time(Duration::ZERO),
+    );
     assert!(!r.is_exact());
-    let r = search(db, Kernel::best(), &base, &mut s, Budget::Time(Duration::from_secs(60)));
+    let r = search(
+        db,
+        Kernel::best(),
+        &base,
+        &mut s,
+        Budget::Time(Duration::from_secs(60)),
+    );
     assert_eq!(r, brute_force(db, Kernel::best(), &base, &mut s));
 }
 
@@ -626,12 +644,12 @@ fn batches_match_single_searches_and_respect_budgets_and_priorities() {
     let dims = db.dims();
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
-    let mut rng = Rng(5);
+    let mut rng = Rng::new(5);
     let queries: Vec<Vec<f32>> = (0..200)
         .map(|_| {
             let f = rng.below(db.frames());
             (0..dims)
-                .map(|d| db.feature(f, d) + (rng.f() - 0.5) * 0.1)
+                .map(|d| db.feature(f, d) + (rng.unit() - 0.5) * 0.1)
                 .collect()
         })
         .collect();

@@ -178,7 +178,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
     // Search it: the pruned search against brute force on the database's own frames with
     // noise, transitions only.
     use footfall::search::{Budget, Filter, Kernel, Query, Scratch, brute_force, search};
-    let queries = super::search::real_queries(&db, 1000, 0.05, 11);
+    let queries = footfall::search::sample::real_queries(&db, 1000, 0.05, 11, |_| true);
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
     let kernel = Kernel::best();

@@ -5,6 +5,7 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use footfall::db::Database;
+use footfall::search::sample::real_queries;
 use footfall::search::{
     Budget, Filter, Kernel, Layout, Query, Request, Scratch, SearchResult, Searcher, brute_force,
     search,
@@ -181,50 +182,6 @@ pub fn search_file(db_path: &Path, queries: &Path, out: &Path, o: SearchOptions)
     Ok(())
 }
 
-/// Deterministic pseudo-random numbers in [0, 1).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
-
-/// Real queries: frames of the database with noise.
-pub fn real_queries(db: &Database, n: usize, noise: f32, seed: u64) -> Vec<Vec<f32>> {
-    real_queries_from(db, n, noise, seed, |_| true)
-}
-
-/// Real queries from the frames `from` accepts (e.g. those a filter admits: a character
-/// searches only while a foot is planted, so its pose is such a frame).
-pub fn real_queries_from(
-    db: &Database,
-    n: usize,
-    noise: f32,
-    seed: u64,
-    from: impl Fn(usize) -> bool,
-) -> Vec<Vec<f32>> {
-    let mut rng = Rng(seed | 1);
-    let mut out = Vec::with_capacity(n);
-    let mut tries = 0usize;
-    while out.len() < n && tries < 1000 * n {
-        tries += 1;
-        let f = ((rng.next() * db.frames() as f32) as usize).min(db.frames() - 1);
-        if !from(f) {
-            continue;
-        }
-        out.push(
-            (0..db.dims())
-                .map(|d| db.feature(f, d) + (rng.next() - 0.5) * 2.0 * noise)
-                .collect(),
-        );
-    }
-    out
-}
-
 fn time_per_query(mut f: impl FnMut(usize), n: usize) -> f64 {
     let t = Instant::now();
     for i in 0..n {
@@ -243,7 +200,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
     let build_ms = built.elapsed().as_secs_f64() * 1e3;
     let m = db.schema().default_multipliers();
     let filter = Filter::transitions();
-    let queries = real_queries(&db, 1000, 0.05, 7);
+    let queries = real_queries(&db, 1000, 0.05, 7, |_| true);
     let mut s = Scratch::new(db.dims());
     let q = |i: usize| Query::new(&queries[i % queries.len()], &m, &filter);
     let kernel = Kernel::best();
@@ -324,7 +281,7 @@ pub fn bench(db_path: &Path) -> Result<()> {
     // The same from frames the filter admits: a character searches while a foot is
     // planted, so its own pose passes; queries from other frames look for their nearest
     // admitted frame farther away and visit several times more blocks.
-    let admitted = real_queries_from(&db, 1000, 0.05, 7, |f| filter.admits(&db, f));
+    let admitted = real_queries(&db, 1000, 0.05, 7, |f| filter.admits(&db, f));
     if admitted.len() == 1000 {
         let requests: Vec<Request> = admitted
             .iter()

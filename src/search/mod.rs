@@ -11,6 +11,7 @@ pub mod batch;
 pub mod index;
 pub mod kernel;
 pub mod query;
+pub mod sample;
 pub mod scan;
 
 pub use batch::{BatchStats, Budget, Request, Requests, Searcher};
