@@ -32,7 +32,7 @@ use crate::offline::mirror::mirror_clip;
 use crate::offline::rig_detect::name_words;
 use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
 use crate::offline::{ImportedClip, import_bvh};
-use crate::search::index::build::{IndexInput, build};
+use crate::search::index::build::{IndexInput, build, standard_box_sets};
 
 /// Settings of a bake (`footfall bake --config CFG`, TOML).
 #[derive(Debug, Clone, Default, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -559,24 +559,17 @@ fn encode_poses(clip: &Clip, translated: &[usize]) -> (Vec<u8>, f32) {
 /// Clips whose poses are encoded at once (in parallel), then written.
 const POSE_CHUNK: usize = 64;
 
-fn write_database<W: std::io::Write + std::io::Seek>(
-    clips: &[Prepared],
-    config: &BakeConfig,
-    out: W,
-) -> std::result::Result<BakeReport, WriteError> {
-    if clips.is_empty() {
-        return Err(Error::InvalidArgument("nothing to bake".into()).into());
-    }
-    let legs = clips[0].clip.rig.legs.len();
-    let leg_names: Vec<String> = clips[0]
-        .clip
-        .rig
-        .legs
-        .iter()
-        .map(|l| l.name.clone())
-        .collect();
+/// The leg names every clip shares (a database holds one kind of character).
+fn leg_names(clips: &[Prepared]) -> Result<Vec<String>> {
+    let first = clips
+        .first()
+        .ok_or_else(|| Error::InvalidArgument("nothing to bake".into()))?;
+    let leg_names: Vec<String> = first.clip.rig.legs.iter().map(|l| l.name.clone()).collect();
+    let legs = leg_names.len();
     if legs > 8 {
-        return Err(Error::Unsupported(format!("{legs} legs; a database holds at most 8")).into());
+        return Err(Error::Unsupported(format!(
+            "{legs} legs; a database holds at most 8"
+        )));
     }
     for c in clips {
         let names: Vec<&String> = c.clip.rig.legs.iter().map(|l| &l.name).collect();
@@ -585,26 +578,16 @@ fn write_database<W: std::io::Write + std::io::Seek>(
                 "{} has {} legs ({names:?}) but {} has {legs} ({leg_names:?}); a database holds one kind of character",
                 c.clip.clip.name,
                 names.len(),
-                clips[0].clip.clip.name
-            ))
-            .into());
+                first.clip.clip.name
+            )));
         }
     }
-    let fc = &config.features;
-    let groups_layout = layout(fc, &leg_names);
-    let dims: usize = groups_layout.iter().map(|(_, c)| c.len()).sum();
-    debug_assert!(clips.iter().all(|c| c.features.dims == dims));
-    let frames: usize = clips.iter().map(|c| c.clip.clip.frames()).sum();
-    if frames == 0 {
-        return Err(Error::InvalidArgument("the inputs have no frames".into()).into());
-    }
-    if frames > u32::MAX as usize / 2 {
-        return Err(
-            Error::Unsupported(format!("{frames} frames is too many for one database")).into(),
-        );
-    }
-    let padded = align_up(frames, BLOCK);
+    Ok(leg_names)
+}
 
+/// The skeletons (deduplicated, with their animated-translation joints) and each clip's;
+/// different skeletons are refused unless `allow_mixed`.
+fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<SkeletonInfo>)> {
     // Skeletons (deduplicated) and their animated-translation joints.
     let mut skeleton_of: Vec<usize> = Vec::with_capacity(clips.len());
     let mut skeletons: Vec<(&ImportedClip, Vec<bool>)> = Vec::new();
@@ -667,7 +650,7 @@ fn write_database<W: std::io::Write + std::io::Seek>(
                 .collect(),
         })
         .collect();
-    if !config.allow_mixed_skeletons
+    if !allow_mixed
         && let Some(k) = skeleton_infos
             .iter()
             .position(|s| !s.same_joints(&skeleton_infos[0]))
@@ -693,11 +676,15 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             name(k),
             skeleton_infos[k].joints.len(),
             root(k),
-        ))
-        .into());
+        )));
     }
 
-    // Tags: the frame tags that some frame has, then the most common clip tags (64 in all).
+    Ok((skeleton_of, skeleton_infos))
+}
+
+/// The tag names: the frame tags some frame has, then the most common clip tags (64 in all),
+/// sorted.
+fn tag_names(clips: &[Prepared]) -> Vec<String> {
     let mut counts: BTreeMap<&str, usize> = BTreeMap::new();
     for c in clips {
         for t in &c.tags {
@@ -725,16 +712,26 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             .map(|(t, _)| t.to_string()),
     );
     tags.sort();
-    let tag_mask = |names: &[String]| -> u64 {
-        names
-            .iter()
-            .filter_map(|t| tags.iter().position(|x| x == t))
-            .fold(0u64, |m, i| m | (1 << i))
-    };
+    tags
+}
 
-    let frame_tag_masks = FRAME_TAGS.map(|t| tag_mask(&[t.to_string()]));
+/// Feature normalisation: the groups (scale and folded weight), the column names, the mean
+/// per dimension, and the factor turning a centred raw value into a stored one.
+struct Normalisation {
+    groups: Vec<FeatureGroup>,
+    columns: Vec<String>,
+    mean: Vec<f32>,
+    factor: Vec<f32>,
+}
 
-    // Normalisation: mean per dimension, one standard deviation per group.
+/// Mean per dimension, one standard deviation per group, weights folded in.
+fn normalisation(
+    clips: &[Prepared],
+    groups_layout: &[(&str, Vec<String>)],
+    fc: &FeatureConfig,
+    dims: usize,
+    frames: usize,
+) -> Normalisation {
     let mut mean = vec![0f64; dims];
     for c in clips {
         for row in c.features.values.chunks_exact(dims) {
@@ -758,7 +755,7 @@ fn write_database<W: std::io::Write + std::io::Seek>(
     let mut groups = Vec::new();
     let mut columns = Vec::new();
     let mut start = 0;
-    for (name, cols) in &groups_layout {
+    for (name, cols) in groups_layout {
         let end = start + cols.len();
         let group_var =
             var[start..end].iter().sum::<f64>() / ((end - start).max(1) * frames) as f64;
@@ -783,28 +780,44 @@ fn write_database<W: std::io::Write + std::io::Seek>(
     }
     let mean32: Vec<f32> = mean.iter().map(|m| *m as f32).collect();
 
-    let strides: usize = clips.iter().map(|c| c.analysis.strides.len()).sum();
-    let mut out = DatabaseWriter::new(
-        out,
-        Counts {
-            frames,
-            padded,
-            dims,
-            clips: clips.len(),
-            strides,
-            legs,
-            // Filled by the index's own sections; the header does not hold them.
-            pca_dims: 0,
-            box_sets: 0,
-        },
-    )?;
-    let mut sizes: Vec<(SectionKind, usize)> = Vec::new();
+    Normalisation {
+        groups,
+        columns,
+        mean: mean32,
+        factor: dim_factor,
+    }
+}
 
-    // Poses first, streamed: a chunk of clips encoded in parallel, written, dropped.
-    let mut pose_spans = Vec::with_capacity(clips.len());
-    let mut max_pose_error = 0.0f32;
-    let mut pose_bytes = 0usize;
-    out.begin(SectionKind::Poses)?;
+/// The file being written, and the size of every section written so far.
+struct Sink<W: std::io::Write + std::io::Seek> {
+    out: DatabaseWriter<W>,
+    sizes: Vec<(SectionKind, usize)>,
+}
+
+impl<W: std::io::Write + std::io::Seek> Sink<W> {
+    fn section(&mut self, kind: SectionKind, bytes: &[u8]) -> std::io::Result<()> {
+        self.sizes.push((kind, bytes.len()));
+        self.out.section(kind, bytes)
+    }
+}
+
+/// The stored poses of every clip: where each clip's are, and their largest joint error.
+struct Poses {
+    spans: Vec<(usize, usize)>,
+    max_error: f32,
+}
+
+/// Streams the `Poses` section: a chunk of clips encoded in parallel, written, dropped.
+fn write_poses<W: std::io::Write + std::io::Seek>(
+    sink: &mut Sink<W>,
+    clips: &[Prepared],
+    skeleton_of: &[usize],
+    skeleton_infos: &[SkeletonInfo],
+) -> std::io::Result<Poses> {
+    let mut spans = Vec::with_capacity(clips.len());
+    let mut max_error = 0.0f32;
+    let mut total = 0usize;
+    sink.out.begin(SectionKind::Poses)?;
     for (chunk, skel) in clips.chunks(POSE_CHUNK).zip(skeleton_of.chunks(POSE_CHUNK)) {
         let parts: Vec<(Vec<u8>, f32)> = chunk
             .par_iter()
@@ -815,16 +828,50 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             })
             .collect();
         for (bytes, err) in parts {
-            out.write(&bytes)?;
-            pose_spans.push((pose_bytes, bytes.len()));
-            pose_bytes += bytes.len();
-            max_pose_error = max_pose_error.max(err);
+            sink.out.write(&bytes)?;
+            spans.push((total, bytes.len()));
+            total += bytes.len();
+            max_error = max_error.max(err);
         }
     }
-    out.end()?;
-    sizes.push((SectionKind::Poses, pose_bytes));
+    sink.out.end()?;
+    sink.sizes.push((SectionKind::Poses, total));
+    Ok(Poses { spans, max_error })
+}
 
-    // Columns.
+/// Every per-frame column, in frame order, with the clip and stride records.
+struct Columns {
+    features: Vec<f32>,
+    flags: Vec<u32>,
+    frame_tags: Vec<u64>,
+    stop: Vec<f32>,
+    speed: Vec<f32>,
+    root: Vec<f32>,
+    traj: Vec<u32>,
+    clip_records: Vec<ClipRecord>,
+    stride_records: Vec<StrideRecord>,
+    clip_names: Vec<String>,
+}
+
+/// Lays every clip's per-frame quantities out as columns.
+#[allow(clippy::too_many_arguments)]
+fn columns(
+    clips: &[Prepared],
+    config: &BakeConfig,
+    norm: &Normalisation,
+    tags: &[String],
+    poses: &Poses,
+    skeleton_of: &[usize],
+    (legs, dims, padded, strides): (usize, usize, usize, usize),
+) -> Columns {
+    let (mean32, dim_factor) = (&norm.mean, &norm.factor);
+    let tag_mask = |names: &[String]| -> u64 {
+        names
+            .iter()
+            .filter_map(|t| tags.iter().position(|x| x == t))
+            .fold(0u64, |m, i| m | (1 << i))
+    };
+    let frame_tag_masks = FRAME_TAGS.map(|t| tag_mask(&[t.to_string()]));
     let mut features = vec![0f32; dims * padded];
     let mut flags = vec![0u32; padded];
     let mut frame_tags = vec![0u64; padded];
@@ -835,7 +882,6 @@ fn write_database<W: std::io::Write + std::io::Seek>(
     let mut clip_records = Vec::with_capacity(clips.len());
     let mut stride_records: Vec<StrideRecord> = Vec::with_capacity(strides);
     let mut clip_names = Vec::with_capacity(clips.len());
-
     let mut first = 0usize;
     for (ci, c) in clips.iter().enumerate() {
         let n = c.clip.clip.frames();
@@ -914,7 +960,7 @@ fn write_database<W: std::io::Write + std::io::Seek>(
                 reserved: [0; 8],
             });
         }
-        let (pose_offset, pose_length) = pose_spans[ci];
+        let (pose_offset, pose_length) = poses.spans[ci];
         clip_records.push(ClipRecord {
             first_frame: U32::new(first as u32),
             frames: U32::new(n as u32),
@@ -938,7 +984,73 @@ fn write_database<W: std::io::Write + std::io::Seek>(
         clip_names.push(c.clip.clip.name.clone());
         first += n;
     }
-    if !flags[..frames]
+    Columns {
+        features,
+        flags,
+        frame_tags,
+        stop,
+        speed,
+        root,
+        traj,
+        clip_records,
+        stride_records,
+        clip_names,
+    }
+}
+
+fn write_database<W: std::io::Write + std::io::Seek>(
+    clips: &[Prepared],
+    config: &BakeConfig,
+    out: W,
+) -> std::result::Result<BakeReport, WriteError> {
+    let leg_names = leg_names(clips)?;
+    let legs = leg_names.len();
+    let fc = &config.features;
+    let groups_layout = layout(fc, &leg_names);
+    let dims: usize = groups_layout.iter().map(|(_, c)| c.len()).sum();
+    debug_assert!(clips.iter().all(|c| c.features.dims == dims));
+    let frames: usize = clips.iter().map(|c| c.clip.clip.frames()).sum();
+    if frames == 0 {
+        return Err(Error::InvalidArgument("the inputs have no frames".into()).into());
+    }
+    if frames > u32::MAX as usize / 2 {
+        return Err(
+            Error::Unsupported(format!("{frames} frames is too many for one database")).into(),
+        );
+    }
+    let padded = align_up(frames, BLOCK);
+    let (skeleton_of, skeleton_infos) = skeletons(clips, config.allow_mixed_skeletons)?;
+    let tags = tag_names(clips);
+    let norm = normalisation(clips, &groups_layout, fc, dims, frames);
+    let strides: usize = clips.iter().map(|c| c.analysis.strides.len()).sum();
+    let mut sink = Sink {
+        out: DatabaseWriter::new(
+            out,
+            Counts {
+                frames,
+                padded,
+                dims,
+                clips: clips.len(),
+                strides,
+                legs,
+                // Filled by the index's own sections; the header does not hold them.
+                pca_dims: 0,
+                box_sets: 0,
+            },
+        )?,
+        sizes: Vec::new(),
+    };
+    let poses = write_poses(&mut sink, clips, &skeleton_of, &skeleton_infos)?;
+    let cols = columns(
+        clips,
+        config,
+        &norm,
+        &tags,
+        &poses,
+        &skeleton_of,
+        (legs, dims, padded, strides),
+    );
+    if !cols.flags[..frames]
         .iter()
         .any(|f| f & frame_flags::TRANSITION_ALLOWED != 0)
     {
@@ -952,21 +1064,29 @@ fn write_database<W: std::io::Write + std::io::Seek>(
         ))
         .into());
     }
-    let mut section = |out: &mut DatabaseWriter<W>, kind: SectionKind, bytes: &[u8]| {
-        sizes.push((kind, bytes.len()));
-        out.section(kind, bytes)
-    };
-    section(&mut out, SectionKind::Root, root.as_bytes())?;
+    let Columns {
+        features,
+        flags,
+        frame_tags,
+        stop,
+        speed,
+        root,
+        traj,
+        clip_records,
+        stride_records,
+        clip_names,
+    } = cols;
+    sink.section(SectionKind::Root, root.as_bytes())?;
     drop(root);
-    section(&mut out, SectionKind::Trajectories, traj.as_bytes())?;
+    sink.section(SectionKind::Trajectories, traj.as_bytes())?;
     drop(traj);
-    section(&mut out, SectionKind::Clips, clip_records.as_bytes())?;
-    section(&mut out, SectionKind::Strides, stride_records.as_bytes())?;
+    sink.section(SectionKind::Clips, clip_records.as_bytes())?;
+    sink.section(SectionKind::Strides, stride_records.as_bytes())?;
 
     let schema = Schema {
-        columns,
-        groups,
-        mean: mean32,
+        columns: norm.columns,
+        groups: norm.groups,
+        mean: norm.mean,
         distances: fc.distances.clone(),
         times: fc.times.clone(),
         legs: leg_names,
@@ -975,13 +1095,13 @@ fn write_database<W: std::io::Write + std::io::Seek>(
         skeletons: skeleton_infos,
         poses: PoseInfo {
             rotation_encoding: "i16x4".into(),
-            max_position_error: max_pose_error,
+            max_position_error: poses.max_error,
         },
         end_zone: fc.end_zone,
         stop_speed: fc.stop_speed,
     };
     let schema_json = serde_json::to_vec(&schema).expect("schema serialises");
-    section(&mut out, SectionKind::Schema, &schema_json)?;
+    sink.section(SectionKind::Schema, &schema_json)?;
 
     // The search index, from the frame-order columns; then those columns themselves.
     let multipliers = schema.default_multipliers();
@@ -998,18 +1118,20 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             speed: &speed,
             multipliers: &multipliers,
             spread: &spread,
+            box_sets: &standard_box_sets(&flags[..frames]),
         },
         Layout::KdTree,
     );
     drop(features);
     for (kind, bytes) in index.sections() {
-        section(&mut out, kind, bytes)?;
+        sink.section(kind, bytes)?;
     }
     drop(index);
-    section(&mut out, SectionKind::FrameFlags, flags.as_bytes())?;
-    section(&mut out, SectionKind::FrameTags, frame_tags.as_bytes())?;
-    section(&mut out, SectionKind::StopDistance, stop.as_bytes())?;
-    section(&mut out, SectionKind::Speed, speed.as_bytes())?;
+    sink.section(SectionKind::FrameFlags, flags.as_bytes())?;
+    sink.section(SectionKind::FrameTags, frame_tags.as_bytes())?;
+    sink.section(SectionKind::StopDistance, stop.as_bytes())?;
+    sink.section(SectionKind::Speed, speed.as_bytes())?;
+    let Sink { out, mut sizes } = sink;
     let (_, bytes) = out.finish()?;
     sizes.sort_by_key(|(k, _)| *k);
     Ok(BakeReport {
@@ -1021,6 +1143,6 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             .iter()
             .map(|(k, n)| (k.name().to_string(), *n))
             .collect(),
-        max_pose_error,
+        max_pose_error: poses.max_error,
     })
 }

@@ -36,6 +36,10 @@ pub struct IndexInput<'a> {
     pub multipliers: &'a [f32],
     /// Per dimension the group weight folded into the features (`Database::dim_spread`).
     pub spread: &'a [f32],
+    /// Flag conditions to keep principal-axis boxes for, over only the frames that meet
+    /// each (a search whose filter implies one is bounded by those boxes): the filters the
+    /// runtime will ask ([`standard_box_sets`] for locomotion). At most `MAX_BOX_SETS`.
+    pub box_sets: &'a [FlagCondition],
 }
 
 impl IndexInput<'_> {
@@ -94,11 +98,11 @@ impl BuiltIndex {
 /// per frame of the database) for the condition to get boxes of its own.
 const MIN_SHARE: usize = 50;
 
-/// The conditions the standard motion-matching filters imply, for which the index keeps
-/// boxes: transitions allowed (a foot planted, not in an end zone), and that with exactly
-/// one planted set of legs, for every set at least one frame in [`MIN_SHARE`] has (the
-/// most common first, at most [`MAX_BOX_SETS`]).
-fn conditions(flags: &[u32]) -> Vec<FlagCondition> {
+/// The conditions locomotion's filters imply, for which the bake keeps boxes: transitions
+/// allowed (a foot planted, not in an end zone), and that with exactly one planted set of
+/// legs, for every set at least one frame in [`MIN_SHARE`] has (the most common first, at
+/// most [`MAX_BOX_SETS`]). `flags` are the frames' (real frames only).
+pub fn standard_box_sets(flags: &[u32]) -> Vec<FlagCondition> {
     use crate::db::format::frame_flags::{END_ZONE, PLANTED_SHIFT, TRANSITION_ALLOWED};
     let transitions = FlagCondition {
         require: TRANSITION_ALLOWED,
@@ -253,6 +257,11 @@ impl crate::db::Database {
         }
         let schema = self.schema();
         let (multipliers, spread) = (schema.default_multipliers(), schema.dim_spread());
+        // The box sets this database was baked with, else the standard ones.
+        let box_sets: Vec<FlagCondition> = match self.index().pca() {
+            Some(p) => p.conditions().collect(),
+            None => standard_box_sets(&self.frame_flags()[..frames]),
+        };
         let index = build(
             &IndexInput {
                 frames,
@@ -265,6 +274,7 @@ impl crate::db::Database {
                 speed: self.speed(),
                 multipliers: &multipliers,
                 spread: &spread,
+                box_sets: &box_sets,
             },
             layout,
         );
@@ -419,7 +429,7 @@ pub fn build(input: &IndexInput, layout: Layout) -> BuiltIndex {
     if let Some((dims_a, rotation, _, rotated)) = axes {
         let k = dims_a.len();
         let rotated_at = |slot: usize, d: usize| rotated[slot_frame[slot] as usize * k + d];
-        let conds = conditions(&input.flags[..frames]);
+        let conds: Vec<FlagCondition> = input.box_sets.iter().take(MAX_BOX_SETS).copied().collect();
         // Every box set at once (each on its own), in set order.
         let everything = FlagCondition {
             require: 0,
