@@ -16,11 +16,58 @@ use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use footfall::db::Database;
-use footfall::offline::bake::{BakeConfig, bake_imported, bake_to_bytes};
+use footfall::offline::bake::{
+    BakeConfig, bake_file, bake_imported, bake_imported_file, bake_to_bytes,
+};
 use footfall::offline::synth::standard_set;
 use footfall::offline::{ImportOptions, ImportedClip, import_bvh};
+
+/// The system allocator, counting the bytes held and their peak (for the bake's peak
+/// memory, against the file it writes).
+struct Counting;
+
+static HELD: AtomicUsize = AtomicUsize::new(0);
+static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: every call is forwarded to the system allocator with its own arguments; the
+// counters are only statistics.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        // SAFETY: forwarded as is.
+        let p = unsafe { System.alloc(layout) };
+        if !p.is_null() {
+            let now = HELD.fetch_add(layout.size(), Ordering::Relaxed) + layout.size();
+            PEAK.fetch_max(now, Ordering::Relaxed);
+        }
+        p
+    }
+    unsafe fn dealloc(&self, p: *mut u8, layout: Layout) {
+        // SAFETY: forwarded as is.
+        unsafe { System.dealloc(p, layout) };
+        HELD.fetch_sub(layout.size(), Ordering::Relaxed);
+    }
+}
+
+#[global_allocator]
+static ALLOC: Counting = Counting;
+
+/// Heap bytes held now.
+fn held() -> usize {
+    HELD.load(Ordering::Relaxed)
+}
+
+/// Runs `f` and returns its result and the most heap held while it ran, above `base` (a
+/// value of [`held`] taken before `f`'s inputs were made, to count them too).
+fn peak_during<T>(base: usize, f: impl FnOnce() -> T) -> (T, usize) {
+    PEAK.store(held(), Ordering::Relaxed);
+    let out = f();
+    (out, PEAK.load(Ordering::Relaxed).saturating_sub(base))
+}
 
 fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -47,13 +94,22 @@ fn bench_bake(c: &mut Criterion) {
             allow_mixed_skeletons: true,
             ..Default::default()
         };
-        let (_, report) = bake_to_bytes(&inputs, &config, &|| {}).expect("corpus bakes");
+        let path = std::env::temp_dir().join(format!(
+            "footfall-bench-bake-{name}-{}.ffdb",
+            std::process::id()
+        ));
+        let (report, peak) = peak_during(held(), || {
+            bake_file(&inputs, &path, &config, &|| {}).expect("corpus bakes")
+        });
+        std::fs::remove_file(&path).ok();
         eprintln!(
-            "bake/{name}: {} clips, {} frames, {} dims, {:.1} MB",
+            "bake/{name}: {} clips, {} frames, {} dims, {:.1} MB; peak heap of a bake to a file {:.0} MB, {:.1}× the file",
             report.clips,
             report.frames,
             report.dims,
-            report.bytes as f64 / 1e6
+            report.bytes as f64 / 1e6,
+            peak as f64 / 1e6,
+            peak as f64 / report.bytes as f64
         );
         g.throughput(Throughput::Elements(report.frames as u64));
         g.bench_function(name, |b| {
@@ -81,18 +137,27 @@ fn synth_bipeds() -> Vec<ImportedClip> {
 fn bake_repeated(clips: &[ImportedClip], min_frames: usize, name: &str) -> (PathBuf, Vec<u8>) {
     let per_set: usize = clips.iter().map(|c| c.clip.frames()).sum();
     let copies = min_frames / per_set + 1;
+    let base = held();
     let all: Vec<ImportedClip> = (0..copies).flat_map(|_| clips.iter().cloned()).collect();
-    let start = Instant::now();
-    let (bytes, report) = bake_imported(all, &BakeConfig::default()).expect("synthetic set bakes");
+    let handed_in = held() - base;
     let path =
         std::env::temp_dir().join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
-    std::fs::write(&path, &bytes).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let start = Instant::now();
+    let (report, peak) = peak_during(base, || {
+        bake_imported_file(all, &path, &BakeConfig::default()).expect("synthetic set bakes")
+    });
+    let seconds = start.elapsed().as_secs_f64();
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     eprintln!(
-        "db_open/{name}: {} clips, {} frames, {:.1} MB (baked in {:.1} s)",
+        "db_open/{name}: {} clips, {} frames, {:.1} MB (baked in {seconds:.1} s, {:.0} frames/s; \
+         peak heap {:.0} MB = {:.1}× the file, the {:.0} MB of imported clips handed in included)",
         report.clips,
         report.frames,
         bytes.len() as f64 / 1e6,
-        start.elapsed().as_secs_f64()
+        report.frames as f64 / seconds,
+        peak as f64 / 1e6,
+        peak as f64 / bytes.len() as f64,
+        handed_in as f64 / 1e6,
     );
     (path, bytes)
 }

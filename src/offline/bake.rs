@@ -354,11 +354,26 @@ fn prepare_all(mut clips: Vec<Imported>, config: &BakeConfig) -> Vec<Prepared> {
     clips.into_par_iter().map(|c| prepare(c, config)).collect()
 }
 
-/// Bakes clips that are already imported (tags from their names), in parallel.
+/// Bakes clips that are already imported (tags from their names), in parallel, into
+/// database bytes.
 pub fn bake_imported(
     clips: Vec<ImportedClip>,
     config: &BakeConfig,
 ) -> Result<(Vec<u8>, BakeReport)> {
+    to_bytes(&prepare_imported(clips, config)?, config)
+}
+
+/// [`bake_imported`] into a file, streamed (as [`bake_file`] writes).
+pub fn bake_imported_file(
+    clips: Vec<ImportedClip>,
+    out: &Path,
+    config: &BakeConfig,
+) -> Result<BakeReport> {
+    to_file(&prepare_imported(clips, config)?, out, config)
+}
+
+/// Mirrors (if asked) and prepares clips already imported.
+fn prepare_imported(clips: Vec<ImportedClip>, config: &BakeConfig) -> Result<Vec<Prepared>> {
     validate_config(config)?;
     let imported: Vec<Vec<Imported>> = clips
         .into_par_iter()
@@ -373,8 +388,7 @@ pub fn bake_imported(
             with_mirror(c, tags, config)
         })
         .collect::<Result<_>>()?;
-    let clips = prepare_all(imported.into_iter().flatten().collect(), config);
-    to_bytes(&clips, config)
+    Ok(prepare_all(imported.into_iter().flatten().collect(), config))
 }
 
 /// Writes a database into memory.
@@ -466,10 +480,14 @@ pub fn bake_file(
     config: &BakeConfig,
     on_clip: &(dyn Fn() + Sync),
 ) -> Result<BakeReport> {
-    let clips = import_all(inputs, config, on_clip)?;
+    to_file(&import_all(inputs, config, on_clip)?, out, config)
+}
+
+/// Writes a database into `out`, streamed, through a temporary name.
+fn to_file(clips: &[Prepared], out: &Path, config: &BakeConfig) -> Result<BakeReport> {
     crate::offline::write_atomically_with(out, |file| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        write_database(&clips, config, &mut w).map_err(|e| match e {
+        write_database(clips, config, &mut w).map_err(|e| match e {
             WriteError::Bake(e) => e,
             WriteError::Io(e) => Error::io(out, e),
         })
