@@ -21,9 +21,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use footfall::db::Database;
-use footfall::offline::bake::{
-    BakeConfig, bake_file, bake_imported, bake_imported_file, bake_to_bytes,
-};
+use footfall::offline::bake::{BakeConfig, bake_file, bake_imported, bake_to_bytes};
 use footfall::offline::synth::standard_set;
 use footfall::offline::{ImportOptions, ImportedClip, import_bvh};
 
@@ -132,32 +130,45 @@ fn synth_bipeds() -> Vec<ImportedClip> {
         .collect()
 }
 
-/// A database of `clips` repeated until it holds more than `min_frames` frames, written to
-/// a temporary file: its path and bytes.
+/// A database of the bundled biped clips (`clips`, imported from `data/synth`) repeated
+/// until it holds more than `min_frames` frames: baked as `footfall bake` does, from a folder
+/// of BVH files (hard links to the bundled ones, one subfolder per copy) into a temporary
+/// file, measuring the bake's peak heap. Its path and bytes.
 fn bake_repeated(clips: &[ImportedClip], min_frames: usize, name: &str) -> (PathBuf, Vec<u8>) {
     let per_set: usize = clips.iter().map(|c| c.clip.frames()).sum();
     let copies = min_frames / per_set + 1;
-    let base = held();
-    let all: Vec<ImportedClip> = (0..copies).flat_map(|_| clips.iter().cloned()).collect();
-    let handed_in = held() - base;
-    let path =
-        std::env::temp_dir().join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
+    let tmp = std::env::temp_dir();
+    let dir = tmp.join(format!("footfall-bench-{name}-bvh-{}", std::process::id()));
+    for k in 0..copies {
+        let sub = dir.join(format!("{k:04}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        for c in clips {
+            let from = repo().join(format!("data/synth/{}.bvh", c.clip.name));
+            let to = sub.join(format!("{}.bvh", c.clip.name));
+            if std::fs::hard_link(&from, &to).is_err() {
+                std::fs::copy(&from, &to).unwrap_or_else(|e| panic!("{}: {e}", to.display()));
+            }
+        }
+    }
+    let path = tmp.join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
     let start = Instant::now();
-    let (report, peak) = peak_during(base, || {
-        bake_imported_file(all, &path, &BakeConfig::default()).expect("synthetic set bakes")
+    let (report, peak) = peak_during(held(), || {
+        bake_file(&[dir.clone()], &path, &BakeConfig::default(), &|| {})
+            .expect("synthetic set bakes")
     });
     let seconds = start.elapsed().as_secs_f64();
+    std::fs::remove_dir_all(&dir).ok();
     let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     eprintln!(
-        "db_open/{name}: {} clips, {} frames, {:.1} MB (baked in {seconds:.1} s, {:.0} frames/s; \
-         peak heap {:.0} MB = {:.1}× the file, the {:.0} MB of imported clips handed in included)",
+        "db_open/{name}: {} clips, {} frames, {:.1} MB (baked from {} BVH files in {seconds:.1} s, \
+         {:.0} frames/s; peak heap {:.0} MB = {:.2}× the file)",
         report.clips,
         report.frames,
         bytes.len() as f64 / 1e6,
+        copies * clips.len(),
         report.frames as f64 / seconds,
         peak as f64 / 1e6,
         peak as f64 / bytes.len() as f64,
-        handed_in as f64 / 1e6,
     );
     (path, bytes)
 }

@@ -15,7 +15,7 @@ use zerocopy::IntoBytes;
 use zerocopy::little_endian::{F32, I32, U32, U64};
 
 use crate::anim::fk::pose_to_model;
-use crate::anim::{Clip, Skeleton};
+use crate::anim::{Clip, PoseColumns, Skeleton};
 use crate::db::format::{
     BLOCK, ClipRecord, Counts, Layout, RootColumn, SectionKind, StrideRecord, TRAJECTORY_COLUMNS,
     TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, align_up, clip_flags, dequantise,
@@ -103,7 +103,14 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 
 /// One clip ready to be written.
 struct Prepared {
+    /// The clip, without its poses (encoded into `poses`; the model-space ones dropped).
     clip: ImportedClip,
+    /// Frames.
+    frames: usize,
+    /// The stored poses, taken when they are written.
+    poses: EncodedPoses,
+    /// Their largest joint position error, metres.
+    max_pose_error: f32,
     analysis: ClipAnalysis,
     features: ClipFeatures,
     tags: Vec<String>,
@@ -226,6 +233,13 @@ struct Imported {
     mirrored: bool,
 }
 
+/// The clip without its model-space poses: every imported clip is held until the bake
+/// writes, and `prepare` makes them again for one clip at a time.
+fn drop_model(mut c: Imported) -> Imported {
+    c.clip.model = PoseColumns::default();
+    c
+}
+
 /// Imports one file (and its mirror image if configured).
 fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
     let options = ImportOptions {
@@ -275,7 +289,10 @@ fn with_mirror(
         tags,
         mirrored: false,
     };
-    Ok(std::iter::once(original).chain(mirrored).collect())
+    Ok(std::iter::once(original)
+        .chain(mirrored)
+        .map(drop_model)
+        .collect())
 }
 
 /// Clips of one skeleton share its sole points: those of the clip with the most frames
@@ -331,15 +348,29 @@ fn share_sole_points(clips: &mut [Imported]) {
 
 /// Stride analysis, features and frame tags of one imported clip.
 fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
-    let analysis = analyse(&c.clip, &AnalysisOptions::default());
-    let features = clip_features(&c.clip, &analysis, &config.features);
-    let frame_tags = frame_tag_bits(&c.clip, &analysis.plants);
-    // The model-space poses served the analysis and the features; the file stores the
-    // local ones.
     let mut clip = c.clip;
-    clip.model = crate::anim::PoseColumns::default();
+    if clip.model.frames() != clip.clip.frames() {
+        // Dropped after import (see `drop_model`): made again for the analysis.
+        clip.model = clip.clip.model_poses();
+    }
+    let analysis = analyse(&clip, &AnalysisOptions::default());
+    let features = clip_features(&clip, &analysis, &config.features);
+    let frame_tags = frame_tag_bits(&clip, &analysis.plants);
+    // What the file stores of the analysis: the strides and trajectories.
+    let mut analysis = analysis;
+    analysis.footbase = Vec::new();
+    analysis.plants = Vec::new();
+    // The poses as the file stores them; then neither the local nor the model-space ones
+    // are held any longer (a bake holds every clip until it writes).
+    let frames = clip.clip.frames();
+    let poses = encode_poses(&clip.clip);
+    clip.model = PoseColumns::default();
+    clip.clip.local = PoseColumns::default();
     Prepared {
         clip,
+        frames,
+        max_pose_error: poses.max_error,
+        poses,
         analysis,
         features,
         tags: c.tags,
@@ -360,16 +391,7 @@ pub fn bake_imported(
     clips: Vec<ImportedClip>,
     config: &BakeConfig,
 ) -> Result<(Vec<u8>, BakeReport)> {
-    to_bytes(&prepare_imported(clips, config)?, config)
-}
-
-/// [`bake_imported`] into a file, streamed (as [`bake_file`] writes).
-pub fn bake_imported_file(
-    clips: Vec<ImportedClip>,
-    out: &Path,
-    config: &BakeConfig,
-) -> Result<BakeReport> {
-    to_file(&prepare_imported(clips, config)?, out, config)
+    to_bytes(prepare_imported(clips, config)?, config)
 }
 
 /// Mirrors (if asked) and prepares clips already imported.
@@ -388,13 +410,16 @@ fn prepare_imported(clips: Vec<ImportedClip>, config: &BakeConfig) -> Result<Vec
             with_mirror(c, tags, config)
         })
         .collect::<Result<_>>()?;
-    Ok(prepare_all(imported.into_iter().flatten().collect(), config))
+    Ok(prepare_all(
+        imported.into_iter().flatten().collect(),
+        config,
+    ))
 }
 
 /// Writes a database into memory.
-fn to_bytes(clips: &[Prepared], config: &BakeConfig) -> Result<(Vec<u8>, BakeReport)> {
+fn to_bytes(mut clips: Vec<Prepared>, config: &BakeConfig) -> Result<(Vec<u8>, BakeReport)> {
     let mut out = std::io::Cursor::new(Vec::new());
-    let report = write_database(clips, config, &mut out).map_err(|e| match e {
+    let report = write_database(&mut clips, config, &mut out).map_err(|e| match e {
         WriteError::Bake(e) => e,
         WriteError::Io(e) => Error::io("<memory>", e),
     })?;
@@ -469,7 +494,7 @@ pub fn bake_to_bytes(
     config: &BakeConfig,
     on_clip: &(dyn Fn() + Sync),
 ) -> Result<(Vec<u8>, BakeReport)> {
-    to_bytes(&import_all(inputs, config, on_clip)?, config)
+    to_bytes(import_all(inputs, config, on_clip)?, config)
 }
 
 /// Bakes into `out`, streaming the sections into the file as they are made (through a
@@ -480,14 +505,14 @@ pub fn bake_file(
     config: &BakeConfig,
     on_clip: &(dyn Fn() + Sync),
 ) -> Result<BakeReport> {
-    to_file(&import_all(inputs, config, on_clip)?, out, config)
+    to_file(import_all(inputs, config, on_clip)?, out, config)
 }
 
 /// Writes a database into `out`, streamed, through a temporary name.
-fn to_file(clips: &[Prepared], out: &Path, config: &BakeConfig) -> Result<BakeReport> {
+fn to_file(mut clips: Vec<Prepared>, out: &Path, config: &BakeConfig) -> Result<BakeReport> {
     crate::offline::write_atomically_with(out, |file| {
         let mut w = std::io::BufWriter::with_capacity(1 << 20, file);
-        write_database(clips, config, &mut w).map_err(|e| match e {
+        write_database(&mut clips, config, &mut w).map_err(|e| match e {
             WriteError::Bake(e) => e,
             WriteError::Io(e) => Error::io(out, e),
         })
@@ -528,54 +553,105 @@ fn skeleton_key(s: &Skeleton) -> SkeletonKey {
         .collect()
 }
 
-/// Per-clip pose bytes and the largest joint error they introduce (both poses, original and
-/// decoded, taken to model space frame by frame: no whole-clip copies).
-fn encode_poses(clip: &Clip, translated: &[usize]) -> (Vec<u8>, f32) {
+/// A clip's poses as the file stores them, before the skeleton's animated-translation
+/// joints are known (the union over its clips).
+#[derive(Debug, Default)]
+struct EncodedPoses {
+    /// Quantised rotations, `[frame][joint]`, `i16 × 4` little-endian.
+    rotations: Vec<u8>,
+    /// Per joint: its translation moves in this clip (more than 10 µm from the rest offset).
+    translated: Vec<bool>,
+    /// The translations of the `translated` joints, frame by frame in joint order.
+    translations: Vec<Vec3>,
+    /// The largest joint position error of the stored poses (with the joints that do not
+    /// move at their rest offsets), metres.
+    max_error: f32,
+}
+
+/// Quantises a clip's poses and measures their error (both poses, original and decoded,
+/// taken to model space frame by frame: no whole-clip copies).
+fn encode_poses(clip: &Clip) -> EncodedPoses {
     let n = clip.frames();
     let joints = clip.skeleton.joint_count();
-    let mut bytes = Vec::with_capacity(align_up(n * (8 * joints + 12 * translated.len()), 8));
     let parents: Vec<Option<usize>> = clip.skeleton.joints.iter().map(|j| j.parent).collect();
     let order: Vec<usize> = (0..joints).collect();
     let rest: Vec<Vec3> = clip.skeleton.joints.iter().map(|j| j.offset).collect();
-    let mut is_translated = vec![false; joints];
-    for &j in translated {
-        is_translated[j] = true;
-    }
+    let translated: Vec<bool> = (0..joints)
+        .map(|j| (0..n).any(|f| (clip.local.translation(j, f) - rest[j]).length() > 1e-5))
+        .collect();
+    let mut rotations = Vec::with_capacity(n * 8 * joints);
+    let mut translations = Vec::with_capacity(n * translated.iter().filter(|&&t| t).count());
     let (mut rot, mut pos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
     let (mut drot, mut dpos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
     let (mut mrot, mut mpos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
     let (mut nrot, mut npos) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
-    let mut err = 0.0f32;
+    let mut max_error = 0.0f32;
     for f in 0..n {
         for j in 0..joints {
             let q = quantise(clip.local.rotation(j, f));
             for c in q {
-                bytes.extend_from_slice(&c.to_le_bytes());
+                rotations.extend_from_slice(&c.to_le_bytes());
             }
             rot[j] = clip.local.rotation(j, f);
             pos[j] = clip.local.translation(j, f);
             drot[j] = dequantise(q);
-            dpos[j] = if is_translated[j] { pos[j] } else { rest[j] };
+            dpos[j] = if translated[j] { pos[j] } else { rest[j] };
+            if translated[j] {
+                translations.push(pos[j]);
+            }
         }
         pose_to_model(&parents, &order, &rot, &pos, &mut mrot, &mut mpos);
         pose_to_model(&parents, &order, &drot, &dpos, &mut nrot, &mut npos);
         for (a, b) in mpos.iter().zip(&npos) {
-            err = err.max((*a - *b).length());
+            max_error = max_error.max((*a - *b).length());
         }
     }
-    for f in 0..n {
-        for &j in translated {
-            for c in clip.local.translation(j, f).to_array() {
+    EncodedPoses {
+        rotations,
+        translated,
+        translations,
+        max_error,
+    }
+}
+
+/// A clip's bytes in the `Poses` section: its rotations, then per frame the translations
+/// of its skeleton's animated-translation joints (`skeleton_translated`, the union over the
+/// skeleton's clips; one this clip does not move is at its rest offset), padded to 8.
+fn pose_bytes(poses: &EncodedPoses, skeleton: &Skeleton, skeleton_translated: &[usize]) -> Vec<u8> {
+    let mine = poses.translated.iter().filter(|&&t| t).count();
+    let frames = if mine > 0 {
+        poses.translations.len() / mine
+    } else {
+        poses.rotations.len() / (8 * skeleton.joint_count()).max(1)
+    };
+    let mut bytes = Vec::with_capacity(align_up(
+        poses.rotations.len() + 12 * frames * skeleton_translated.len(),
+        8,
+    ));
+    bytes.extend_from_slice(&poses.rotations);
+    // Position of each joint's translation within a frame of `translations`.
+    let mut slot = vec![usize::MAX; poses.translated.len()];
+    let mut k = 0;
+    for (j, &t) in poses.translated.iter().enumerate() {
+        if t {
+            slot[j] = k;
+            k += 1;
+        }
+    }
+    for f in 0..frames {
+        for &j in skeleton_translated {
+            let t = match slot[j] {
+                usize::MAX => skeleton.joints[j].offset,
+                s => poses.translations[f * mine + s],
+            };
+            for c in t.to_array() {
                 bytes.extend_from_slice(&c.to_le_bytes());
             }
         }
     }
     bytes.resize(align_up(bytes.len(), 8), 0);
-    (bytes, err)
+    bytes
 }
-
-/// Clips whose poses are encoded at once (in parallel), then written.
-const POSE_CHUNK: usize = 64;
 
 /// The leg names every clip shares (a database holds one kind of character).
 fn leg_names(clips: &[Prepared]) -> Result<Vec<String>> {
@@ -620,14 +696,8 @@ fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<S
                 keys.len() - 1
             }
         };
-        let translated = &mut skeletons[idx].1;
-        let clip = &c.clip.clip;
-        for (j, joint) in clip.skeleton.joints.iter().enumerate() {
-            if translated[j] {
-                continue;
-            }
-            translated[j] = (0..clip.frames())
-                .any(|f| (clip.local.translation(j, f) - joint.offset).length() > 1e-5);
+        for (t, &mine) in skeletons[idx].1.iter_mut().zip(&c.poses.translated) {
+            *t |= mine;
         }
         skeleton_of.push(idx);
     }
@@ -825,32 +895,30 @@ struct Poses {
     max_error: f32,
 }
 
-/// Streams the `Poses` section: a chunk of clips encoded in parallel, written, dropped.
+/// Streams the `Poses` section clip by clip, each clip's encoded poses taken (dropped once
+/// written).
 fn write_poses<W: std::io::Write + std::io::Seek>(
     sink: &mut Sink<W>,
-    clips: &[Prepared],
+    clips: &mut [Prepared],
     skeleton_of: &[usize],
     skeleton_infos: &[SkeletonInfo],
 ) -> std::io::Result<Poses> {
+    let translated: Vec<Vec<usize>> = skeleton_infos
+        .iter()
+        .map(|s| s.translated_joints().collect())
+        .collect();
     let mut spans = Vec::with_capacity(clips.len());
     let mut max_error = 0.0f32;
     let mut total = 0usize;
     sink.out.begin(SectionKind::Poses)?;
-    for (chunk, skel) in clips.chunks(POSE_CHUNK).zip(skeleton_of.chunks(POSE_CHUNK)) {
-        let parts: Vec<(Vec<u8>, f32)> = chunk
-            .par_iter()
-            .zip(skel.par_iter())
-            .map(|(c, &s)| {
-                let translated: Vec<usize> = skeleton_infos[s].translated_joints().collect();
-                encode_poses(&c.clip.clip, &translated)
-            })
-            .collect();
-        for (bytes, err) in parts {
-            sink.out.write(&bytes)?;
-            spans.push((total, bytes.len()));
-            total += bytes.len();
-            max_error = max_error.max(err);
-        }
+    for (c, &s) in clips.iter_mut().zip(skeleton_of) {
+        let poses = std::mem::take(&mut c.poses);
+        let bytes = pose_bytes(&poses, &c.clip.clip.skeleton, &translated[s]);
+        drop(poses);
+        sink.out.write(&bytes)?;
+        spans.push((total, bytes.len()));
+        total += bytes.len();
+        max_error = max_error.max(c.max_pose_error);
     }
     sink.out.end()?;
     sink.sizes.push((SectionKind::Poses, total));
@@ -874,7 +942,7 @@ struct Columns {
 /// Lays every clip's per-frame quantities out as columns.
 #[allow(clippy::too_many_arguments)]
 fn columns(
-    clips: &[Prepared],
+    clips: &mut [Prepared],
     config: &BakeConfig,
     norm: &Normalisation,
     tags: &[String],
@@ -901,9 +969,12 @@ fn columns(
     let mut stride_records: Vec<StrideRecord> = Vec::with_capacity(strides);
     let mut clip_names = Vec::with_capacity(clips.len());
     let mut first = 0usize;
-    for (ci, c) in clips.iter().enumerate() {
-        let n = c.clip.clip.frames();
-        let cf = &c.features;
+    for (ci, c) in clips.iter_mut().enumerate() {
+        // The clip's features and trajectories are dropped once laid out.
+        let cf = std::mem::take(&mut c.features);
+        let analysis = std::mem::take(&mut c.analysis);
+        let c = &*c;
+        let n = c.frames;
         let lead = (config.features.entry_lead * c.clip.clip.fps() as f32).ceil() as usize;
         for f in 0..n {
             let g = first + f;
@@ -941,8 +1012,8 @@ fn columns(
                 traj[(col * legs + leg) * padded + first + f] = word;
             };
             for f in 0..n {
-                let s = c.analysis.trajectories.sample(leg, f);
-                let si = c.analysis.trajectories.stride_of(leg, f) + first_stride;
+                let s = analysis.trajectories.sample(leg, f);
+                let si = analysis.trajectories.stride_of(leg, f) + first_stride;
                 put(
                     TrajectoryColumn::Progression as usize,
                     f,
@@ -960,7 +1031,7 @@ fn columns(
                 put(TRAJECTORY_FLAGS, f, s.flags as u32);
             }
         }
-        let st = &c.analysis.strides;
+        let st = &analysis.strides;
         let fs4 = |p: Vec3, yaw: f32| [p.x, p.y, p.z, yaw].map(F32::new);
         for i in 0..st.len() {
             stride_records.push(StrideRecord {
@@ -985,7 +1056,7 @@ fn columns(
             fps: F32::new(c.clip.clip.fps() as f32),
             skeleton: U32::new(skeleton_of[ci] as u32),
             flags: U32::new(
-                if c.analysis.looping.is_some() {
+                if analysis.looping.is_some() {
                     clip_flags::LOOPING
                 } else {
                     0
@@ -1017,7 +1088,7 @@ fn columns(
 }
 
 fn write_database<W: std::io::Write + std::io::Seek>(
-    clips: &[Prepared],
+    clips: &mut [Prepared],
     config: &BakeConfig,
     out: W,
 ) -> std::result::Result<BakeReport, WriteError> {
@@ -1027,7 +1098,7 @@ fn write_database<W: std::io::Write + std::io::Seek>(
     let groups_layout = layout(fc, &leg_names);
     let dims: usize = groups_layout.iter().map(|(_, c)| c.len()).sum();
     debug_assert!(clips.iter().all(|c| c.features.dims == dims));
-    let frames: usize = clips.iter().map(|c| c.clip.clip.frames()).sum();
+    let frames: usize = clips.iter().map(|c| c.frames).sum();
     if frames == 0 {
         return Err(Error::InvalidArgument("the inputs have no frames".into()).into());
     }

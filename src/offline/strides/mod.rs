@@ -91,7 +91,7 @@ impl LoopInfo {
 }
 
 /// Everything stride analysis finds in a clip.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct ClipAnalysis {
     /// Footbase per leg.
     pub footbase: Vec<FootbaseTrack>,
