@@ -153,8 +153,13 @@ fn bake_repeated(clips: &[ImportedClip], min_frames: usize, name: &str) -> (Path
     let path = tmp.join(format!("footfall-bench-{name}-{}.ffdb", std::process::id()));
     let start = Instant::now();
     let (report, peak) = peak_during(held(), || {
-        bake_file(&[dir.clone()], &path, &BakeConfig::default(), &|| {})
-            .expect("synthetic set bakes")
+        bake_file(
+            std::slice::from_ref(&dir),
+            &path,
+            &BakeConfig::default(),
+            &|| {},
+        )
+        .expect("synthetic set bakes")
     });
     let seconds = start.elapsed().as_secs_f64();
     std::fs::remove_dir_all(&dir).ok();

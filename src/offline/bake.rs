@@ -617,13 +617,13 @@ fn encode_poses(clip: &Clip) -> EncodedPoses {
 /// A clip's bytes in the `Poses` section: its rotations, then per frame the translations
 /// of its skeleton's animated-translation joints (`skeleton_translated`, the union over the
 /// skeleton's clips; one this clip does not move is at its rest offset), padded to 8.
-fn pose_bytes(poses: &EncodedPoses, skeleton: &Skeleton, skeleton_translated: &[usize]) -> Vec<u8> {
+fn pose_bytes(
+    poses: &EncodedPoses,
+    frames: usize,
+    skeleton: &Skeleton,
+    skeleton_translated: &[usize],
+) -> Vec<u8> {
     let mine = poses.translated.iter().filter(|&&t| t).count();
-    let frames = if mine > 0 {
-        poses.translations.len() / mine
-    } else {
-        poses.rotations.len() / (8 * skeleton.joint_count()).max(1)
-    };
     let mut bytes = Vec::with_capacity(align_up(
         poses.rotations.len() + 12 * frames * skeleton_translated.len(),
         8,
@@ -913,7 +913,7 @@ fn write_poses<W: std::io::Write + std::io::Seek>(
     sink.out.begin(SectionKind::Poses)?;
     for (c, &s) in clips.iter_mut().zip(skeleton_of) {
         let poses = std::mem::take(&mut c.poses);
-        let bytes = pose_bytes(&poses, &c.clip.clip.skeleton, &translated[s]);
+        let bytes = pose_bytes(&poses, c.frames, &c.clip.clip.skeleton, &translated[s]);
         drop(poses);
         sink.out.write(&bytes)?;
         spans.push((total, bytes.len()));
