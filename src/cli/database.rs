@@ -109,7 +109,7 @@ pub fn inspect(path: &Path, json: bool, verify: bool) -> Result<()> {
     let per_frame = |b: usize| b as f64 / frames.max(1) as f64;
     let features: Vec<serde_json::Value> = (0..db.dims())
         .map(|d| {
-            let column: Vec<f32> = (0..frames).map(|f| db.feature(f, d)).collect();
+            let column: Vec<f32> = (0..frames).map(|f| db.features().get(f, d)).collect();
             let (mean, std, min, max) = stats(&column);
             footfall::error::check_finite(
                 [mean, std, min, max].map(|v| (s.columns[d].as_str(), v as f64)),

@@ -63,6 +63,37 @@ pub struct Database {
     index: IndexInfo,
 }
 
+/// The features of a database, frame by frame: the feature matrix is stored in the search
+/// index's slot order, block-major ([`SearchIndex::features`](crate::search::SearchIndex::features)),
+/// and this reads one frame's values through the frame → slot map.
+#[derive(Debug, Clone, Copy)]
+pub struct FeatureView<'a> {
+    values: &'a [f32],
+    frame_slot: &'a [u32],
+    position: &'a [u32],
+}
+
+impl FeatureView<'_> {
+    /// Dimension `d` of `frame` (NaN out of range).
+    #[inline]
+    pub fn get(&self, frame: usize, d: usize) -> f32 {
+        let (Some(&slot), Some(&p)) = (self.frame_slot.get(frame), self.position.get(d)) else {
+            return f32::NAN;
+        };
+        let (slot, dims) = (slot as usize, self.position.len());
+        let at = ((slot / BLOCK) * dims + p as usize) * BLOCK + slot % BLOCK;
+        self.values.get(at).copied().unwrap_or(f32::NAN)
+    }
+
+    /// Every dimension of `frame` into `out` (at most `out.len()`; NaN out of range).
+    #[inline]
+    pub fn row(&self, frame: usize, out: &mut [f32]) {
+        for (d, v) in out.iter_mut().enumerate().take(self.position.len()) {
+            *v = self.get(frame, d);
+        }
+    }
+}
+
 /// What `open` reads from the `Index` section: the shape of the baked search index
 /// (everything else is read in place, see [`crate::search::SearchIndex`]).
 #[derive(Debug, Clone)]
@@ -638,32 +669,28 @@ impl Database {
         &self.index
     }
 
+    /// The stored (normalised, weighted) features, frame by frame (read through the
+    /// search index's slot order: [`FeatureView`]).
+    #[inline]
+    pub fn features(&self) -> FeatureView<'_> {
+        let slots: &[u32] = self.cast(SectionKind::Slots);
+        FeatureView {
+            values: self.cast(SectionKind::Features),
+            frame_slot: &slots[self.padded_frames()..],
+            position: &self.index.dim_position,
+        }
+    }
+
     /// The stored (normalised, weighted) value of feature dimension `d` of `frame`; NaN for
-    /// a frame or dimension out of range. The features are stored in the search index's
-    /// order ([`SearchIndex::features`](crate::search::SearchIndex::features)).
+    /// a frame or dimension out of range (see [`Database::features`] to read many).
     #[inline]
     pub fn feature(&self, frame: usize, d: usize) -> f32 {
-        let dims = self.dims();
-        let slots: &[u32] = self.cast(SectionKind::Slots);
-        let (Some(&slot), Some(&p)) = (
-            slots.get(self.padded_frames() + frame),
-            self.index.dim_position.get(d),
-        ) else {
-            return f32::NAN;
-        };
-        let slot = slot as usize;
-        let at = ((slot / BLOCK) * dims + p as usize) * BLOCK + slot % BLOCK;
-        self.cast::<f32>(SectionKind::Features)
-            .get(at)
-            .copied()
-            .unwrap_or(f32::NAN)
+        self.features().get(frame, d)
     }
 
     /// Every feature of `frame` into `out` (`dims` values; NaN for a frame out of range).
     pub fn frame_features(&self, frame: usize, out: &mut [f32]) {
-        for (d, v) in out.iter_mut().enumerate().take(self.dims()) {
-            *v = self.feature(frame, d);
-        }
+        self.features().row(frame, out)
     }
 
     /// `format::frame_flags` bits per frame (padded with 0).

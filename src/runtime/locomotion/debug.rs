@@ -180,8 +180,9 @@ fn cost(
     frame: usize,
     dims: std::ops::Range<usize>,
 ) -> f32 {
+    let features = lib.db.features();
     dims.map(|d| {
-        let x = lib.db.feature(frame, d) - query[d];
+        let x = features.get(frame, d) - query[d];
         m[d] * x * x
     })
     .sum()

@@ -181,9 +181,10 @@ pub(super) fn current_cost(
     multipliers: &[f32],
     frame: u32,
 ) -> f32 {
+    let features = lib.db.features();
     let mut cost = 0.0;
     for (d, (q, m)) in query.iter().zip(multipliers).enumerate() {
-        let v = q - lib.db.feature(frame as usize, d);
+        let v = q - features.get(frame as usize, d);
         cost += m * v * v;
     }
     if cost.is_finite() {

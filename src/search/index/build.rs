@@ -250,9 +250,10 @@ impl crate::db::Database {
     pub fn with_index(&self, layout: Layout) -> crate::Result<crate::db::Database> {
         let (frames, padded, dims) = (self.frames(), self.padded_frames(), self.dims());
         let mut features = vec![0.0f32; dims * padded];
+        let stored = self.features();
         for f in 0..frames {
             for d in 0..dims {
-                features[d * padded + f] = self.feature(f, d);
+                features[d * padded + f] = stored.get(f, d);
             }
         }
         let schema = self.schema();
