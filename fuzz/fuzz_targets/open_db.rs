@@ -12,6 +12,9 @@
 use std::hint::black_box;
 
 use footfall::db::Database;
+use footfall::db::format::{RootColumn, TrajectoryColumn};
+use footfall::search::index::BoxSet;
+use footfall::search::{Budget, Filter, Kernel, Query, Scratch, brute_force, search};
 use libfuzzer_sys::fuzz_target;
 
 #[path = "common.rs"]
@@ -45,16 +48,48 @@ fn exercise(data: &[u8]) {
     let mut bits = 0u64;
     let mut sum = |v: &[f32]| acc += v.iter().fold(0.0, |a, &x| a + x);
 
-    assert_eq!(db.features().len(), dims * padded);
-    sum(db.features());
-    for d in 0..dims {
-        assert_eq!(db.feature_column(d).len(), padded);
-        sum(db.feature_column(d));
-        assert_eq!(db.bounds_min(d).len(), padded / 16);
-        assert_eq!(db.bounds_max(d).len(), padded / 16);
-        sum(db.bounds_min(d));
-        sum(db.bounds_max(d));
+    // The search index: every view, every level's boxes and summaries, and a search (the
+    // slot maps, summaries and boxes are the file's, whatever they hold).
+    let index = db.index();
+    let mut extra = 0.0f32;
+    assert_eq!(index.features().len(), dims * padded);
+    sum(index.features());
+    for f in [0, frames - 1, frames, usize::MAX] {
+        for d in [0, dims - 1, dims] {
+            extra += db.feature(f, d);
+        }
     }
+    assert_eq!(index.slot_frame().len(), padded);
+    assert_eq!(index.frame_slot().len(), padded);
+    sum(index.stop());
+    sum(index.speed());
+    bits ^= index.flags().iter().fold(0, |a, &x| a ^ x as u64);
+    bits ^= index.tags().iter().fold(0, |a, &x| a ^ x);
+    let mut sets = vec![BoxSet::Original];
+    if let Some(p) = index.pca() {
+        sets.push(BoxSet::Principal);
+        sets.extend((0..p.conditions().count()).map(BoxSet::Conditioned));
+    }
+    for level in 0..index.levels() {
+        assert_eq!(index.summaries(level).len(), index.nodes(level));
+        for &set in &sets {
+            let b = index.boxes(set, level);
+            assert_eq!(b.lo.len(), b.hi.len());
+            extra += b.lo.iter().map(|h| f32::from(*h)).sum::<f32>();
+        }
+    }
+    let query = vec![0.25f32; dims];
+    bits ^= index.locality_key(&query) as u64;
+    let m = db.schema().default_multipliers();
+    let filter = Filter::transitions();
+    let mut scratch = Scratch::new(dims);
+    for current in [None, Some(0), Some(frames as u32 - 1)] {
+        let q = Query::new(&query, &m, &filter).with_current(current);
+        let a = search(&db, Kernel::Scalar, &q, &mut scratch, Budget::Blocks(10_000));
+        let b = brute_force(&db, Kernel::Scalar, &q, &mut scratch);
+        black_box((a, b));
+    }
+    black_box(extra);
     assert_eq!(db.frame_flags().len(), padded);
     bits ^= db.frame_flags().iter().fold(0, |a, &x| a ^ x as u64);
     assert_eq!(db.frame_tags().len(), padded);
@@ -63,12 +98,12 @@ fn exercise(data: &[u8]) {
     sum(db.stop_distance());
     assert_eq!(db.speed().len(), padded);
     sum(db.speed());
-    for c in 0..4 {
+    for c in RootColumn::ALL {
         assert_eq!(db.root_column(c).len(), padded);
         sum(db.root_column(c));
     }
     for leg in 0..legs {
-        for c in 0..5 {
+        for c in TrajectoryColumn::ALL {
             assert_eq!(db.trajectory_column(c, leg).len(), padded);
             sum(db.trajectory_column(c, leg));
         }
