@@ -1,10 +1,11 @@
-//! `footfall inspect FILE.bvh`.
+//! `footfall inspect FILE.bvh` (or a glTF file, or one of its animations `FILE.glb#Walk`).
 
 use std::path::{Path, PathBuf};
 
 use footfall::Result;
+use footfall::offline::ImportOptions;
 use footfall::offline::import::UnitSource;
-use footfall::offline::{ImportOptions, import_bvh};
+use footfall::offline::import::import_named;
 
 pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) -> Result<()> {
     let options = ImportOptions {
@@ -12,7 +13,22 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
         rig_file: rig,
         ..Default::default()
     };
-    let c = import_bvh(file, &options)?;
+    let clips = import_named(file, &options)?;
+    let c = &clips[0];
+    // A glTF file's animations share its skeleton: the first is shown in full, every one
+    // listed.
+    let animations: Vec<serde_json::Value> = clips
+        .iter()
+        .map(|a| {
+            serde_json::json!({
+                "name": a.clip.name,
+                "frames": a.clip.frames(),
+                "fps": a.clip.fps(),
+                "duration_s": a.clip.duration(),
+                "root_path_m": a.root_motion.path_length(),
+            })
+        })
+        .collect();
     let skel = &c.clip.skeleton;
     let speeds = c.root_motion.speeds();
     let (vmin, vmax) = speeds.iter().fold((f32::INFINITY, 0.0f32), |(lo, hi), &v| {
@@ -59,6 +75,8 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             "root_path_m": c.root_motion.path_length(),
             "speed_min_mps": vmin,
             "speed_max_mps": vmax,
+            "clip": c.clip.name,
+            "clips": animations,
         });
         // Every number above comes from a parsed clip (the parser refuses NaN and
         // infinities, frame times and offsets are bounded).
@@ -116,5 +134,18 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
         vmin,
         vmax
     );
+    if clips.len() > 1 {
+        say!("  {} clips (above: {}):", clips.len(), c.clip.name);
+        for a in &clips {
+            say!(
+                "    {:28} {:5} frames at {:.0} fps ({:.2} s), root path {:.2} m",
+                a.clip.name,
+                a.clip.frames(),
+                a.clip.fps(),
+                a.clip.duration(),
+                a.root_motion.path_length()
+            );
+        }
+    }
     Ok(())
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use footfall::Result;
 use footfall::anim::stride::flags;
 use footfall::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
-use footfall::offline::{ImportOptions, ImportedClip, import_bvh, write_atomically};
+use footfall::offline::{ImportOptions, ImportedClip, write_atomically};
 
 pub struct Options {
     pub json: bool,
@@ -20,7 +20,7 @@ pub fn run(file: &Path, o: Options) -> Result<()> {
     for out in o.csv.iter().chain(&o.svg) {
         footfall::offline::refuse_overwriting_input(out, &[file])?;
     }
-    let clip = import_bvh(
+    let mut clips = footfall::offline::import::import_named(
         file,
         &ImportOptions {
             scale_to_metres: o.scale,
@@ -28,6 +28,16 @@ pub fn run(file: &Path, o: Options) -> Result<()> {
             ..Default::default()
         },
     )?;
+    if clips.len() > 1 {
+        return Err(footfall::Error::InvalidArgument(format!(
+            "{} has {} animations: name one, e.g. {}#{}",
+            file.display(),
+            clips.len(),
+            file.display(),
+            clips[0].clip.name.rsplit('#').next().unwrap_or("")
+        )));
+    }
+    let clip = clips.remove(0);
     let a = analyse(&clip, &AnalysisOptions::default());
     if let Some(path) = &o.csv {
         write_atomically(path, csv(&clip, &a).as_bytes())?;

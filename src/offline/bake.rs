@@ -26,12 +26,12 @@ use crate::db::schema::{
 };
 use crate::db::write::DatabaseWriter;
 use crate::error::{Error, Result};
+use crate::offline::ImportedClip;
 use crate::offline::features::{ClipFeatures, FeatureConfig, clip_features, layout};
 use crate::offline::import::{ImportOptions, import_clip};
 use crate::offline::mirror::mirror_clip;
 use crate::offline::rig_detect::name_words;
 use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
-use crate::offline::{ImportedClip, import_bvh};
 use crate::search::index::build::{IndexInput, build, standard_box_sets};
 
 /// Settings of a bake (`footfall bake --config CFG`, TOML).
@@ -72,7 +72,9 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
             let p = e.map_err(|e| Error::io(dir, e))?.path();
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh")) {
+            } else if p.extension().is_some_and(|x| x.eq_ignore_ascii_case("bvh"))
+                || crate::offline::gltf::is_gltf(&p)
+            {
                 out.push(p);
             }
         }
@@ -95,7 +97,7 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     out.dedup();
     if out.is_empty() {
         return Err(Error::InvalidArgument(
-            "no .bvh files among the inputs".into(),
+            "no .bvh, .glb or .gltf files among the inputs".into(),
         ));
     }
     Ok(out)
@@ -247,15 +249,18 @@ fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
         rig_file: config.rig_file.clone(),
         ..ImportOptions::default()
     };
-    let clip = import_bvh(path, &options)?;
-    if clip.clip.frames() == 0 {
-        return Err(Error::InvalidArgument(format!(
-            "{}: no motion frames (`Frames: 0`): nothing to bake",
-            path.display()
-        )));
+    let mut out = Vec::new();
+    for clip in crate::offline::import_file(path, &options)? {
+        if clip.clip.frames() == 0 {
+            return Err(Error::InvalidArgument(format!(
+                "{}: no motion frames: nothing to bake",
+                clip.clip.name
+            )));
+        }
+        let tags = clip_tags(path, &clip.clip.name)?;
+        out.extend(with_mirror(clip, tags, config)?);
     }
-    let tags = clip_tags(path, &clip.clip.name)?;
-    with_mirror(clip, tags, config)
+    Ok(out)
 }
 
 /// An imported clip and, if configured, its mirror image.

@@ -8,7 +8,7 @@ use crate::offline::bvh::{parse_bvh, parse_bvh_file};
 use crate::offline::rig_detect::{LegChain, build_rig, detect_legs, find_rig_file, read_rig_file};
 use crate::offline::root_motion::{RootMotionOptions, extract_root_motion};
 use crate::offline::units::{
-    BIPED_STANDING_HEIGHT, QUADRUPED_STANDING_HEIGHT, Unit, guess_unit, standing_height,
+    BIPED_STANDING_HEIGHT, QUADRUPED_STANDING_HEIGHT, Unit, guess_unit_among, standing_height,
 };
 
 /// How to import a clip.
@@ -22,6 +22,9 @@ pub struct ImportOptions {
     pub rig_file: Option<PathBuf>,
     /// Root-motion extraction settings.
     pub root_motion: RootMotionOptions,
+    /// Frames per second to sample keyframed animations at (glTF). `None`: their keyframe
+    /// rate.
+    pub sample_fps: Option<f32>,
 }
 
 /// How the unit was chosen.
@@ -65,6 +68,45 @@ pub fn import_bvh(path: &Path, options: &ImportOptions) -> Result<ImportedClip> 
     import_clip(clip, &path.display().to_string(), rig_file, options)
 }
 
+/// Imports every clip of a motion file: a BVH file's one clip, or every animation of a
+/// glTF file (`.glb`, `.gltf`; see [`crate::offline::gltf`]).
+pub fn import_file(path: &Path, options: &ImportOptions) -> Result<Vec<ImportedClip>> {
+    if crate::offline::gltf::is_gltf(path) {
+        crate::offline::gltf::import_gltf(path, options)
+    } else {
+        Ok(vec![import_bvh(path, options)?])
+    }
+}
+
+/// Imports the clips a command-line argument names: a BVH file, every animation of a glTF
+/// file, or one of them as `FILE.glb#Animation` (the clip's own name).
+pub fn import_named(spec: &Path, options: &ImportOptions) -> Result<Vec<ImportedClip>> {
+    if spec.exists() {
+        return import_file(spec, options);
+    }
+    let text = spec.to_string_lossy();
+    let Some((file, animation)) = text.rsplit_once('#') else {
+        return import_file(spec, options);
+    };
+    let file = Path::new(file);
+    if !crate::offline::gltf::is_gltf(file) {
+        return import_file(spec, options);
+    }
+    let clips = import_file(file, options)?;
+    let names: Vec<String> = clips
+        .iter()
+        .map(|c| c.clip.name.rsplit('#').next().unwrap_or("").to_string())
+        .collect();
+    match names.iter().position(|n| n == animation) {
+        Some(i) => Ok(vec![clips.into_iter().nth(i).expect("index in range")]),
+        None => Err(crate::Error::InvalidArgument(format!(
+            "{}: no animation {animation:?}; it has {}",
+            file.display(),
+            names.join(", ")
+        ))),
+    }
+}
+
 /// Imports BVH text (no rig file lookup beyond `options.rig_file`).
 pub fn import_bvh_str(text: &str, name: &str, options: &ImportOptions) -> Result<ImportedClip> {
     let mut clip = parse_bvh(text, name)?;
@@ -74,10 +116,21 @@ pub fn import_bvh_str(text: &str, name: &str, options: &ImportOptions) -> Result
 
 /// Imports a parsed clip whose lengths are still in file units.
 pub fn import_clip(
+    clip: Clip,
+    source: &str,
+    rig_file: Option<PathBuf>,
+    options: &ImportOptions,
+) -> Result<ImportedClip> {
+    import_clip_among(clip, source, rig_file, options, &Unit::ALL)
+}
+
+/// [`import_clip`], guessing the unit (when not given) among `units`.
+pub fn import_clip_among(
     mut clip: Clip,
     source: &str,
     rig_file: Option<PathBuf>,
     options: &ImportOptions,
+    units: &[Unit],
 ) -> Result<ImportedClip> {
     let model_file_units = clip.model_poses();
     let height_file_units = standing_height(&model_file_units);
@@ -94,7 +147,7 @@ pub fn import_clip(
             } else {
                 BIPED_STANDING_HEIGHT
             };
-            let unit = guess_unit(height_file_units, expected);
+            let unit = guess_unit_among(height_file_units, expected, units);
             (unit.to_metres(), UnitSource::Guessed { unit })
         }
     };

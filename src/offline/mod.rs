@@ -4,6 +4,7 @@
 pub mod bake;
 pub mod bvh;
 pub mod features;
+pub mod gltf;
 pub mod import;
 pub mod mirror;
 pub mod rig_detect;
@@ -12,7 +13,7 @@ pub mod strides;
 pub mod synth;
 pub mod units;
 
-pub use import::{ImportOptions, ImportedClip, import_bvh};
+pub use import::{ImportOptions, ImportedClip, import_bvh, import_file};
 
 use std::io::Write;
 use std::path::Path;

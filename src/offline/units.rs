@@ -25,6 +25,9 @@ pub enum Unit {
     Inches,
     /// CMU ASF units (1 unit = 0.056444 m; cgspeed's BVH conversion).
     CmuUnits,
+    /// A glTF file's metres (after its node transforms), off by a power of ten: `10^k`
+    /// metres per unit (`k = 0`: the metres the glTF specification says).
+    GltfScaled(i8),
 }
 
 impl Unit {
@@ -45,8 +48,18 @@ impl Unit {
             Unit::Millimetres => 0.001,
             Unit::Inches => 0.0254,
             Unit::CmuUnits => 0.056444,
+            Unit::GltfScaled(k) => 10f32.powi(k as i32),
         }
     }
+
+    /// The candidates for a glTF file: its metres, or those off by up to a hundred.
+    pub const GLTF: [Unit; 5] = [
+        Unit::GltfScaled(0),
+        Unit::GltfScaled(1),
+        Unit::GltfScaled(-1),
+        Unit::GltfScaled(2),
+        Unit::GltfScaled(-2),
+    ];
 
     /// Human-readable name.
     pub fn name(self) -> &'static str {
@@ -56,6 +69,12 @@ impl Unit {
             Unit::Millimetres => "millimetres",
             Unit::Inches => "inches",
             Unit::CmuUnits => "CMU units",
+            Unit::GltfScaled(0) => "metres (glTF)",
+            Unit::GltfScaled(1) => "glTF metres x 10",
+            Unit::GltfScaled(2) => "glTF metres x 100",
+            Unit::GltfScaled(-1) => "glTF metres / 10",
+            Unit::GltfScaled(-2) => "glTF metres / 100",
+            Unit::GltfScaled(_) => "glTF metres x a power of ten",
         }
     }
 }
@@ -91,9 +110,15 @@ pub fn standing_height(model: &PoseColumns) -> f32 {
 
 /// The unit whose conversion brings `height` (file units) closest to `expected` metres.
 pub fn guess_unit(height: f32, expected: f32) -> Unit {
+    guess_unit_among(height, expected, &Unit::ALL)
+}
+
+/// [`guess_unit`] among `candidates` (not empty; the first wins a tie).
+pub fn guess_unit_among(height: f32, expected: f32, candidates: &[Unit]) -> Unit {
     let score = |u: Unit| ((height * u.to_metres()) / expected).ln().abs();
-    Unit::ALL
-        .into_iter()
+    candidates
+        .iter()
+        .copied()
         .min_by(|a, b| score(*a).total_cmp(&score(*b)))
         .expect("candidates are not empty")
 }

@@ -1,0 +1,360 @@
+//! glTF import: the two corpus characters (a Mixamo soldier, a robot whose feet are IK
+//! controller bones), node transforms folded into the skeleton against an independent
+//! product of the file's node matrices, and the three sampler interpolations against their
+//! formulas on a file written here.
+
+use std::path::{Path, PathBuf};
+
+use footfall::offline::gltf::{is_gltf, read_gltf};
+use footfall::offline::import::import_named;
+use footfall::offline::units::Unit;
+use footfall::offline::{ImportOptions, import_file};
+use glam::{Mat4, Quat, Vec3};
+
+fn corpus(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/corpus/gltf")
+        .join(name)
+}
+
+#[test]
+fn the_soldier_imports_with_its_legs_units_and_four_animations() {
+    let path = corpus("Soldier.glb");
+    assert!(is_gltf(&path));
+    let clips = import_file(&path, &ImportOptions::default()).unwrap();
+    let names: Vec<&str> = clips.iter().map(|c| c.clip.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "Soldier#Idle",
+            "Soldier#Run",
+            "Soldier#TPose",
+            "Soldier#Walk"
+        ]
+    );
+    for c in &clips {
+        assert_eq!(c.clip.skeleton.joint_count(), 49);
+        assert_eq!(c.clip.skeleton.joints[0].name, "mixamorig:Hips");
+        // The "Character" node scales the rig to 0.18 m: the standing height picks x 10.
+        assert_eq!(
+            c.unit_source,
+            footfall::offline::import::UnitSource::Guessed {
+                unit: Unit::GltfScaled(1)
+            }
+        );
+        assert!(
+            (1.6..1.9).contains(&c.standing_height),
+            "{}",
+            c.standing_height
+        );
+        let legs: Vec<(&str, &str)> = c
+            .rig
+            .legs
+            .iter()
+            .map(|l| {
+                (
+                    c.clip.skeleton.joints[l.hip].name.as_str(),
+                    c.clip.skeleton.joints[l.ankle].name.as_str(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            legs,
+            [
+                ("mixamorig:LeftUpLeg", "mixamorig:LeftFoot"),
+                ("mixamorig:RightUpLeg", "mixamorig:RightFoot")
+            ]
+        );
+        let [l, r] = [0, 1].map(|i| c.rig.legs[i].foot_length);
+        println!("{}: feet {l:.3} and {r:.3} m", c.clip.name);
+        if c.clip.name == "Soldier#Idle" {
+            // Standing, the feet calibrate alike (walking on the spot, see the in-place test).
+            assert!(
+                (0.1..0.3).contains(&l) && (l - r).abs() < 0.25 * l.max(r),
+                "{}: feet {l} and {r} m",
+                c.clip.name
+            );
+        }
+        // Y up: the head above the hips above the feet.
+        let head = c
+            .clip
+            .skeleton
+            .joints
+            .iter()
+            .position(|j| j.name.ends_with("Head"))
+            .unwrap();
+        let f = c.clip.frames() / 2;
+        let y = |j: usize| c.model.translation(j, f).y;
+        assert!(
+            y(head) > y(0) && y(0) > y(c.rig.legs[0].ankle),
+            "not upright"
+        );
+    }
+    // Keyframe rate 24 fps; Walk 1.0 s, Run 0.667 s (the last key included).
+    let walk = &clips[3];
+    assert_eq!(walk.clip.fps(), 24.0);
+    assert_eq!(walk.clip.frames(), 25);
+    assert_eq!(clips[1].clip.frames(), 17);
+    // It walks on the spot: the hips travel centimetres, not a stride.
+    assert!(
+        walk.root_motion.path_length() < 0.3,
+        "{}",
+        walk.root_motion.path_length()
+    );
+    // One animation by name, as the command line takes it; a wrong name lists them.
+    let spec = PathBuf::from(format!("{}#Run", path.display()));
+    let run = import_named(&spec, &ImportOptions::default()).unwrap();
+    assert_eq!(run.len(), 1);
+    assert_eq!(run[0].clip.name, "Soldier#Run");
+    let e = import_named(
+        &PathBuf::from(format!("{}#Jog", path.display())),
+        &ImportOptions::default(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("no animation \"Jog\"") && e.contains("Walk"),
+        "{e}"
+    );
+}
+
+#[test]
+fn the_robots_controller_feet_are_named_in_a_clear_error() {
+    let path = corpus("RobotExpressive.glb");
+    let file = read_gltf(&path, None).unwrap();
+    assert_eq!(file.skeleton.joint_count(), 43);
+    assert_eq!(file.clips.len(), 14);
+    for c in &file.clips {
+        assert_eq!(c.fps(), 24.0, "{}", c.name);
+    }
+    let walking = file
+        .clips
+        .iter()
+        .find(|c| c.name == "RobotExpressive#Walking")
+        .unwrap();
+    assert_eq!(walking.frames(), 24);
+    // Its feet are not in the legs' chains (IK controllers under the root): leg detection
+    // says which rig file to write rather than guess.
+    let e = import_file(&path, &ImportOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("RobotExpressive.rig.toml") && e.contains("Foot.L"),
+        "{e}"
+    );
+}
+
+/// World matrices of every node, from the file's own transforms (an independent product).
+fn node_worlds(doc: &gltf::Document, local: &[Mat4]) -> Vec<Mat4> {
+    let mut parent = vec![None; local.len()];
+    for n in doc.nodes() {
+        for c in n.children() {
+            parent[c.index()] = Some(n.index());
+        }
+    }
+    (0..local.len())
+        .map(|mut i| {
+            let mut m = local[i];
+            while let Some(p) = parent[i] {
+                m = local[p] * m;
+                i = p;
+            }
+            m
+        })
+        .collect()
+}
+
+#[test]
+fn folded_joints_are_where_the_files_node_matrices_put_them() {
+    for name in ["Soldier.glb", "RobotExpressive.glb"] {
+        let path = corpus(name);
+        let file = read_gltf(&path, None).unwrap();
+        // The document and its binary chunk (both files are .glb with one buffer).
+        let g = gltf::Gltf::open(&path).unwrap();
+        let blob = g.blob.clone().unwrap();
+        let doc = g.document;
+        // The TPose (or first) animation's first keys, applied to the nodes they move.
+        let mut local: Vec<Mat4> = doc
+            .nodes()
+            .map(|n| Mat4::from_cols_array_2d(&n.transform().matrix()))
+            .collect();
+        let anim = doc.animations().next().unwrap();
+        let mut trs: Vec<(Vec3, Quat, Vec3)> = doc
+            .nodes()
+            .map(|n| {
+                let (t, r, s) = n.transform().decomposed();
+                (Vec3::from(t), Quat::from_array(r), Vec3::from(s))
+            })
+            .collect();
+        for c in anim.channels() {
+            let reader = c.reader(|_| Some(&blob[..]));
+            let k = c.target().node().index();
+            match reader.read_outputs().unwrap() {
+                gltf::animation::util::ReadOutputs::Translations(mut v) => {
+                    trs[k].0 = Vec3::from(v.next().unwrap())
+                }
+                gltf::animation::util::ReadOutputs::Rotations(r) => {
+                    trs[k].1 = Quat::from_array(r.into_f32().next().unwrap())
+                }
+                _ => {}
+            }
+        }
+        for (m, (t, r, s)) in local.iter_mut().zip(&trs) {
+            *m = Mat4::from_scale_rotation_translation(*s, *r, *t);
+        }
+        let world = node_worlds(&doc, &local);
+        let clip = &file.clips[0];
+        let model = clip.model_poses();
+        let scale = world[file.nodes[0]].to_scale_rotation_translation().0.x
+            / doc
+                .nodes()
+                .nth(file.nodes[0])
+                .unwrap()
+                .transform()
+                .decomposed()
+                .2[0];
+        let mut worst = 0.0f32;
+        for (k, &n) in file.nodes.iter().enumerate() {
+            let want = world[n].w_axis.truncate();
+            let got = model.translation(k, 0);
+            worst = worst.max((want - got).length() / scale.max(1e-9));
+        }
+        // Compared in the skeleton's own units (before the scene's scale).
+        assert!(worst < 1e-3, "{name}: joints {worst} off");
+    }
+}
+
+/// Writes a two-joint glTF with one animation per interpolation, keys at 0 and 1 s.
+fn sampler_file(dir: &Path) -> PathBuf {
+    use base64::Engine as _;
+    let mut bin: Vec<u8> = Vec::new();
+    let mut push = |v: &[f32]| {
+        let at = bin.len();
+        for x in v {
+            bin.extend_from_slice(&x.to_le_bytes());
+        }
+        at
+    };
+    let times = push(&[0.0, 1.0]);
+    let linear = push(&[0.0, 1.0, 0.0, 2.0, 3.0, 0.0]);
+    let step = push(&[0.0, 1.0, 0.0, 2.0, 3.0, 0.0]);
+    // CUBICSPLINE: in-tangent, value, out-tangent per key; zero tangents (a smoothstep).
+    let cubic = push(
+        &[0.0; 3]
+            .iter()
+            .chain(&[0.0, 1.0, 0.0])
+            .chain(&[0.0; 3])
+            .chain(&[0.0; 3])
+            .chain(&[2.0, 3.0, 0.0])
+            .chain(&[0.0; 3])
+            .copied()
+            .collect::<Vec<f32>>(),
+    );
+    let half = std::f32::consts::FRAC_1_SQRT_2;
+    let rot = push(&[0.0, 0.0, 0.0, 1.0, 0.0, half, 0.0, half]);
+    let ibm = push(
+        &Mat4::IDENTITY
+            .to_cols_array()
+            .iter()
+            .chain(&Mat4::IDENTITY.to_cols_array())
+            .copied()
+            .collect::<Vec<f32>>(),
+    );
+    let uri = format!(
+        "data:application/octet-stream;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(&bin)
+    );
+    let view = |offset: usize, len: usize| {
+        format!(r#"{{"buffer":0,"byteOffset":{offset},"byteLength":{len}}}"#)
+    };
+    let json = format!(
+        r#"{{
+  "asset": {{"version": "2.0"}},
+  "scene": 0,
+  "scenes": [{{"nodes": [0]}}],
+  "nodes": [
+    {{"name": "Root", "children": [1], "scale": [2, 2, 2]}},
+    {{"name": "Hips", "children": [2], "translation": [0, 1, 0]}},
+    {{"name": "Spine", "translation": [0, 0.5, 0]}},
+    {{"name": "Mesh", "skin": 0}}
+  ],
+  "skins": [{{"joints": [1, 2], "inverseBindMatrices": 6}}],
+  "buffers": [{{"byteLength": {len}, "uri": "{uri}"}}],
+  "bufferViews": [{v0}, {v1}, {v2}, {v3}, {v4}, {v5}],
+  "accessors": [
+    {{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [1]}},
+    {{"bufferView": 1, "componentType": 5126, "count": 2, "type": "VEC3"}},
+    {{"bufferView": 2, "componentType": 5126, "count": 2, "type": "VEC3"}},
+    {{"bufferView": 3, "componentType": 5126, "count": 6, "type": "VEC3"}},
+    {{"bufferView": 4, "componentType": 5126, "count": 2, "type": "VEC4"}},
+    {{"bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [1]}},
+    {{"bufferView": 5, "componentType": 5126, "count": 2, "type": "MAT4"}}
+  ],
+  "animations": [
+    {{"name": "linear", "samplers": [{{"input": 0, "output": 1, "interpolation": "LINEAR"}}, {{"input": 5, "output": 4, "interpolation": "LINEAR"}}],
+      "channels": [{{"sampler": 0, "target": {{"node": 1, "path": "translation"}}}}, {{"sampler": 1, "target": {{"node": 2, "path": "rotation"}}}}]}},
+    {{"name": "step", "samplers": [{{"input": 0, "output": 2, "interpolation": "STEP"}}],
+      "channels": [{{"sampler": 0, "target": {{"node": 1, "path": "translation"}}}}]}},
+    {{"name": "cubic", "samplers": [{{"input": 0, "output": 3, "interpolation": "CUBICSPLINE"}}],
+      "channels": [{{"sampler": 0, "target": {{"node": 1, "path": "translation"}}}}]}}
+  ]
+}}"#,
+        len = bin.len(),
+        v0 = view(times, 8),
+        v1 = view(linear, 24),
+        v2 = view(step, 24),
+        v3 = view(cubic, 72),
+        v4 = view(rot, 32),
+        v5 = view(ibm, 128),
+    );
+    let path = dir.join("samplers.gltf");
+    std::fs::write(&path, json).unwrap();
+    path
+}
+
+#[test]
+fn samplers_interpolate_as_the_specification_says() {
+    let dir = std::env::temp_dir().join(format!("footfall-gltf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = sampler_file(&dir);
+    let file = read_gltf(&path, Some(4.0)).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(file.skeleton.joint_count(), 2);
+    let [linear, step, cubic] = &file.clips[..] else {
+        panic!("{} clips", file.clips.len())
+    };
+    assert_eq!(linear.name, "samplers#linear");
+    assert_eq!(linear.frames(), 5);
+    // The root node's scale 2 is folded into every length.
+    assert_eq!(file.skeleton.joints[1].offset, Vec3::new(0.0, 1.0, 0.0));
+    let half = std::f32::consts::FRAC_1_SQRT_2;
+    for f in 0..5 {
+        let u = f as f32 / 4.0;
+        let a = Vec3::new(0.0, 1.0, 0.0);
+        let b = Vec3::new(2.0, 3.0, 0.0);
+        let lin = (a + (b - a) * u) * 2.0;
+        assert!(
+            (linear.local.translation(0, f) - lin).length() < 1e-5,
+            "linear {f}"
+        );
+        let st = if f < 4 { a * 2.0 } else { b * 2.0 };
+        assert!(
+            (step.local.translation(0, f) - st).length() < 1e-5,
+            "step {f}"
+        );
+        let s = u * u * (3.0 - 2.0 * u);
+        let cu = (a + (b - a) * s) * 2.0;
+        assert!(
+            (cubic.local.translation(0, f) - cu).length() < 1e-5,
+            "cubic {f}"
+        );
+        // Rotations slerp: 0 to 90 degrees about Y.
+        let want = Quat::IDENTITY.slerp(Quat::from_xyzw(0.0, half, 0.0, half), u);
+        assert!(
+            linear.local.rotation(1, f).angle_between(want) < 1e-4,
+            "slerp {f}"
+        );
+        // A joint an animation does not move keeps its rest transform.
+        assert!((step.local.translation(1, f) - Vec3::new(0.0, 1.0, 0.0)).length() < 1e-6);
+    }
+}
