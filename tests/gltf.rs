@@ -358,3 +358,74 @@ fn samplers_interpolate_as_the_specification_says() {
         assert!((step.local.translation(1, f) - Vec3::new(0.0, 1.0, 0.0)).length() < 1e-6);
     }
 }
+
+/// Planted slide of a clip: mean and largest horizontal footbase motion between
+/// consecutive frames of each plant, metres per frame, over every leg.
+fn planted_slide(c: &footfall::offline::ImportedClip) -> (f32, f32, usize) {
+    use footfall::offline::strides::{AnalysisOptions, analyse};
+    let a = analyse(c, &AnalysisOptions::default());
+    let (mut sum, mut max, mut n) = (0.0f32, 0.0f32, 0usize);
+    for (leg, plants) in a.plants.iter().enumerate() {
+        let fb = &a.footbase[leg].position;
+        for p in plants {
+            for f in p.start + 1..=p.end.min(fb.len() - 1) {
+                let d = fb[f] - fb[f - 1];
+                let d = Vec3::new(d.x, 0.0, d.z).length();
+                sum += d;
+                max = max.max(d);
+                n += 1;
+            }
+        }
+    }
+    (
+        sum / n.max(1) as f32,
+        max,
+        a.plants.iter().map(Vec::len).sum(),
+    )
+}
+
+#[test]
+fn walking_on_the_spot_gets_the_root_motion_of_its_planted_feet() {
+    let path = corpus("Soldier.glb");
+    let clips = import_file(&path, &ImportOptions::default()).unwrap();
+    let by = |n: &str| clips.iter().find(|c| c.clip.name == n).unwrap();
+    let (walk, run, idle) = (by("Soldier#Walk"), by("Soldier#Run"), by("Soldier#Idle"));
+    // Standing is not walking on the spot; walking and running are.
+    assert!(idle.in_place.is_none());
+    let w = walk.in_place.expect("the walk is detected as in place");
+    let r = run.in_place.expect("the run is detected as in place");
+    let (slide, slide_max, plants) = planted_slide(walk);
+    println!(
+        "walk: {:.2} m/s over {:.2} m, {plants} plants, planted slide {:.2} mm/frame (max {:.2}); run: {:.2} m/s over {:.2} m, {} plants",
+        w.speed,
+        w.distance,
+        slide * 1e3,
+        slide_max * 1e3,
+        r.speed,
+        r.distance,
+        planted_slide(run).2
+    );
+    assert!((1.0..2.2).contains(&w.speed), "walk at {} m/s", w.speed);
+    assert!((2.2..5.0).contains(&r.speed), "run at {} m/s", r.speed);
+    // The reconstructed walk has a plant per foot and strides a person's length.
+    use footfall::offline::strides::{AnalysisOptions, analyse};
+    let a = analyse(walk, &AnalysisOptions::default());
+    assert!(a.plants.iter().all(|p| !p.is_empty()), "{:?}", a.plants);
+    let lengths: Vec<f32> = a.strides.length.clone();
+    assert!(
+        lengths.iter().any(|&l| (1.2..2.2).contains(&l)),
+        "strides {lengths:?}"
+    );
+    // The motion keeps planted feet still.
+    assert!(slide < 1e-3, "planted slide {} mm/frame", slide * 1e3);
+    // Without the reconstruction, the clip stays on the spot and nothing plants.
+    let raw = import_named(
+        &PathBuf::from(format!("{}#Walk", path.display())),
+        &ImportOptions {
+            reconstruct_in_place: false,
+            ..ImportOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(raw[0].in_place.is_none() && raw[0].root_motion.path_length() < 0.3);
+}

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use crate::anim::{Clip, PoseColumns, Rig, RootMotion};
 use crate::error::Result;
 use crate::offline::bvh::{parse_bvh, parse_bvh_file};
+use crate::offline::in_place::{InPlace, reconstruct_root_motion, walks_on_the_spot};
 use crate::offline::rig_detect::{LegChain, build_rig, detect_legs, find_rig_file, read_rig_file};
 use crate::offline::root_motion::{RootMotionOptions, extract_root_motion};
 use crate::offline::units::{
@@ -12,7 +13,7 @@ use crate::offline::units::{
 };
 
 /// How to import a clip.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ImportOptions {
     /// Metres per file unit. `None` guesses from the standing height (see
     /// [`crate::offline::units`]).
@@ -25,6 +26,21 @@ pub struct ImportOptions {
     /// Frames per second to sample keyframed animations at (glTF). `None`: their keyframe
     /// rate.
     pub sample_fps: Option<f32>,
+    /// Give a clip that walks on the spot the root motion of its planted feet (see
+    /// [`crate::offline::in_place`]). On by default.
+    pub reconstruct_in_place: bool,
+}
+
+impl Default for ImportOptions {
+    fn default() -> Self {
+        ImportOptions {
+            scale_to_metres: None,
+            rig_file: None,
+            root_motion: RootMotionOptions::default(),
+            sample_fps: None,
+            reconstruct_in_place: true,
+        }
+    }
 }
 
 /// How the unit was chosen.
@@ -59,6 +75,9 @@ pub struct ImportedClip {
     pub root_motion: RootMotion,
     /// The rig file used, if any.
     pub rig_file: Option<PathBuf>,
+    /// The root motion reconstructed from the planted feet, when the clip walks on the
+    /// spot (see [`crate::offline::in_place`]).
+    pub in_place: Option<InPlace>,
 }
 
 /// Imports a BVH file.
@@ -161,6 +180,14 @@ pub fn import_clip_among(
     // forward-kinematics pass, and no second copy of them held.
     let mut model = model_file_units;
     model.scale_translations(scale);
+    let in_place = (options.reconstruct_in_place
+        && clip
+            .skeleton
+            .joints
+            .first()
+            .is_some_and(|j| j.parent.is_none())
+        && walks_on_the_spot(&model, 0, &chains))
+    .then(|| reconstruct_root_motion(&mut clip, &mut model, &chains));
     let rig = build_rig(&clip, &model, &chains);
     let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);
     Ok(ImportedClip {
@@ -172,5 +199,6 @@ pub fn import_clip_among(
         rig,
         root_motion,
         rig_file,
+        in_place,
     })
 }

@@ -6,6 +6,7 @@ pub mod bvh;
 pub mod features;
 pub mod gltf;
 pub mod import;
+pub mod in_place;
 pub mod mirror;
 pub mod rig_detect;
 pub mod root_motion;
