@@ -95,12 +95,8 @@ fn the_soldier_imports_with_its_legs_units_and_four_animations() {
     assert_eq!(walk.clip.fps(), 24.0);
     assert_eq!(walk.clip.frames(), 25);
     assert_eq!(clips[1].clip.frames(), 17);
-    // It walks on the spot: the hips travel centimetres, not a stride.
-    assert!(
-        walk.root_motion.path_length() < 0.3,
-        "{}",
-        walk.root_motion.path_length()
-    );
+    // It walks on the spot, and gets the root motion of its feet (see the in-place test).
+    assert!(walk.in_place.is_some());
     // One animation by name, as the command line takes it; a wrong name lists them.
     let spec = PathBuf::from(format!("{}#Run", path.display()));
     let run = import_named(&spec, &ImportOptions::default()).unwrap();

@@ -186,7 +186,7 @@ pub fn import_clip_among(
             .joints
             .first()
             .is_some_and(|j| j.parent.is_none())
-        && walks_on_the_spot(&model, 0, &chains))
+        && walks_on_the_spot(&model, &chains))
     .then(|| reconstruct_root_motion(&mut clip, &mut model, &chains));
     let rig = build_rig(&clip, &model, &chains);
     let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);

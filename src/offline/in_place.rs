@@ -32,22 +32,30 @@ pub struct InPlace {
     pub planted_share: f32,
 }
 
-/// Whether the clip walks on the spot: its root travels less than [`STILL_ROOT`] leg
-/// lengths while some foot moves back and forth by more than [`CYCLING_FEET`].
-pub fn walks_on_the_spot(model: &PoseColumns, root: usize, chains: &[LegChain]) -> bool {
+/// Whether the clip walks on the spot: the body (the middle of the hip joints) travels less
+/// than [`STILL_ROOT`] leg lengths while some foot moves back and forth relative to it by
+/// more than [`CYCLING_FEET`].
+pub fn walks_on_the_spot(model: &PoseColumns, chains: &[LegChain]) -> bool {
     let n = model.frames();
     if n < 3 || chains.is_empty() {
         return false;
     }
     let leg = leg_length(model, chains);
     let flat = |p: Vec3| Vec3::new(p.x, 0.0, p.z);
+    let body = |f: usize| {
+        chains
+            .iter()
+            .map(|c| flat(model.translation(c.hip, f)))
+            .sum::<Vec3>()
+            / chains.len() as f32
+    };
     let mut travel = 0.0f32;
     for f in 1..n {
-        travel += flat(model.translation(root, f) - model.translation(root, f - 1)).length();
+        travel += (body(f) - body(f - 1)).length();
     }
     let cycling = chains.iter().any(|c| {
         let rel: Vec<Vec3> = (0..n)
-            .map(|f| flat(model.translation(c.ankle, f) - model.translation(root, f)))
+            .map(|f| flat(model.translation(c.ankle, f)) - body(f))
             .collect();
         let lo = rel
             .iter()
