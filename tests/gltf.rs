@@ -425,3 +425,87 @@ fn walking_on_the_spot_gets_the_root_motion_of_its_planted_feet() {
     .unwrap();
     assert!(raw[0].in_place.is_none() && raw[0].root_motion.path_length() < 0.3);
 }
+
+/// The largest distance between the run's world joints (after IK) and a clip read back
+/// from an exported file, over every frame and joint.
+fn worst_against_run(rec: &footfall::sim::Recording, c: usize, clip: &footfall::anim::Clip) -> f32 {
+    let n = rec.names.len();
+    let model = clip.model_poses();
+    assert_eq!(model.frames(), rec.frames, "{}: frames", clip.name);
+    let mut worst = 0.0f32;
+    for (f, (_, joints)) in rec.joints.iter().skip(c).step_by(n).enumerate() {
+        for (j, p) in joints.iter().enumerate() {
+            worst = worst.max((model.translation(j, f) - *p).length());
+        }
+    }
+    worst
+}
+
+#[test]
+fn exported_animations_read_back_to_the_runs_joints() {
+    use footfall::db::Database;
+    use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+    use footfall::sim::{self, Scenario};
+    let synth = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
+    let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop", "walk_slow"]
+        .iter()
+        .map(|n| synth.join(format!("{n}.bvh")))
+        .collect();
+    // Mirrored: a character moves between a skeleton and its mirror image's.
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let db = std::sync::Arc::new(
+        Database::from_bytes(&bake_to_bytes(&inputs, &config, &|| {}).unwrap().0).unwrap(),
+    );
+    let mut scenario = Scenario::read(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/s_curve.json"),
+    )
+    .unwrap();
+    scenario.duration = 4.0;
+    let output = sim::Output {
+        keep: true,
+        export: true,
+        ..sim::Output::default()
+    };
+    let (rec, _) = sim::run(
+        &db,
+        &scenario,
+        &Default::default(),
+        1,
+        &output,
+        footfall::search::Budget::Unlimited,
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("footfall-export-{}", std::process::id()));
+    let files = sim::export::write_animations(&dir, &rec, &db.schema().skeletons).unwrap();
+    assert_eq!(files.len(), 2 * rec.names.len());
+    let skeletons: std::collections::BTreeSet<usize> = rec.poses.iter().map(|p| p.0).collect();
+    println!("skeletons used: {skeletons:?}");
+    for (c, name) in rec.names.iter().enumerate() {
+        // BVH, through footfall's parser (metres: no unit guess).
+        let bvh = footfall::offline::bvh::parse_bvh_file(&dir.join(format!("{name}.bvh"))).unwrap();
+        let worst_bvh = worst_against_run(&rec, c, &bvh);
+        // glTF, through the gltf crate's reader (structure) and footfall's importer.
+        let glb_path = dir.join(format!("{name}.glb"));
+        let g = gltf::Gltf::open(&glb_path).unwrap();
+        assert_eq!(
+            g.document.skins().next().unwrap().joints().count(),
+            bvh.skeleton.joint_count()
+        );
+        assert_eq!(g.document.animations().count(), 1);
+        let file = read_gltf(&glb_path, None).unwrap();
+        let worst_glb = worst_against_run(&rec, c, &file.clips[0]);
+        println!(
+            "{name}: BVH {:.4} mm, glTF {:.4} mm from the run's joints",
+            worst_bvh * 1e3,
+            worst_glb * 1e3
+        );
+        assert!(
+            worst_bvh < 1e-4 && worst_glb < 1e-4,
+            "{name}: {worst_bvh} / {worst_glb} m"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -235,6 +235,7 @@ fn crowd(data: &Path, out_dir: &Path, db: &Arc<footfall::db::Database>) -> Resul
     // The timed runs write the CSV files and give the figures printed; they keep no frames
     // and record no searches (recording slows the frame).
     let output = |dir| sim::Output {
+        export: false,
         dir: Some(dir),
         joints: true,
         keep: false,

@@ -194,6 +194,10 @@ enum Command {
         /// runners-up, filter) into searches.csv and, with --html, the viewer; slower.
         #[arg(long)]
         debug: bool,
+        /// Also write every character's animation after IK into this folder, as
+        /// `<name>.bvh` and `<name>.glb` (for Blender or any glTF viewer).
+        #[arg(long)]
+        export: Option<PathBuf>,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
@@ -345,6 +349,7 @@ pub fn run(args: Args) -> Result<()> {
             html,
             json,
             debug,
+            export,
         }) => simulate::run(&simulate::Options {
             db: &db,
             scenario: &scenario,
@@ -358,6 +363,7 @@ pub fn run(args: Args) -> Result<()> {
             html: html.as_deref(),
             json,
             debug,
+            export: export.as_deref(),
         }),
         Some(Command::Demo { data, out_dir }) => demo::run(
             &data.unwrap_or_else(demo::default_data_dir),

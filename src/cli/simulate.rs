@@ -26,6 +26,8 @@ pub struct Options<'a> {
     pub json: bool,
     /// Record every search into searches.csv (and, with `html`, into the viewer).
     pub debug: bool,
+    /// Write every character's animation after IK (BVH and glTF) into this folder.
+    pub export: Option<&'a Path>,
 }
 
 pub fn run(o: &Options) -> Result<()> {
@@ -67,9 +69,14 @@ pub fn run(o: &Options) -> Result<()> {
             joints: o.joints,
             keep: o.html.is_some(),
             debug: o.debug,
+            export: o.export.is_some(),
         },
         Budget::Unlimited,
     )?;
+    if let Some(dir) = o.export {
+        let files = sim::export::write_animations(dir, &rec, &db.schema().skeletons)?;
+        say!("exported {} files into {}", files.len(), dir.display());
+    }
     let summary = sim::measure(&rec, &scenario, &settings)?;
     sim::write_summary(o.out, &summary)?;
     if let Some(html) = o.html {

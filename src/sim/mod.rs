@@ -15,6 +15,7 @@
 //!   chosen frames' future root positions lie from the path's — the measure that compares
 //!   distance-sampled and time-sampled queries.
 
+pub mod export;
 pub mod meter;
 pub mod plots;
 pub mod posed;
@@ -71,6 +72,9 @@ pub struct Recording {
     pub soles: Vec<[Vec3; 2]>,
     /// Per frame and character: skeleton index and world joint positions after IK.
     pub joints: Vec<(usize, Vec<Vec3>)>,
+    /// Per frame and character, with [`Output::export`]: skeleton index and the local pose
+    /// after IK (rotations, translations), the root joint's in the world.
+    pub poses: Vec<(usize, Vec<glam::Quat>, Vec<Vec3>)>,
     /// Every search as recorded with [`Output::debug`] (or `Settings::debug`), in the order
     /// they ran: the frame it ran in (whose `root` is the character's frame the trajectories
     /// are in), the character's index and the record. Filled only when [`Output::keep`]
@@ -207,6 +211,9 @@ pub struct Output<'a> {
     /// Record every search: write `searches.csv` (see [`write_search_row`]) and, with
     /// `keep`, keep them in the [`Recording`] for the viewer.
     pub debug: bool,
+    /// Keep every character's local pose after IK in the [`Recording`] (`poses`), for
+    /// [`export::write_animations`].
+    pub export: bool,
 }
 
 /// The CSV files a run writes as it goes.
@@ -398,6 +405,11 @@ pub fn run(
     };
     let keep = output.keep;
     let (mut feet_now, mut soles_now) = (Vec::new(), Vec::new());
+    let max_joints = crowd.data().max_joints();
+    let (mut pose_rot, mut pose_pos) = (
+        vec![glam::Quat::IDENTITY; max_joints],
+        vec![Vec3::ZERO; max_joints],
+    );
     let mut played = std::collections::BTreeSet::new();
     let mut last_played = vec![u32::MAX; goals.len()];
     // What the joint meters read of the recording (skeleton parents, rest lengths, foot
@@ -496,6 +508,19 @@ pub fn run(
                 write_rows(
                     w, &rec, frame, time, i, root, g, &feet_now, &soles_now, joints,
                 )?;
+            }
+            if output.export {
+                let n = crowd.local_pose(id, &mut pose_rot, &mut pose_pos)?;
+                // The root joint relative to the character: into the world.
+                let turn = crate::anim::rotation::yaw_quat(yaw);
+                for j in 0..n {
+                    if skeletons[skeleton].joints[j].parent.is_none() {
+                        pose_rot[j] = turn * pose_rot[j];
+                        pose_pos[j] = p + turn * pose_pos[j];
+                    }
+                }
+                rec.poses
+                    .push((skeleton, pose_rot[..n].to_vec(), pose_pos[..n].to_vec()));
             }
             if keep {
                 rec.root.push(root);

@@ -1,0 +1,263 @@
+//! A run's animation out to the tools artists use: every character's pose after IK, frame
+//! by frame, as BVH and as glTF (`.glb`: the skeleton as nodes with a skin, one animation of
+//! translation and rotation keys per joint, LINEAR, one key per frame).
+//!
+//! What is written is what the engine-integration pose output gives ([`Crowd::local_pose`](
+//! crate::runtime::locomotion::Crowd::local_pose)) with the root joint placed in the world:
+//! reading either file back and posing it gives the run's world joint positions
+//! (`joints.csv`), to within float rounding. The glTF file carries no mesh yet: a skinned
+//! character needs its source file's mesh (not kept in a database).
+
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Quat, Vec3};
+use serde_json::json;
+
+use crate::anim::rotation::Axis;
+use crate::anim::{Channel, Clip, Joint, PoseColumns, Skeleton};
+use crate::db::schema::SkeletonInfo;
+use crate::error::{Error, Result};
+
+use super::Recording;
+
+/// A skeleton of the database as an animation skeleton: every joint rotates (ZXY, as BVH
+/// writes it most often), the root and the joints whose translation the database animates
+/// translate too.
+pub fn skeleton_of(info: &SkeletonInfo) -> Skeleton {
+    skeleton_with(info, false)
+}
+
+/// [`skeleton_of`], with every joint translating when `all_translate`.
+fn skeleton_with(info: &SkeletonInfo, all_translate: bool) -> Skeleton {
+    Skeleton {
+        joints: info
+            .joints
+            .iter()
+            .map(|j| {
+                let mut channels = Vec::new();
+                if all_translate || j.parent.is_none() || j.translated {
+                    channels.extend([Axis::X, Axis::Y, Axis::Z].map(Channel::Position));
+                }
+                channels.extend([Axis::Z, Axis::X, Axis::Y].map(Channel::Rotation));
+                Joint {
+                    name: j.name.clone(),
+                    parent: j.parent,
+                    offset: Vec3::from_array(j.offset),
+                    channels,
+                }
+            })
+            .collect(),
+        end_sites: Vec::new(),
+    }
+}
+
+/// Character `c`'s recorded animation as a clip, on the skeleton of its first frame. A
+/// character that moves between skeletons of one family (a clip and its mirror image: the
+/// same joints, other rest offsets) gets every joint's translation as a channel, so each
+/// frame keeps its own skeleton's lengths; another family is an error (a database that
+/// mixes skeletons).
+pub fn character_clip(rec: &Recording, skeletons: &[SkeletonInfo], c: usize) -> Result<Clip> {
+    let n = rec.names.len();
+    if rec.poses.is_empty() || n == 0 {
+        return Err(Error::InvalidArgument(
+            "the run kept no poses (`Output::export`)".into(),
+        ));
+    }
+    let frames: Vec<&(usize, Vec<Quat>, Vec<Vec3>)> = rec.poses.iter().skip(c).step_by(n).collect();
+    let s = frames[0].0;
+    let info = skeletons
+        .get(s)
+        .ok_or_else(|| Error::InvalidArgument(format!("no skeleton {s}")))?;
+    let mut several = false;
+    for (f, p) in frames.iter().enumerate() {
+        if p.0 != s {
+            several = true;
+            if !skeletons.get(p.0).is_some_and(|o| o.same_joints(info)) {
+                return Err(Error::Unsupported(format!(
+                    "character {} changes to another skeleton's joints at frame {f}: one animation holds one skeleton",
+                    rec.names[c]
+                )));
+            }
+        }
+    }
+    let skeleton = skeleton_with(info, several);
+    let joints = skeleton.joint_count();
+    let mut local = PoseColumns::identity(joints, frames.len());
+    for (f, (_, rot, pos)) in frames.iter().enumerate() {
+        for j in 0..joints.min(rot.len()) {
+            local.set(j, f, rot[j], pos[j]);
+        }
+    }
+    Ok(Clip {
+        name: rec.names[c].clone(),
+        skeleton,
+        frame_time: rec.dt as f64,
+        local,
+    })
+}
+
+/// Writes every character's animation into `dir`: `<name>.bvh` and `<name>.glb`. Returns
+/// the files written.
+pub fn write_animations(
+    dir: &Path,
+    rec: &Recording,
+    skeletons: &[SkeletonInfo],
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut written = Vec::new();
+    for c in 0..rec.names.len() {
+        let clip = character_clip(rec, skeletons, c)?;
+        let bvh = dir.join(format!("{}.bvh", clip.name));
+        crate::offline::write_atomically(
+            &bvh,
+            crate::offline::bvh::to_bvh_string(&clip, 1.0)?.as_bytes(),
+        )?;
+        let glb = dir.join(format!("{}.glb", clip.name));
+        crate::offline::write_atomically(&glb, &to_glb(&clip)?)?;
+        written.extend([bvh, glb]);
+    }
+    Ok(written)
+}
+
+/// A clip as a binary glTF file: a node per joint (rest translation, no rotation), a skin
+/// over them with the inverse bind matrices of the rest pose, and one animation (LINEAR
+/// keys, one per frame: rotation for every joint, translation for the joints whose channels
+/// translate).
+pub fn to_glb(clip: &Clip) -> Result<Vec<u8>> {
+    let skel = &clip.skeleton;
+    let joints = skel.joint_count();
+    let frames = clip.frames();
+    if joints == 0 || frames == 0 {
+        return Err(Error::InvalidArgument(format!(
+            "{}: nothing to write ({joints} joints, {frames} frames)",
+            clip.name
+        )));
+    }
+    if rot_or_pos_not_finite(clip) {
+        return Err(Error::NonFinite(format!("a pose of {}", clip.name)));
+    }
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views: Vec<serde_json::Value> = Vec::new();
+    let mut accessors: Vec<serde_json::Value> = Vec::new();
+    // One buffer view and accessor per array, 4-byte aligned.
+    let mut push =
+        |values: &[f32], kind: &str, count: usize, minmax: Option<(f32, f32)>| -> usize {
+            let offset = bin.len();
+            for v in values {
+                bin.extend_from_slice(&v.to_le_bytes());
+            }
+            views.push(json!({"buffer": 0, "byteOffset": offset, "byteLength": values.len() * 4}));
+            let mut a = json!({
+                "bufferView": views.len() - 1,
+                "componentType": 5126,
+                "count": count,
+                "type": kind,
+            });
+            if let Some((lo, hi)) = minmax {
+                a["min"] = json!([lo]);
+                a["max"] = json!([hi]);
+            }
+            accessors.push(a);
+            accessors.len() - 1
+        };
+    // Rest pose: world matrices of the joints (translations only), for the bind matrices.
+    let mut rest_world = vec![Mat4::IDENTITY; joints];
+    for (j, joint) in skel.joints.iter().enumerate() {
+        let local = Mat4::from_translation(joint.offset);
+        rest_world[j] = match joint.parent {
+            Some(p) => rest_world[p] * local,
+            None => local,
+        };
+    }
+    let ibm: Vec<f32> = rest_world
+        .iter()
+        .flat_map(|m| m.inverse().to_cols_array())
+        .collect();
+    let ibm_accessor = push(&ibm, "MAT4", joints, None);
+    let times: Vec<f32> = (0..frames)
+        .map(|f| (f as f64 * clip.frame_time) as f32)
+        .collect();
+    let end = *times.last().expect("frames > 0");
+    let time_accessor = push(&times, "SCALAR", frames, Some((0.0, end)));
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    for (j, joint) in skel.joints.iter().enumerate() {
+        let rot: Vec<f32> = (0..frames)
+            .flat_map(|f| {
+                let q = clip.local.rotation(j, f).normalize();
+                q.to_array()
+            })
+            .collect();
+        let a = push(&rot, "VEC4", frames, None);
+        samplers.push(json!({"input": time_accessor, "output": a, "interpolation": "LINEAR"}));
+        channels.push(
+            json!({"sampler": samplers.len() - 1, "target": {"node": j, "path": "rotation"}}),
+        );
+        if joint.has_position_channels() {
+            let pos: Vec<f32> = (0..frames)
+                .flat_map(|f| clip.local.translation(j, f).to_array())
+                .collect();
+            let a = push(&pos, "VEC3", frames, None);
+            samplers.push(json!({"input": time_accessor, "output": a, "interpolation": "LINEAR"}));
+            channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": j, "path": "translation"}}));
+        }
+    }
+    let nodes: Vec<serde_json::Value> = skel
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| {
+            let children: Vec<usize> = (0..joints)
+                .filter(|&k| skel.joints[k].parent == Some(j))
+                .collect();
+            let mut n = json!({"name": joint.name, "translation": joint.offset.to_array()});
+            if !children.is_empty() {
+                n["children"] = json!(children);
+            }
+            n
+        })
+        .collect();
+    let roots: Vec<usize> = (0..joints)
+        .filter(|&j| skel.joints[j].parent.is_none())
+        .collect();
+    let doc = json!({
+        "asset": {"version": "2.0", "generator": concat!("footfall ", env!("CARGO_PKG_VERSION"))},
+        "scene": 0,
+        "scenes": [{"nodes": roots}],
+        "nodes": nodes,
+        "skins": [{"name": clip.name, "joints": (0..joints).collect::<Vec<_>>(), "inverseBindMatrices": ibm_accessor, "skeleton": roots[0]}],
+        "animations": [{"name": clip.name, "samplers": samplers, "channels": channels}],
+        "buffers": [{"byteLength": bin.len()}],
+        "bufferViews": views,
+        "accessors": accessors,
+    });
+    let mut json_bytes = serde_json::to_vec(&doc).expect("a glTF document serialises");
+    while !json_bytes.len().is_multiple_of(4) {
+        json_bytes.push(b' ');
+    }
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
+    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json_bytes);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    Ok(out)
+}
+
+/// Whether some rotation or translation of the clip is not finite (glTF's JSON and
+/// accessors would then hold NaN).
+fn rot_or_pos_not_finite(clip: &Clip) -> bool {
+    (0..clip.frames()).any(|f| {
+        (0..clip.skeleton.joint_count()).any(|j| {
+            !clip.local.rotation(j, f).is_finite() || !clip.local.translation(j, f).is_finite()
+        })
+    })
+}
