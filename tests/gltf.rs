@@ -426,6 +426,37 @@ fn walking_on_the_spot_gets_the_root_motion_of_its_planted_feet() {
     assert!(raw[0].in_place.is_none() && raw[0].root_motion.path_length() < 0.3);
 }
 
+/// The Khronos validator's verdict on `files` (errors, warnings, warning codes), when
+/// `FOOTFALL_GLTF_VALIDATOR` names the folder `gltf-validator` is installed in (`.ci/run`
+/// installs it); `None` otherwise.
+fn khronos_validator(files: &[PathBuf]) -> Option<Vec<(u64, u64, String)>> {
+    std::env::var_os("FOOTFALL_GLTF_VALIDATOR")?;
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/gltf_validate.js");
+    let out = std::process::Command::new("node")
+        .arg(script)
+        .args(files)
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .map(|l| {
+                let v: serde_json::Value = serde_json::from_str(l).unwrap();
+                (
+                    v["errors"].as_u64().unwrap(),
+                    v["warnings"].as_u64().unwrap(),
+                    v["codes"].to_string(),
+                )
+            })
+            .collect(),
+    )
+}
+
 /// The largest distance between the run's world joints (after IK) and a clip read back
 /// from an exported file, over every frame and joint.
 fn worst_against_run(rec: &footfall::sim::Recording, c: usize, clip: &footfall::anim::Clip) -> f32 {
@@ -479,7 +510,7 @@ fn exported_animations_read_back_to_the_runs_joints() {
     )
     .unwrap();
     let dir = std::env::temp_dir().join(format!("footfall-export-{}", std::process::id()));
-    let files = sim::export::write_animations(&dir, &rec, &db.schema().skeletons).unwrap();
+    let files = sim::export::write_animations(&dir, &rec, &db.schema().skeletons, None).unwrap();
     assert_eq!(files.len(), 2 * rec.names.len());
     let skeletons: std::collections::BTreeSet<usize> = rec.poses.iter().map(|p| p.0).collect();
     println!("skeletons used: {skeletons:?}");
@@ -505,6 +536,84 @@ fn exported_animations_read_back_to_the_runs_joints() {
         assert!(
             worst_bvh < 1e-4 && worst_glb < 1e-4,
             "{name}: {worst_bvh} / {worst_glb} m"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
+    use footfall::db::Database;
+    use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+    use footfall::sim::{self, Scenario};
+    let source = corpus("Soldier.glb");
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let db = std::sync::Arc::new(
+        Database::from_bytes(&bake_to_bytes(&[source.clone()], &config, &|| {}).unwrap().0)
+            .unwrap(),
+    );
+    let mut scenario = Scenario::read(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/s_curve.json"),
+    )
+    .unwrap();
+    scenario.duration = 3.0;
+    let output = sim::Output {
+        keep: true,
+        export: true,
+        ..sim::Output::default()
+    };
+    let (rec, _) = sim::run(
+        &db,
+        &scenario,
+        &Default::default(),
+        1,
+        &output,
+        footfall::search::Budget::Unlimited,
+    )
+    .unwrap();
+    let unit = import_file(&source, &ImportOptions::default()).unwrap()[0].scale_to_metres;
+    assert_eq!(unit, 10.0);
+    let dir = std::env::temp_dir().join(format!("footfall-skinned-{}", std::process::id()));
+    sim::export::write_animations(&dir, &rec, &db.schema().skeletons, Some((&source, unit)))
+        .unwrap();
+    let glb = dir.join(format!("{}.glb", rec.names[0]));
+    // The source's meshes, materials and skin, with the run's animation only.
+    let g = gltf::Gltf::open(&glb).unwrap();
+    let original = gltf::Gltf::open(&source).unwrap();
+    assert_eq!(
+        g.document.meshes().count(),
+        original.document.meshes().count()
+    );
+    assert_eq!(
+        g.document.materials().count(),
+        original.document.materials().count()
+    );
+    assert_eq!(g.document.skins().count(), 1);
+    let anims: Vec<_> = g
+        .document
+        .animations()
+        .map(|a| a.name().unwrap_or("").to_string())
+        .collect();
+    assert_eq!(anims, [rec.names[0].clone()]);
+    // Read back (in the file's own units, its node transforms folded again) and scaled by
+    // the unit the source was read with: the run's world joints.
+    let mut clip = read_gltf(&glb, None).unwrap().clips.remove(0);
+    clip.scale(unit);
+    let worst = worst_against_run(&rec, 0, &clip);
+    println!("skinned glTF: {:.4} mm from the run's joints", worst * 1e3);
+    assert!(worst < 1e-4, "{worst} m");
+    // The Khronos validator, where installed: no error, and no warning the source file
+    // does not have itself.
+    if let Some(v) = khronos_validator(&[glb.clone(), source.clone()]) {
+        println!("glTF-Validator: {v:?}");
+        assert_eq!(v[0].0, 0, "{}", v[0].2);
+        assert_eq!(
+            (v[0].1, &v[0].2),
+            (v[1].1, &v[1].2),
+            "warnings beyond the source's"
         );
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -198,6 +198,10 @@ enum Command {
         /// `<name>.bvh` and `<name>.glb` (for Blender or any glTF viewer).
         #[arg(long)]
         export: Option<PathBuf>,
+        /// With --export: skin the glTF files with this character's meshes (the `.glb`
+        /// the database was baked from).
+        #[arg(long, requires = "export")]
+        character: Option<PathBuf>,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.
     Demo {
@@ -350,6 +354,7 @@ pub fn run(args: Args) -> Result<()> {
             json,
             debug,
             export,
+            character,
         }) => simulate::run(&simulate::Options {
             db: &db,
             scenario: &scenario,
@@ -364,6 +369,7 @@ pub fn run(args: Args) -> Result<()> {
             json,
             debug,
             export: export.as_deref(),
+            character: character.as_deref(),
         }),
         Some(Command::Demo { data, out_dir }) => demo::run(
             &data.unwrap_or_else(demo::default_data_dir),

@@ -28,6 +28,8 @@ pub struct Options<'a> {
     pub debug: bool,
     /// Write every character's animation after IK (BVH and glTF) into this folder.
     pub export: Option<&'a Path>,
+    /// The source `.glb` whose meshes the exported glTF files are skinned with.
+    pub character: Option<&'a Path>,
 }
 
 pub fn run(o: &Options) -> Result<()> {
@@ -74,7 +76,16 @@ pub fn run(o: &Options) -> Result<()> {
         Budget::Unlimited,
     )?;
     if let Some(dir) = o.export {
-        let files = sim::export::write_animations(dir, &rec, &db.schema().skeletons)?;
+        let character = match o.character {
+            Some(p) => {
+                let unit = footfall::offline::import_file(p, &Default::default())?
+                    .first()
+                    .map_or(1.0, |c| c.scale_to_metres);
+                Some((p, unit))
+            }
+            None => None,
+        };
+        let files = sim::export::write_animations(dir, &rec, &db.schema().skeletons, character)?;
         say!("exported {} files into {}", files.len(), dir.display());
     }
     let summary = sim::measure(&rec, &scenario, &settings)?;

@@ -52,6 +52,11 @@ pub struct GltfAnimations {
     pub skeleton: Skeleton,
     /// Per joint (in skeleton order) the glTF node it came from.
     pub nodes: Vec<usize>,
+    /// The transform of the nodes above the skeleton, folded into the root joint.
+    pub above: Mat4,
+    /// Whether every joint but the root is its parent joint's child node (no node folded
+    /// in between).
+    pub direct: bool,
     /// One clip per animation, named `file#animation`.
     pub clips: Vec<Clip>,
 }
@@ -505,9 +510,12 @@ pub fn read_gltf(path: &Path, sample_fps: Option<f32>) -> Result<GltfAnimations>
     if clips.is_empty() {
         return Err(unsupported(path, "no animations"));
     }
+    let direct = order[1..].iter().all(|&j| between[j] == Mat4::IDENTITY);
     Ok(GltfAnimations {
         skeleton,
         nodes: order,
+        above,
+        direct,
         clips,
     })
 }

@@ -96,12 +96,14 @@ pub fn character_clip(rec: &Recording, skeletons: &[SkeletonInfo], c: usize) -> 
     })
 }
 
-/// Writes every character's animation into `dir`: `<name>.bvh` and `<name>.glb`. Returns
-/// the files written.
+/// Writes every character's animation into `dir`: `<name>.bvh` and `<name>.glb` (skinned
+/// with the meshes of `character`, a source `.glb` and the metres per unit it was imported
+/// with, when given; else the skeleton alone). Returns the files written.
 pub fn write_animations(
     dir: &Path,
     rec: &Recording,
     skeletons: &[SkeletonInfo],
+    character: Option<(&Path, f32)>,
 ) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut written = Vec::new();
@@ -113,7 +115,11 @@ pub fn write_animations(
             crate::offline::bvh::to_bvh_string(&clip, 1.0)?.as_bytes(),
         )?;
         let glb = dir.join(format!("{}.glb", clip.name));
-        crate::offline::write_atomically(&glb, &to_glb(&clip)?)?;
+        let bytes = match character {
+            Some((source, unit)) => to_skinned_glb(&clip, source, unit)?,
+            None => to_glb(&clip)?,
+        };
+        crate::offline::write_atomically(&glb, &bytes)?;
         written.extend([bvh, glb]);
     }
     Ok(written)
@@ -260,4 +266,160 @@ fn rot_or_pos_not_finite(clip: &Clip) -> bool {
             !clip.local.rotation(j, f).is_finite() || !clip.local.translation(j, f).is_finite()
         })
     })
+}
+
+/// The chunks of a binary glTF file: its JSON and its binary chunk (empty if none).
+fn glb_chunks(path: &Path, bytes: &[u8]) -> Result<(serde_json::Value, Vec<u8>)> {
+    let bad = |what: &str| Error::InvalidArgument(format!("{}: {what}", path.display()));
+    let u32_at = |at: usize| -> Option<u32> {
+        bytes
+            .get(at..at + 4)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    if bytes.get(..4) != Some(b"glTF") || u32_at(4) != Some(2) {
+        return Err(bad("not a binary glTF 2.0 file (.glb)"));
+    }
+    let json_len = u32_at(12).ok_or_else(|| bad("truncated"))? as usize;
+    let json_bytes = bytes
+        .get(20..20 + json_len)
+        .ok_or_else(|| bad("truncated JSON chunk"))?;
+    let json: serde_json::Value =
+        serde_json::from_slice(json_bytes).map_err(|e| bad(&format!("JSON chunk: {e}")))?;
+    let at = 20 + json_len;
+    let bin = match u32_at(at) {
+        Some(len) => bytes
+            .get(at + 8..at + 8 + len as usize)
+            .ok_or_else(|| bad("truncated binary chunk"))?
+            .to_vec(),
+        None => Vec::new(),
+    };
+    Ok((json, bin))
+}
+
+/// A clip as the character of a source `.glb` plays it: the source file (its meshes,
+/// materials, skins and nodes) with its animations replaced by the clip's, keyed on the
+/// source's joint nodes (matched by name), so it plays skinned in any glTF viewer.
+/// `scale_to_metres` is the unit the source was imported with (the clip is in metres; the
+/// file gets its own units and its node transforms back).
+pub fn to_skinned_glb(clip: &Clip, source: &Path, scale_to_metres: f32) -> Result<Vec<u8>> {
+    let unsupported = |what: String| Error::Unsupported(format!("{}: {what}", source.display()));
+    let file = crate::offline::gltf::read_gltf(source, None)?;
+    if !file.direct {
+        return Err(unsupported(
+            "nodes between joints: the skinned export writes joint nodes only".into(),
+        ));
+    }
+    let bytes = std::fs::read(source).map_err(|e| Error::io(source, e))?;
+    let (mut doc, mut bin) = glb_chunks(source, &bytes)?;
+    let node_of: Vec<usize> = clip
+        .skeleton
+        .joints
+        .iter()
+        .map(|j| {
+            file.skeleton
+                .joints
+                .iter()
+                .position(|s| s.name == j.name)
+                .map(|k| file.nodes[k])
+                .ok_or_else(|| unsupported(format!("no joint named {:?}", j.name)))
+        })
+        .collect::<Result<_>>()?;
+    let (above_scale, above_rot, above_t) = file.above.to_scale_rotation_translation();
+    let s = above_scale.x * scale_to_metres;
+    if !(s.is_finite() && s > 0.0) || rot_or_pos_not_finite(clip) {
+        return Err(Error::NonFinite(format!("a pose of {}", clip.name)));
+    }
+    let frames = clip.frames();
+    let mut views = doc["bufferViews"].as_array().cloned().unwrap_or_default();
+    let mut accessors = doc["accessors"].as_array().cloned().unwrap_or_default();
+    let mut push = |values: &[f32],
+                    kind: &str,
+                    count: usize,
+                    minmax: Option<(f32, f32)>|
+     -> usize {
+        while !bin.len().is_multiple_of(4) {
+            bin.push(0);
+        }
+        let offset = bin.len();
+        for v in values {
+            bin.extend_from_slice(&v.to_le_bytes());
+        }
+        views.push(json!({"buffer": 0, "byteOffset": offset, "byteLength": values.len() * 4}));
+        let mut a = json!({"bufferView": views.len() - 1, "componentType": 5126, "count": count, "type": kind});
+        if let Some((lo, hi)) = minmax {
+            a["min"] = json!([lo]);
+            a["max"] = json!([hi]);
+        }
+        accessors.push(a);
+        accessors.len() - 1
+    };
+    let times: Vec<f32> = (0..frames)
+        .map(|f| (f as f64 * clip.frame_time) as f32)
+        .collect();
+    let end = *times.last().unwrap_or(&0.0);
+    let input = push(&times, "SCALAR", frames, Some((0.0, end)));
+    let (mut samplers, mut channels) = (Vec::new(), Vec::new());
+    let inv_above = above_rot.inverse();
+    for (j, joint) in clip.skeleton.joints.iter().enumerate() {
+        let root = joint.parent.is_none();
+        let (mut rot, mut pos) = (
+            Vec::with_capacity(4 * frames),
+            Vec::with_capacity(3 * frames),
+        );
+        for f in 0..frames {
+            let (r, t) = (clip.local.rotation(j, f), clip.local.translation(j, f));
+            // Metres back to the file's units, then out of the folded transform above.
+            let (r, t) = if root {
+                (
+                    (inv_above * r).normalize(),
+                    inv_above * (t / scale_to_metres - above_t) / above_scale.x,
+                )
+            } else {
+                (r.normalize(), t / s)
+            };
+            rot.extend(r.to_array());
+            pos.extend(t.to_array());
+        }
+        let node = node_of[j];
+        let a = push(&rot, "VEC4", frames, None);
+        samplers.push(json!({"input": input, "output": a, "interpolation": "LINEAR"}));
+        channels.push(
+            json!({"sampler": samplers.len() - 1, "target": {"node": node, "path": "rotation"}}),
+        );
+        let a = push(&pos, "VEC3", frames, None);
+        samplers.push(json!({"input": input, "output": a, "interpolation": "LINEAR"}));
+        channels.push(
+            json!({"sampler": samplers.len() - 1, "target": {"node": node, "path": "translation"}}),
+        );
+    }
+    while !bin.len().is_multiple_of(4) {
+        bin.push(0);
+    }
+    doc["bufferViews"] = json!(views);
+    doc["accessors"] = json!(accessors);
+    doc["animations"] = json!([{"name": clip.name, "samplers": samplers, "channels": channels}]);
+    match doc["buffers"].as_array_mut().and_then(|b| b.first_mut()) {
+        Some(b) if b.get("uri").is_none() => b["byteLength"] = json!(bin.len()),
+        _ => {
+            return Err(unsupported(
+                "its first buffer is not the binary chunk: only self-contained .glb files".into(),
+            ));
+        }
+    }
+    let mut json_bytes = serde_json::to_vec(&doc).expect("a glTF document serialises");
+    while !json_bytes.len().is_multiple_of(4) {
+        json_bytes.push(b' ');
+    }
+    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
+    let mut out = Vec::with_capacity(total);
+    out.extend_from_slice(b"glTF");
+    out.extend_from_slice(&2u32.to_le_bytes());
+    out.extend_from_slice(&(total as u32).to_le_bytes());
+    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(&json_bytes);
+    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"BIN\0");
+    out.extend_from_slice(&bin);
+    Ok(out)
 }
