@@ -552,8 +552,12 @@ fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
         ..Default::default()
     };
     let db = std::sync::Arc::new(
-        Database::from_bytes(&bake_to_bytes(&[source.clone()], &config, &|| {}).unwrap().0)
-            .unwrap(),
+        Database::from_bytes(
+            &bake_to_bytes(std::slice::from_ref(&source), &config, &|| {})
+                .unwrap()
+                .0,
+        )
+        .unwrap(),
     );
     let mut scenario = Scenario::read(
         &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/s_curve.json"),
