@@ -115,7 +115,7 @@ fn the_soldier_imports_with_its_legs_units_and_four_animations() {
 }
 
 #[test]
-fn the_robots_controller_feet_are_named_in_a_clear_error() {
+fn the_robots_controller_feet_are_found_and_the_runtime_says_it_cannot_drive_them() {
     let path = corpus("RobotExpressive.glb");
     let file = read_gltf(&path, None).unwrap();
     assert_eq!(file.skeleton.joint_count(), 43);
@@ -129,15 +129,47 @@ fn the_robots_controller_feet_are_named_in_a_clear_error() {
         .find(|c| c.name == "RobotExpressive#Walking")
         .unwrap();
     assert_eq!(walking.frames(), 24);
-    // Its feet are not in the legs' chains (IK controllers under the root): leg detection
-    // says which rig file to write rather than guess.
-    let e = import_file(&path, &ImportOptions::default())
+    // Its feet are IK-controller bones under the root, beside the legs: each leg's chain is
+    // its own hip and knee, with the controller as the ankle.
+    let clips = import_file(&path, &ImportOptions::default()).unwrap();
+    let walk = clips
+        .iter()
+        .find(|c| c.clip.name == "RobotExpressive#Walking")
+        .unwrap();
+    let names = |j: usize| walk.clip.skeleton.joints[j].name.as_str();
+    let chains: Vec<[&str; 3]> = walk
+        .rig
+        .legs
+        .iter()
+        .map(|l| [names(l.hip), names(l.knee), names(l.ankle)])
+        .collect();
+    assert_eq!(
+        chains,
+        [
+            ["UpperLeg.L", "LowerLeg.L", "Foot.L"],
+            ["UpperLeg.R", "LowerLeg.R", "Foot.R"]
+        ]
+    );
+    // It walks on the spot too, and gets its feet's root motion.
+    let w = walk.in_place.expect("in place");
+    println!(
+        "robot walk: {:.2} m/s ({:.2} m standing)",
+        w.speed, walk.standing_height
+    );
+    assert!(w.speed > 0.5 * walk.standing_height && w.speed < 2.0 * walk.standing_height);
+    // It bakes; the runtime refuses it with what is missing instead of IK that leaves the
+    // feet behind.
+    let (bytes, _) = footfall::offline::bake::bake_to_bytes(
+        std::slice::from_ref(&path),
+        &Default::default(),
+        &|| {},
+    )
+    .unwrap();
+    let db = footfall::db::Database::from_bytes(&bytes).unwrap();
+    let e = footfall::runtime::locomotion::LocomotionData::new(db)
         .unwrap_err()
         .to_string();
-    assert!(
-        e.contains("RobotExpressive.rig.toml") && e.contains("Foot.L"),
-        "{e}"
-    );
+    assert!(e.contains("Foot.L") && e.contains("IK-controller"), "{e}");
 }
 
 /// World matrices of every node, from the file's own transforms (an independent product).

@@ -376,9 +376,46 @@ pub fn detect_legs(
         }
     }
     let quadruped = !front.is_empty();
+    // A foot that is not under its leg (an IK-controller bone, e.g. `Foot.L` under the
+    // root): the chain is the lower leg of its side (named like one, its parent the hip)
+    // and the controller as its ankle.
+    let lower_leg = |side: Side| -> Option<usize> {
+        skel.joints.iter().position(|joint| {
+            let words = name_words(&joint.name);
+            let w: Vec<&str> = words
+                .iter()
+                .map(String::as_str)
+                .filter(|x| !matches!(*x, "l" | "left" | "r" | "right"))
+                .collect();
+            side_and_role(&joint.name).0 == Some(side)
+                && matches!(
+                    w.as_slice(),
+                    ["lower", "leg"] | ["shin"] | ["calf"] | ["knee"] | ["leg", "lower"]
+                )
+        })
+    };
+    let controller_chain = |f: usize, side: Option<Side>| -> Option<(usize, usize, usize, Side)> {
+        let side = side?;
+        let knee = lower_leg(side)?;
+        let hip = bone_parent(skel, knee)?;
+        let mut p = skel.parent(f);
+        while let Some(a) = p {
+            if a == knee {
+                return None;
+            }
+            p = skel.parent(a);
+        }
+        Some((hip, knee, f, side))
+    };
     let mut chains = Vec::new();
     for &(f, side) in &feet {
-        let Some((hip, knee, ankle, side)) = chain_of(f, side) else {
+        let Some((hip, knee, ankle, side)) = chain_of(f, side)
+            .filter(|&(hip, knee, _, side)| {
+                // Under a leg, or a controller beside one: then the leg's own joints.
+                lower_leg(side).is_none_or(|k| k == knee || bone_parent(skel, k) != Some(hip))
+            })
+            .or_else(|| controller_chain(f, side))
+        else {
             continue;
         };
         let kind = if quadruped {

@@ -663,6 +663,26 @@ fn validate(db: &Database) -> Result<()> {
                     return bad(format!("skeleton {s} leg {l}: joint {j} of {n}"));
                 }
             }
+            // The two-bone IK turns the hip and the knee to carry the ankle: a foot that is
+            // not under its knee (an IK-controller bone) would not follow.
+            let under = |child: usize, ancestor: usize| {
+                let mut p = sk.joints.get(child).and_then(|j| j.parent);
+                while let Some(a) = p {
+                    if a == ancestor {
+                        return true;
+                    }
+                    p = sk.joints.get(a).and_then(|j| j.parent);
+                }
+                false
+            };
+            let [hip, knee, ankle] = leg.chain;
+            if hip < n && knee < n && ankle < n && !(under(knee, hip) && under(ankle, knee)) {
+                return Err(Error::Unsupported(format!(
+                    "skeleton {s} leg {}: its foot `{}` is not under its knee `{}` (an IK-controller \
+                     bone): the runtime's leg IK cannot drive it yet",
+                    leg.name, sk.joints[ankle].name, sk.joints[knee].name
+                )));
+            }
             let points = leg.heel.offset.iter().chain(&leg.toe_tip.offset);
             let sane = |v: f32| v.is_finite() && v.abs() <= 1e3;
             if !points.copied().all(sane) || !sane(leg.foot_length) {
