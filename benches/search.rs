@@ -272,18 +272,19 @@ fn growth(c: &mut Criterion) {
         g.sample_size(10)
             .measurement_time(Duration::from_secs(3))
             .warm_up_time(Duration::from_millis(300));
+        // The first query of a database just opened.
+        let first_query = |db: &Database| {
+            let q = Query::new(&qs[0], &m, &filter);
+            black_box(search(
+                db,
+                k,
+                &q,
+                &mut Scratch::new(db.dims()),
+                Budget::Unlimited,
+            ))
+        };
         g.bench_with_input(BenchmarkId::new("baked_index", frames), &frames, |b, _| {
-            b.iter(|| {
-                let db = Database::open(&path).unwrap();
-                let q = Query::new(&qs[0], &m, &filter);
-                black_box(search(
-                    &db,
-                    k,
-                    &q,
-                    &mut Scratch::new(db.dims()),
-                    Budget::Unlimited,
-                ))
-            })
+            b.iter(|| first_query(&Database::open(&path).unwrap()))
         });
         if frames <= 100_000 {
             g.bench_with_input(
@@ -291,18 +292,8 @@ fn growth(c: &mut Criterion) {
                 &frames,
                 |b, _| {
                     b.iter(|| {
-                        let db = Database::open(&path)
-                            .unwrap()
-                            .with_index(Layout::KdTree)
-                            .unwrap();
-                        let q = Query::new(&qs[0], &m, &filter);
-                        black_box(search(
-                            &db,
-                            k,
-                            &q,
-                            &mut Scratch::new(db.dims()),
-                            Budget::Unlimited,
-                        ))
+                        let db = Database::open(&path).unwrap();
+                        first_query(&db.with_index(Layout::KdTree).unwrap())
                     })
                 },
             );

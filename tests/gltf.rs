@@ -504,29 +504,29 @@ fn worst_against_run(rec: &footfall::sim::Recording, c: usize, clip: &footfall::
     worst
 }
 
-#[test]
-fn exported_animations_read_back_to_the_runs_joints() {
-    use footfall::db::Database;
+/// A database baked (mirrored: a character moves between a skeleton and its mirror
+/// image's) from `inputs`, and the first `seconds` of the `s_curve` scenario run on it with
+/// every pose kept for export.
+fn exported_run(
+    inputs: &[PathBuf],
+    seconds: f32,
+) -> (
+    std::sync::Arc<footfall::db::Database>,
+    footfall::sim::Recording,
+) {
     use footfall::offline::bake::{BakeConfig, bake_to_bytes};
     use footfall::sim::{self, Scenario};
-    let synth = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
-    let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop", "walk_slow"]
-        .iter()
-        .map(|n| synth.join(format!("{n}.bvh")))
-        .collect();
-    // Mirrored: a character moves between a skeleton and its mirror image's.
     let config = BakeConfig {
         mirror: true,
         ..Default::default()
     };
-    let db = std::sync::Arc::new(
-        Database::from_bytes(&bake_to_bytes(&inputs, &config, &|| {}).unwrap().0).unwrap(),
-    );
+    let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).unwrap();
+    let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
     let mut scenario = Scenario::read(
         &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/s_curve.json"),
     )
     .unwrap();
-    scenario.duration = 4.0;
+    scenario.duration = seconds;
     let output = sim::Output {
         keep: true,
         export: true,
@@ -541,6 +541,18 @@ fn exported_animations_read_back_to_the_runs_joints() {
         footfall::search::Budget::Unlimited,
     )
     .unwrap();
+    (db, rec)
+}
+
+#[test]
+fn exported_animations_read_back_to_the_runs_joints() {
+    use footfall::sim;
+    let synth = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/synth");
+    let inputs: Vec<PathBuf> = ["walk", "run", "turn_right_90", "start_stop", "walk_slow"]
+        .iter()
+        .map(|n| synth.join(format!("{n}.bvh")))
+        .collect();
+    let (db, rec) = exported_run(&inputs, 4.0);
     let dir = std::env::temp_dir().join(format!("footfall-export-{}", std::process::id()));
     let files = sim::export::write_animations(&dir, &rec, &db.schema().skeletons, None).unwrap();
     assert_eq!(files.len(), 2 * rec.names.len());
@@ -569,52 +581,25 @@ fn exported_animations_read_back_to_the_runs_joints() {
             worst_bvh < 1e-4 && worst_glb < 1e-4,
             "{name}: {worst_bvh} / {worst_glb} m"
         );
+        // The Khronos validator, where installed: not an error nor a warning.
+        if let Some(v) = khronos_validator(std::slice::from_ref(&glb_path)) {
+            println!("glTF-Validator: {v:?}");
+            assert_eq!((v[0].0, v[0].1), (0, 0), "{name}: {}", v[0].2);
+        }
     }
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
 fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
-    use footfall::db::Database;
-    use footfall::offline::bake::{BakeConfig, bake_to_bytes};
-    use footfall::sim::{self, Scenario};
+    use footfall::sim;
     let source = corpus("Soldier.glb");
-    let config = BakeConfig {
-        mirror: true,
-        ..Default::default()
-    };
-    let db = std::sync::Arc::new(
-        Database::from_bytes(
-            &bake_to_bytes(std::slice::from_ref(&source), &config, &|| {})
-                .unwrap()
-                .0,
-        )
-        .unwrap(),
-    );
-    let mut scenario = Scenario::read(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios/s_curve.json"),
-    )
-    .unwrap();
-    scenario.duration = 3.0;
-    let output = sim::Output {
-        keep: true,
-        export: true,
-        ..sim::Output::default()
-    };
-    let (rec, _) = sim::run(
-        &db,
-        &scenario,
-        &Default::default(),
-        1,
-        &output,
-        footfall::search::Budget::Unlimited,
-    )
-    .unwrap();
-    let unit = import_file(&source, &ImportOptions::default()).unwrap()[0].scale_to_metres;
+    let (db, rec) = exported_run(std::slice::from_ref(&source), 3.0);
+    let character = sim::export::SkinnedSource::read(&source).unwrap();
+    let unit = character.scale_to_metres();
     assert_eq!(unit, 10.0);
     let dir = std::env::temp_dir().join(format!("footfall-skinned-{}", std::process::id()));
-    sim::export::write_animations(&dir, &rec, &db.schema().skeletons, Some((&source, unit)))
-        .unwrap();
+    sim::export::write_animations(&dir, &rec, &db.schema().skeletons, Some(&character)).unwrap();
     let glb = dir.join(format!("{}.glb", rec.names[0]));
     // The source's meshes, materials and skin, with the run's animation only.
     let g = gltf::Gltf::open(&glb).unwrap();

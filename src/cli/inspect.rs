@@ -77,6 +77,7 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
             "speed_max_mps": vmax,
             "clip": c.clip.name,
             "clips": animations,
+            "in_place": c.in_place,
         });
         // Every number above comes from a parsed clip (the parser refuses NaN and
         // infinities, frame times and offsets are bounded).
@@ -134,6 +135,13 @@ pub fn run(file: &Path, json: bool, scale: Option<f32>, rig: Option<PathBuf>) ->
         vmin,
         vmax
     );
+    if let Some(p) = c.in_place {
+        say!(
+            "  in place   walks on the spot: root motion made from the planted feet, {:.2} m/s over {:.2} m",
+            p.speed,
+            p.distance
+        );
+    }
     if clips.len() > 1 {
         say!("  {} clips (above: {}):", clips.len(), c.clip.name);
         for a in &clips {

@@ -76,16 +76,12 @@ pub fn run(o: &Options) -> Result<()> {
         Budget::Unlimited,
     )?;
     if let Some(dir) = o.export {
-        let character = match o.character {
-            Some(p) => {
-                let unit = footfall::offline::import_file(p, &Default::default())?
-                    .first()
-                    .map_or(1.0, |c| c.scale_to_metres);
-                Some((p, unit))
-            }
-            None => None,
-        };
-        let files = sim::export::write_animations(dir, &rec, &db.schema().skeletons, character)?;
+        let character = o
+            .character
+            .map(sim::export::SkinnedSource::read)
+            .transpose()?;
+        let files =
+            sim::export::write_animations(dir, &rec, &db.schema().skeletons, character.as_ref())?;
         say!("exported {} files into {}", files.len(), dir.display());
     }
     let summary = sim::measure(&rec, &scenario, &settings)?;

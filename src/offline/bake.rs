@@ -1158,24 +1158,13 @@ fn write_database<W: std::io::Write + std::io::Seek>(
         ))
         .into());
     }
-    let Columns {
-        features,
-        flags,
-        frame_tags,
-        stop,
-        speed,
-        root,
-        traj,
-        clip_records,
-        stride_records,
-        clip_names,
-    } = cols;
-    sink.section(SectionKind::Root, root.as_bytes())?;
-    drop(root);
-    sink.section(SectionKind::Trajectories, traj.as_bytes())?;
-    drop(traj);
-    sink.section(SectionKind::Clips, clip_records.as_bytes())?;
-    sink.section(SectionKind::Strides, stride_records.as_bytes())?;
+    // Each column is dropped once written (and the features once indexed).
+    sink.section(SectionKind::Root, cols.root.as_bytes())?;
+    drop(cols.root);
+    sink.section(SectionKind::Trajectories, cols.traj.as_bytes())?;
+    drop(cols.traj);
+    sink.section(SectionKind::Clips, cols.clip_records.as_bytes())?;
+    sink.section(SectionKind::Strides, cols.stride_records.as_bytes())?;
 
     let schema = Schema {
         columns: norm.columns,
@@ -1185,7 +1174,7 @@ fn write_database<W: std::io::Write + std::io::Seek>(
         times: fc.times.clone(),
         legs: leg_names,
         tags,
-        clip_names,
+        clip_names: cols.clip_names,
         skeletons: skeleton_infos,
         poses: PoseInfo {
             rotation_encoding: "i16x4".into(),
@@ -1205,31 +1194,31 @@ fn write_database<W: std::io::Write + std::io::Seek>(
             frames,
             padded,
             dims,
-            features: &features,
-            flags: &flags,
-            tags: &frame_tags,
-            stop: &stop,
-            speed: &speed,
+            features: &cols.features,
+            flags: &cols.flags,
+            tags: &cols.frame_tags,
+            stop: &cols.stop,
+            speed: &cols.speed,
             multipliers: &multipliers,
             spread: &spread,
-            box_sets: &standard_box_sets(&flags[..frames]),
+            box_sets: &standard_box_sets(&cols.flags[..frames]),
         },
         Layout::KdTree,
     );
-    drop(features);
+    drop(cols.features);
     for (kind, bytes) in index.sections() {
         sink.section(kind, bytes)?;
     }
     drop(index);
-    sink.section(SectionKind::FrameFlags, flags.as_bytes())?;
-    sink.section(SectionKind::FrameTags, frame_tags.as_bytes())?;
-    sink.section(SectionKind::StopDistance, stop.as_bytes())?;
-    sink.section(SectionKind::Speed, speed.as_bytes())?;
+    sink.section(SectionKind::FrameFlags, cols.flags.as_bytes())?;
+    sink.section(SectionKind::FrameTags, cols.frame_tags.as_bytes())?;
+    sink.section(SectionKind::StopDistance, cols.stop.as_bytes())?;
+    sink.section(SectionKind::Speed, cols.speed.as_bytes())?;
     let Sink { out, mut sizes } = sink;
     let (_, bytes) = out.finish()?;
     sizes.sort_by_key(|(k, _)| *k);
     Ok(BakeReport {
-        clips: clip_records.len(),
+        clips: cols.clip_records.len(),
         frames,
         dims,
         bytes: bytes as usize,

@@ -97,13 +97,13 @@ pub fn character_clip(rec: &Recording, skeletons: &[SkeletonInfo], c: usize) -> 
 }
 
 /// Writes every character's animation into `dir`: `<name>.bvh` and `<name>.glb` (skinned
-/// with the meshes of `character`, a source `.glb` and the metres per unit it was imported
-/// with, when given; else the skeleton alone). Returns the files written.
+/// with `character`'s meshes when given, else the skeleton alone). Returns the files
+/// written.
 pub fn write_animations(
     dir: &Path,
     rec: &Recording,
     skeletons: &[SkeletonInfo],
-    character: Option<(&Path, f32)>,
+    character: Option<&SkinnedSource>,
 ) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut written = Vec::new();
@@ -116,7 +116,7 @@ pub fn write_animations(
         )?;
         let glb = dir.join(format!("{}.glb", clip.name));
         let bytes = match character {
-            Some((source, unit)) => to_skinned_glb(&clip, source, unit)?,
+            Some(source) => source.animate(&clip)?,
             None => to_glb(&clip)?,
         };
         crate::offline::write_atomically(&glb, &bytes)?;
@@ -144,6 +144,8 @@ pub fn to_glb(clip: &Clip) -> Result<Vec<u8>> {
     }
     let mut bin: Vec<u8> = Vec::new();
     let mut views: Vec<serde_json::Value> = Vec::new();
+    // (The binary chunk is padded by the container; each array starts on 4 bytes as
+    // every value is an `f32`.)
     let mut accessors: Vec<serde_json::Value> = Vec::new();
     // One buffer view and accessor per array, 4-byte aligned.
     let mut push =
@@ -237,25 +239,24 @@ pub fn to_glb(clip: &Clip) -> Result<Vec<u8>> {
         "bufferViews": views,
         "accessors": accessors,
     });
-    let mut json_bytes = serde_json::to_vec(&doc).expect("a glTF document serialises");
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
+    glb(&doc, &bin)
+}
+
+/// A binary glTF file of a document and its binary chunk (the `gltf` crate's container:
+/// chunks padded to 4 bytes, lengths filled in).
+fn glb(doc: &serde_json::Value, bin: &[u8]) -> Result<Vec<u8>> {
+    let json = serde_json::to_vec(doc).expect("a glTF document serialises");
+    gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
+        json: json.into(),
+        bin: Some(bin.into()),
     }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    Ok(out)
+    .to_vec()
+    .map_err(|e| Error::Unsupported(format!("writing glTF: {e}")))
 }
 
 /// Whether some rotation or translation of the clip is not finite (glTF's JSON and
@@ -268,49 +269,64 @@ fn rot_or_pos_not_finite(clip: &Clip) -> bool {
     })
 }
 
-/// The chunks of a binary glTF file: its JSON and its binary chunk (empty if none).
-fn glb_chunks(path: &Path, bytes: &[u8]) -> Result<(serde_json::Value, Vec<u8>)> {
-    let bad = |what: &str| Error::InvalidArgument(format!("{}: {what}", path.display()));
-    let u32_at = |at: usize| -> Option<u32> {
-        bytes
-            .get(at..at + 4)
-            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-    };
-    if bytes.get(..4) != Some(b"glTF") || u32_at(4) != Some(2) {
-        return Err(bad("not a binary glTF 2.0 file (.glb)"));
+/// A source character (a self-contained `.glb`) to skin exported animations with: read
+/// once, its document, binary chunk, joint nodes and the unit it imports with.
+pub struct SkinnedSource {
+    path: PathBuf,
+    doc: serde_json::Value,
+    bin: Vec<u8>,
+    file: crate::offline::gltf::GltfAnimations,
+    /// Metres per unit of the file (as `footfall` imports it).
+    scale_to_metres: f32,
+}
+
+impl SkinnedSource {
+    /// Reads `path` (with `ImportOptions::default()`'s unit guess, as a bake of it makes).
+    pub fn read(path: &Path) -> Result<SkinnedSource> {
+        let bad = |what: String| Error::InvalidArgument(format!("{}: {what}", path.display()));
+        let file = crate::offline::gltf::read_gltf(path, None)?;
+        if !file.direct {
+            return Err(Error::Unsupported(format!(
+                "{}: nodes between joints: the skinned export writes joint nodes only",
+                path.display()
+            )));
+        }
+        let scale_to_metres = crate::offline::import_file(path, &Default::default())?
+            .first()
+            .map_or(1.0, |c| c.scale_to_metres);
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let glb = gltf::binary::Glb::from_slice(&bytes)
+            .map_err(|e| bad(format!("not a binary glTF file (.glb): {e}")))?;
+        let doc = serde_json::from_slice(&glb.json).map_err(|e| bad(format!("JSON chunk: {e}")))?;
+        Ok(SkinnedSource {
+            path: path.to_path_buf(),
+            doc,
+            bin: glb.bin.map(|b| b.into_owned()).unwrap_or_default(),
+            file,
+            scale_to_metres,
+        })
     }
-    let json_len = u32_at(12).ok_or_else(|| bad("truncated"))? as usize;
-    let json_bytes = bytes
-        .get(20..20 + json_len)
-        .ok_or_else(|| bad("truncated JSON chunk"))?;
-    let json: serde_json::Value =
-        serde_json::from_slice(json_bytes).map_err(|e| bad(&format!("JSON chunk: {e}")))?;
-    let at = 20 + json_len;
-    let bin = match u32_at(at) {
-        Some(len) => bytes
-            .get(at + 8..at + 8 + len as usize)
-            .ok_or_else(|| bad("truncated binary chunk"))?
-            .to_vec(),
-        None => Vec::new(),
-    };
-    Ok((json, bin))
+
+    /// Metres per unit of the file, as it is imported.
+    pub fn scale_to_metres(&self) -> f32 {
+        self.scale_to_metres
+    }
+
+    /// The source file with its animations replaced by `clip` (see [`to_skinned_glb`]).
+    pub fn animate(&self, clip: &Clip) -> Result<Vec<u8>> {
+        to_skinned_glb(clip, self)
+    }
 }
 
 /// A clip as the character of a source `.glb` plays it: the source file (its meshes,
 /// materials, skins and nodes) with its animations replaced by the clip's, keyed on the
-/// source's joint nodes (matched by name), so it plays skinned in any glTF viewer.
-/// `scale_to_metres` is the unit the source was imported with (the clip is in metres; the
-/// file gets its own units and its node transforms back).
-pub fn to_skinned_glb(clip: &Clip, source: &Path, scale_to_metres: f32) -> Result<Vec<u8>> {
-    let unsupported = |what: String| Error::Unsupported(format!("{}: {what}", source.display()));
-    let file = crate::offline::gltf::read_gltf(source, None)?;
-    if !file.direct {
-        return Err(unsupported(
-            "nodes between joints: the skinned export writes joint nodes only".into(),
-        ));
-    }
-    let bytes = std::fs::read(source).map_err(|e| Error::io(source, e))?;
-    let (mut doc, mut bin) = glb_chunks(source, &bytes)?;
+/// source's joint nodes (matched by name), so it plays skinned in any glTF viewer. The clip
+/// is in metres; the file gets its own units and its node transforms back.
+fn to_skinned_glb(clip: &Clip, source: &SkinnedSource) -> Result<Vec<u8>> {
+    let unsupported =
+        |what: String| Error::Unsupported(format!("{}: {what}", source.path.display()));
+    let (file, scale_to_metres) = (&source.file, source.scale_to_metres);
+    let (mut doc, mut bin) = (source.doc.clone(), source.bin.clone());
     let node_of: Vec<usize> = clip
         .skeleton
         .joints
@@ -392,9 +408,6 @@ pub fn to_skinned_glb(clip: &Clip, source: &Path, scale_to_metres: f32) -> Resul
             json!({"sampler": samplers.len() - 1, "target": {"node": node, "path": "translation"}}),
         );
     }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
     doc["bufferViews"] = json!(views);
     doc["accessors"] = json!(accessors);
     doc["animations"] = json!([{"name": clip.name, "samplers": samplers, "channels": channels}]);
@@ -406,20 +419,5 @@ pub fn to_skinned_glb(clip: &Clip, source: &Path, scale_to_metres: f32) -> Resul
             ));
         }
     }
-    let mut json_bytes = serde_json::to_vec(&doc).expect("a glTF document serialises");
-    while !json_bytes.len().is_multiple_of(4) {
-        json_bytes.push(b' ');
-    }
-    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
-    let mut out = Vec::with_capacity(total);
-    out.extend_from_slice(b"glTF");
-    out.extend_from_slice(&2u32.to_le_bytes());
-    out.extend_from_slice(&(total as u32).to_le_bytes());
-    out.extend_from_slice(&(json_bytes.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(&json_bytes);
-    out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"BIN\0");
-    out.extend_from_slice(&bin);
-    Ok(out)
+    glb(&doc, &bin)
 }
