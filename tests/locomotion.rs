@@ -127,7 +127,15 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
         r.prediction_p95_m * 1e3,
         r.trajectory_error_m * 1e3,
         match r.stop_root_max_m {
-            Some(e) if r.characters.iter().all(|c| c.arrived) => format!("{:.1} mm", e * 1e3),
+            Some(e) if r.characters.iter().all(|c| c.arrived) => format!(
+                "{:.1} mm{}",
+                e * 1e3,
+                if r.stop_feet_planted == Some(true) {
+                    ", feet planted"
+                } else {
+                    ", feet NOT planted"
+                }
+            ),
             Some(_) => "not arrived".into(),
             None => "-".into(),
         },
@@ -207,11 +215,13 @@ fn every_scenario_retargeted_against_baseline() {
                 r.transitions_per_second <= most,
                 format!("{} transitions/s", r.transitions_per_second),
             );
-            if db_name == "lafan1"
-                && let Some(e) = r.stop_root_max_m
-            {
+            if let Some(e) = r.stop_root_max_m {
                 check(r.characters.iter().all(|c| c.arrived), "not arrived".into());
                 check(e < 0.02, format!("stop error {e}"));
+                check(
+                    r.stop_feet_planted == Some(true),
+                    "arrived with a foot not planted on the ground".into(),
+                );
             }
         }
     }
@@ -344,6 +354,152 @@ fn bad_paths_are_errors_and_degenerate_paths_are_defined() {
     bad.facing = Facing::PathOffset(f32::INFINITY);
     assert!(crowd.spawn(bad).is_err());
     assert_eq!(crowd.len(), 2);
+}
+
+/// A database with no stopping clip (Bandai dataset-1 walks, each walking on to its last
+/// frame): a character told to stop brakes on the way in and halts on the goal with every
+/// foot planted on the ground, and stays there.
+#[test]
+fn without_stopping_clips_a_character_brakes_and_halts_with_feet_planted() {
+    let dir = corpus().join("bandai/dataset-1");
+    let inputs: Vec<PathBuf> = [
+        "normal_001",
+        "normal_002",
+        "old_001",
+        "happy_001",
+        "tired_001",
+    ]
+    .iter()
+    .map(|s| dir.join(format!("dataset-1_walk_{s}.bvh")))
+    .collect();
+    let db = bake(&inputs, true);
+    let stops = db.stop_distance()[..db.frames()]
+        .iter()
+        .filter(|d| d.is_finite())
+        .count();
+    assert_eq!(stops, 0, "the test needs clips that never stop");
+    let end = Vec3::new(0.0, 0.0, 8.0);
+    let mut crowd = crowd_with(
+        &db,
+        vec![Goal {
+            speed: 1.4,
+            ..goal(&[Vec3::ZERO, end])
+        }],
+    );
+    let id = crowd.ids()[0];
+    let ground = FlatGround { height: 0.0 };
+    let dt = 1.0 / 60.0;
+    let (mut arrived_at, mut last) = (None, crowd.position(id).unwrap());
+    // (distance left, speed) per frame until arrival.
+    let mut speeds = Vec::new();
+    let mut feet_at_arrival = Vec::new();
+    for frame in 0..14 * 60 {
+        crowd.update(dt, &ground, Budget::Unlimited);
+        let p = crowd.position(id).unwrap();
+        if arrived_at.is_none() {
+            speeds.push(((end - p).length(), (p - last).length() / dt));
+        }
+        last = p;
+        if arrived_at.is_none() && crowd.arrived(id) == Some(true) {
+            arrived_at = Some(frame);
+            feet_at_arrival = crowd
+                .feet(id)
+                .unwrap()
+                .map(|f| f.footbase.position)
+                .collect();
+        }
+    }
+    let at = arrived_at.expect("the character arrives");
+    assert!(at < 12 * 60, "arrived only at frame {at}");
+    let mean = |lo: f32, hi: f32| {
+        let v: Vec<f32> = speeds
+            .iter()
+            .filter(|(r, _)| (lo..hi).contains(r))
+            .map(|&(_, v)| v)
+            .collect();
+        v.iter().sum::<f32>() / v.len().max(1) as f32
+    };
+    let (cruise, last_step) = (mean(3.0, 6.0), mean(0.02, 0.4));
+    assert!(
+        last_step < 0.75 * cruise,
+        "no braking: {last_step} m/s in the last 0.4 m against {cruise} m/s"
+    );
+    let p = crowd.position(id).unwrap();
+    assert!((p - end).length() < 0.02, "stopped at {p}, not {end}");
+    // Every foot planted on the ground, where it was when the character arrived.
+    for (f, was) in crowd.feet(id).unwrap().zip(&feet_at_arrival) {
+        assert!(f.planted, "a foot is not planted after arriving");
+        assert!(
+            f.footbase.position.y.abs() < 0.01,
+            "a foot at {}",
+            f.footbase.position
+        );
+        assert!(
+            (f.footbase.position - *was).length() < 0.002,
+            "a planted foot moved from {was} to {}",
+            f.footbase.position
+        );
+    }
+}
+
+/// A transition never takes a foot from earlier in its swing into the last third of one
+/// (it would have to land at once, far from its landing), unless the filter was relaxed
+/// for finding nothing: checked on every transition of a zigzag and 135° corners.
+#[test]
+fn transitions_keep_early_swings_out_of_the_last_third() {
+    use footfall::db::format::frame_flags::{LATE_SWING_SHIFT, PLANTED_SHIFT};
+    use footfall::runtime::locomotion::debug::SearchOutcome;
+    let db = human();
+    let flags = db.frame_flags();
+    let (mut checked, mut relaxed) = (0, 0);
+    for name in ["zigzag", "corners_135"] {
+        let sc = scenario(name);
+        let lib = LocomotionData::new(db.clone()).unwrap();
+        let settings = Settings {
+            debug: true,
+            ..Settings::default()
+        };
+        let goals = sc.goals().unwrap();
+        let mut crowd = Crowd::new(lib, settings, 1, goals.len()).unwrap();
+        for g in goals {
+            crowd.spawn(g).unwrap();
+        }
+        let ground = sc.build_ground();
+        let mut records = Vec::new();
+        for _ in 0..sc.frames() {
+            crowd.update(sc.dt, ground.as_ref(), Budget::Unlimited);
+            records.extend(crowd.searches().iter().cloned());
+        }
+        for r in &records {
+            let Some(chosen) = r.chosen else { continue };
+            if r.outcome != SearchOutcome::Transition {
+                continue;
+            }
+            if r.relaxed > 0 {
+                relaxed += 1;
+                continue;
+            }
+            let (from, to) = (flags[r.playing as usize], flags[chosen as usize]);
+            for leg in 0..2 {
+                let in_air = from >> (PLANTED_SHIFT + leg) & 1 == 0;
+                let early = from >> (LATE_SWING_SHIFT + leg) & 1 == 0;
+                if in_air && early {
+                    checked += 1;
+                    assert_eq!(
+                        to >> (LATE_SWING_SHIFT + leg) & 1,
+                        0,
+                        "{name}: frame {} to {chosen} takes leg {leg} into the end of a swing",
+                        r.playing
+                    );
+                }
+            }
+        }
+    }
+    println!("{checked} early swings through transitions checked ({relaxed} relaxed searches)");
+    assert!(
+        checked >= 10,
+        "only {checked} transitions with an early swing"
+    );
 }
 
 #[test]

@@ -528,10 +528,14 @@ fn every_command_that_prints_results_can_print_json_with_the_same_flags() {
         "--json",
     ]);
     assert_eq!(searched["queries"], baked["frames"]);
+    // (The walk baked at its own scale: at 1 m per unit the character is a giant who
+    // reaches the end of the path in a second and stands.)
+    let walker = dir.join("walker.ffdb");
+    json(&["bake", "data/synth/walk.bvh", "-o", &s(&walker), "--json"]);
     let run = dir.join("run");
     let summary = json(&[
         "simulate",
-        &s(&db),
+        &s(&walker),
         "--scenario",
         "data/scenarios/straight.json",
         "--out-dir",

@@ -489,6 +489,11 @@ pub mod frame_flags {
     /// First bit of the per-sample extrapolation bits: distance sample `i` ran past the end
     /// is bit `SAMPLE_EXTRAPOLATED_SHIFT + i` (up to 8 samples).
     pub const SAMPLE_EXTRAPOLATED_SHIFT: u32 = 16;
+    /// First bit of the per-leg late-swing bits: leg `i` in the last third of its time in
+    /// the air is bit `LATE_SWING_SHIFT + i` (up to 8 legs). A transition never takes a
+    /// foot from earlier in its swing into the last third of one, so the foot never has
+    /// to finish at once a swing it has barely started.
+    pub const LATE_SWING_SHIFT: u32 = 24;
 }
 
 /// One stride (global frames; footsteps in clip space).

@@ -296,7 +296,7 @@ pub fn clip_features(
     let mut out = ClipFeatures {
         dims,
         values: Vec::with_capacity(n * dims),
-        flags: vec![0; n],
+        flags: late_swing_bits(analysis, legs, n),
         stop_distance: stop_distances(clip, analysis, config),
         speed: rm.speeds(),
     };
@@ -321,7 +321,7 @@ pub fn clip_features(
     for f in 0..n {
         let inv = yaw_quat(rm.yaw[f]).inverse();
         let origin = rm.position[f];
-        let mut flags = 0u32;
+        let mut flags = out.flags[f];
         let mut row: Vec<f32> = Vec::with_capacity(dims);
         let mut facing = Vec::with_capacity(2 * config.distances.len());
         for (i, &s) in config.distances.iter().enumerate() {
@@ -389,6 +389,40 @@ pub fn clip_features(
         out.values.extend(row);
     }
     out
+}
+
+/// Per frame, the [`frame_flags::LATE_SWING_SHIFT`] bits: leg `i` (of the first 8) is in
+/// the last third of a run of frames in the air (neither on its previous nor on its next
+/// footstep). A clip that starts or ends in the air counts the run from its first or to
+/// its last frame.
+fn late_swing_bits(analysis: &ClipAnalysis, legs: usize, n: usize) -> Vec<u32> {
+    let mut bits = vec![0u32; n];
+    let on_ground = |leg: usize, f: usize| {
+        analysis.trajectories.sample(leg, f).flags
+            & (stride_flags::PLANTED_PREV | stride_flags::PLANTED_NEXT)
+            != 0
+    };
+    for leg in 0..legs.min(8) {
+        let mut f = 0;
+        while f < n {
+            if on_ground(leg, f) {
+                f += 1;
+                continue;
+            }
+            let start = f;
+            while f < n && !on_ground(leg, f) {
+                f += 1;
+            }
+            // Frames [start, f) are in the air; those in its last third (by their middles)
+            // are late.
+            for (g, b) in bits.iter_mut().enumerate().take(f).skip(start) {
+                if 6 * (g - start) + 3 >= 4 * (f - start) {
+                    *b |= 1 << (frame_flags::LATE_SWING_SHIFT + leg as u32);
+                }
+            }
+        }
+    }
+    bits
 }
 
 /// Per frame: root distance until the clip comes to a stop (the root stays below

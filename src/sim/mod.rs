@@ -257,7 +257,7 @@ impl CsvFiles {
         };
         if let (Some(w), Some(groups)) = (files.searches.as_mut(), debug) {
             let mut header = String::from(
-                "frame,time,character,playing_clip,playing_frame,forced,waited,outcome,chosen_clip,chosen_frame,cost,continue_cost,exact",
+                "frame,time,character,playing_clip,playing_frame,forced,waited,relaxed,outcome,chosen_clip,chosen_frame,cost,continue_cost,exact",
             );
             for g in groups {
                 header.push_str(&format!(",{0}_chosen,{0}_playing", g.name));
@@ -684,10 +684,11 @@ pub fn write_search_row(
     };
     write!(
         w,
-        "{frame},{time},{},{pc},{pf},{},{},{outcome},{cc},{cf},{},{},{}",
+        "{frame},{time},{},{pc},{pf},{},{},{},{outcome},{cc},{cf},{},{},{}",
         r.character,
         r.forced,
         r.waited,
+        r.relaxed,
         if r.chosen.is_some() {
             num(r.cost)
         } else {
@@ -798,6 +799,8 @@ pub struct CharacterMetrics {
     pub stop_feet_m: Option<f64>,
     /// Largest foot speed over the last 0.25 s, m/s.
     pub feet_speed_at_end: Option<f64>,
+    /// Whether every foot was planted within 1 cm of the ground under it at the end.
+    pub stop_feet_planted: Option<bool>,
     /// Whether it came to a stop at the end.
     pub arrived: bool,
     /// Mean trajectory error of the chosen frames, metres.
@@ -862,6 +865,8 @@ pub struct Summary {
     pub stop_root_max_m: Option<f64>,
     /// Largest stop error of the feet's midpoint, metres.
     pub stop_feet_max_m: Option<f64>,
+    /// Whether every character told to stop ended with every foot planted on the ground.
+    pub stop_feet_planted: Option<bool>,
     /// Mean trajectory error of the chosen frames, metres.
     pub trajectory_error_m: f64,
     /// Transitions.
@@ -992,6 +997,12 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
                 / feet.len().max(1) as f32;
             m.stop_feet_m = Some(Vec3::new(mid.x - end.x, 0.0, mid.z - end.z).length() as f64);
             m.feet_speed_at_end = Some(meter.feet_speed_at_end);
+            m.stop_feet_planted = Some(
+                !feet.is_empty()
+                    && feet
+                        .iter()
+                        .all(|f| f[4] > 0.5 && (f[1] - f[5]).abs() <= CONTACT_TOLERANCE),
+            );
         }
         let (e, k) = rec.trajectory_error.get(c).copied().unwrap_or((0.0, 0));
         m.trajectory_error_m = e;
@@ -1058,6 +1069,10 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         path_max_m: path_max,
         stop_root_max_m: chars.iter().filter_map(|c| c.stop_root_m).reduce(f64::max),
         stop_feet_max_m: chars.iter().filter_map(|c| c.stop_feet_m).reduce(f64::max),
+        stop_feet_planted: chars
+            .iter()
+            .filter_map(|c| c.stop_feet_planted)
+            .reduce(|a, b| a && b),
         trajectory_error_m: if searches > 0 {
             chars
                 .iter()

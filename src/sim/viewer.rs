@@ -166,6 +166,7 @@ fn searches_json(rec: &Recording) -> (Value, Value) {
             "e": r.exact,
             "fo": r.forced,
             "w": r.waited,
+            "rl": r.relaxed,
             "g": costs,
             "k": r.candidates.iter().map(|&(f, c)| json!([f, sig(c as f64)])).collect::<Vec<_>>(),
             "fi": r.filter,
@@ -840,7 +841,7 @@ function detail() {
   h += "<tr><th>cost</th><td>" + (s.cost === null ? "—" : fmtCost(s.cost) + (s.x !== null && s.x !== s.p ? ' <span class="muted">with the transition cost</span>' : "")) + "</td></tr>";
   h += "<tr><th>continue cost</th><td>" + (s.cc === null ? '∞ <span class="muted">(continuing not allowed)</span>' : fmtCost(s.cc)) + "</td></tr>";
   h += "<tr><th>request</th><td>" + (s.fo ? "forced" : "not forced") + ", waited " + plural(s.w, "frame", "frames") + ", " + (s.e ? "exact" : "cut short by the budget") + "</td></tr>";
-  h += "<tr><th>filter</th><td>" + esc(s.fi) + "</td></tr></table>";
+  h += "<tr><th>filter</th><td>" + esc(s.fi) + (s.rl > 0 ? ' <span class="muted">(relaxed by ' + plural(s.rl, "condition", "conditions") + " after finding nothing)</span>" : "") + "</td></tr></table>";
   h += '<h3>cost by feature group</h3><table class="groups"><tr><th>group</th><th class="n">chosen</th><th class="n">playing</th><th></th></tr>';
   let top = 0, sc = 0, sp = 0;
   s.g.forEach(g => { if (g) { top = Math.max(top, g[0] || 0, g[1] || 0); sc += g[0] || 0; sp += g[1] || 0; } });

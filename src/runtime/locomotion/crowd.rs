@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use super::character::update_character;
 use super::data::LocomotionData;
 use super::debug::{self, SearchOutcome, SearchRecord};
-use super::matching::{build_query, continuing, decide, trajectory_error};
+use super::matching::{build_query, continuing, decide, relax, trajectory_error};
 use super::motion::{advance, facing_yaw};
 use super::state::{Body, Foot, Playback, PoseBuffers, SearchSlot};
 use super::{Goal, SearchStrategy, Settings, Stick, TrajectorySamples};
@@ -402,7 +402,7 @@ impl Crowd {
         b.arrived = false;
         self.goals[i] = goal;
         self.search[i].repath = true;
-        self.search[i].relax = 0;
+        self.search[i].relax = relax::NONE;
         Ok(())
     }
 
@@ -808,7 +808,8 @@ impl Crowd {
             stats.longest_wait = stats.longest_wait.max(ss.waited);
             stats.forced += usize::from(ss.forced);
             let result = self.results[k];
-            let (playing, forced, waited) = (self.playback[c].frame, ss.forced, ss.waited);
+            let (playing, forced, waited, relaxed) =
+                (self.playback[c].frame, ss.forced, ss.waited, ss.relax);
             let mut outcome = SearchOutcome::Deferred;
             match result {
                 SearchResult::Deferred => {
@@ -821,7 +822,7 @@ impl Crowd {
                     } else {
                         stats.approximate += 1;
                     }
-                    ss.relax = 0;
+                    ss.relax = relax::NONE;
                     ss.searches += 1;
                     ss.trajectory_error +=
                         trajectory_error(lib, &self.queries[c * dims..(c + 1) * dims], best.frame)
@@ -862,7 +863,7 @@ impl Crowd {
                         stats.approximate += 1;
                     }
                     outcome = SearchOutcome::NothingCheaper;
-                    ss.relax = 0;
+                    ss.relax = relax::NONE;
                     ss.searches += 1;
                     let pb = &self.playback[c];
                     ss.trajectory_error +=
@@ -876,12 +877,12 @@ impl Crowd {
                         stats.approximate += 1;
                     }
                     stats.no_match += 1;
-                    ss.relax = (ss.relax + 1).min(3);
+                    ss.relax = (ss.relax + 1).min(relax::ALL);
                     outcome = SearchOutcome::NoMatch;
                 }
                 SearchResult::InvalidQuery => {
                     stats.no_match += 1;
-                    ss.relax = 3;
+                    ss.relax = relax::ALL;
                     outcome = SearchOutcome::InvalidQuery;
                 }
             }
@@ -903,6 +904,7 @@ impl Crowd {
                     playing,
                     forced,
                     waited,
+                    relaxed,
                     outcome,
                     chosen,
                     cost,

@@ -158,6 +158,10 @@ pub struct LocomotionData {
     pub(crate) skeletons: Vec<SkeletonRig>,
     pub(crate) max_joints: usize,
     pub(crate) stop_speed: f32,
+    /// Whether any clip comes to a stop (a finite stop distance somewhere): without one a
+    /// character stopping at its goal brakes by speed control and settles on a frame with
+    /// every foot planted.
+    pub(crate) has_stops: bool,
 }
 
 impl LocomotionData {
@@ -318,6 +322,9 @@ impl LocomotionData {
             schema.mean.clone(),
         );
         let stop_speed = schema.stop_speed;
+        let has_stops = db.stop_distance()[..db.frames()]
+            .iter()
+            .any(|d| d.is_finite());
         let mut lib = LocomotionData {
             db,
             dims,
@@ -334,6 +341,7 @@ impl LocomotionData {
             skeletons,
             max_joints,
             stop_speed,
+            has_stops,
         };
         lib.align_families();
         Ok(lib)

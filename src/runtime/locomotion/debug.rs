@@ -58,6 +58,9 @@ pub struct SearchRecord {
     pub forced: bool,
     /// Frames it had waited.
     pub waited: u32,
+    /// How many of the filter's conditions had been dropped after searches that found
+    /// nothing (0: the full filter; 4: only the playing frames excluded).
+    pub relaxed: u8,
     /// What came of it.
     pub outcome: SearchOutcome,
     /// The frame the search chose, if any.
@@ -109,7 +112,9 @@ pub(super) fn trajectory(
 
 /// The filter in words: flags, tags and ranges that are set.
 pub(super) fn describe(filter: &Filter) -> String {
-    use crate::db::format::frame_flags::{END_ZONE, PLANTED_SHIFT, TRANSITION_ALLOWED};
+    use crate::db::format::frame_flags::{
+        END_ZONE, LATE_SWING_SHIFT, PLANTED_SHIFT, TRANSITION_ALLOWED,
+    };
     let mut parts = Vec::new();
     if filter.require_flags & TRANSITION_ALLOWED != 0 {
         parts.push("transition allowed (a foot planted)".to_string());
@@ -137,12 +142,23 @@ pub(super) fn describe(filter: &Filter) -> String {
             legs(planted(filter.forbid_flags))
         ));
     }
+    let late = (filter.forbid_flags >> LATE_SWING_SHIFT) & 0xff;
+    if late != 0 {
+        parts.push(format!(
+            "legs {} not into the last third of a swing",
+            legs(late)
+        ));
+    }
     let known = TRANSITION_ALLOWED | END_ZONE | 0xff << PLANTED_SHIFT;
+    let known_forbid = known | 0xff << LATE_SWING_SHIFT;
     if filter.require_flags & !known != 0 {
         parts.push(format!("flags {:#x} set", filter.require_flags & !known));
     }
-    if filter.forbid_flags & !known != 0 {
-        parts.push(format!("flags {:#x} clear", filter.forbid_flags & !known));
+    if filter.forbid_flags & !known_forbid != 0 {
+        parts.push(format!(
+            "flags {:#x} clear",
+            filter.forbid_flags & !known_forbid
+        ));
     }
     if filter.require_tags != 0 {
         parts.push(format!("tags {:#x} required", filter.require_tags));

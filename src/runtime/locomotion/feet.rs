@@ -10,6 +10,7 @@ use super::state::{Body, CORRECTION_TIME, Correction, Foot, Landing, Playback, P
 use super::{Goal, Settings};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::{Footstep, TrajectorySample, flags as sflags, rebuild_footbase};
+use crate::db::format::frame_flags;
 use crate::runtime::ground::Ground;
 use crate::runtime::spring::{Inertializer, Spring};
 
@@ -137,8 +138,26 @@ impl LegFrame {
 /// Reads leg `leg` of the clip at the playing time: its samples and its footbase where the
 /// character plays it, moved with the pose's transition offsets.
 pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usize) -> LegFrame {
-    let samples = sample_at(ctx.lib, &ctx.span, leg, ctx.pb.time);
+    let mut samples = sample_at(ctx.lib, &ctx.span, leg, ctx.pb.time);
     let fb_clip = clip_footbase(ctx.lib, &samples);
+    if body.arrived {
+        // Standing at the goal on a held frame: a foot the frame has in the air rests on
+        // the footstep it is nearer in its swing (it has just left it, or is landing).
+        let on = sflags::PLANTED_PREV | sflags::PLANTED_NEXT;
+        let late = leg < 8
+            && ctx.lib.db.frame_flags()[ctx.pb.frame as usize]
+                & (1 << (frame_flags::LATE_SWING_SHIFT + leg as u32))
+                != 0;
+        for s in [&mut samples.sample, &mut samples.sample1] {
+            if s.flags & on == 0 {
+                s.flags |= if late {
+                    sflags::PLANTED_NEXT
+                } else {
+                    sflags::PLANTED_PREV
+                };
+            }
+        }
+    }
     let ankle = ctx.rig.chains[leg][2];
     let inv = yaw_quat(-ctx.root.yaw);
     // The footbase moves with the ankle's transition offset.

@@ -4,12 +4,27 @@
 use glam::Vec3;
 
 use super::data::LocomotionData;
-use super::motion::{facing_yaw, path_point};
+use super::motion::{desired_speed, facing_yaw, path_point};
 use super::state::{Body, Playback, SearchSlot};
 use super::{Goal, Settings};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::db::format::frame_flags;
 use crate::search::Filter;
+
+/// How far a character's filter is relaxed after searches that found nothing: each empty
+/// result drops the next condition, least important first; a match resets it.
+pub(super) mod relax {
+    /// Every condition.
+    pub const NONE: u8 = 0;
+    /// A foot early in its swing may be taken to the last third of a swing.
+    pub const SWING_HALF: u8 = 1;
+    /// No pace conditions (speed range, stop distance).
+    pub const PACE: u8 = 2;
+    /// Planted and swinging feet may change.
+    pub const FEET: u8 = 3;
+    /// No filter but the playing frames' exclusion.
+    pub const ALL: u8 = 4;
+}
 
 /// Whether a character searches this frame.
 pub(super) fn decide(
@@ -57,6 +72,11 @@ pub(super) fn build_query(
     filter: &mut Filter,
 ) {
     let f = pb.frame as usize;
+    let remaining = goal.path.remaining(body.s);
+    let moving = goal.speed > 0.0 && goal.path.length() >= 1e-3;
+    let near_stop =
+        moving && goal.stop_at_end && remaining <= settings.stop_radius && lib.has_stops;
+
     lib.db.frame_features(f, q);
     let inv = yaw_quat(-body.yaw.value);
     let here = body.position;
@@ -92,7 +112,7 @@ pub(super) fn build_query(
         }
     }
 
-    *filter = if ss.relax >= 3 {
+    *filter = if ss.relax >= relax::ALL {
         Filter::default()
     } else {
         Filter::transitions()
@@ -104,20 +124,27 @@ pub(super) fn build_query(
     let (first, last) = (span.first as u32, (span.first + span.frames) as u32);
     filter.exclude[0] = pb.frame.saturating_sub(window).max(first)..(pb.frame + window).min(last);
     let planted = (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
-    if ss.relax < 2 && planted != 0 && !body.fresh {
+    if ss.relax < relax::FEET && planted != 0 && !body.fresh {
         // The same feet planted and the same feet swinging: the planted ones stay locked
         // and the swinging ones keep swinging toward a landing the new clip predicts.
         let all = (1u32 << lib.legs) - 1;
         filter.require_flags |= planted << frame_flags::PLANTED_SHIFT;
         filter.forbid_flags |= (all & !planted) << frame_flags::PLANTED_SHIFT;
+        // A swinging foot before the last third of its swing is not taken into the last
+        // third of one: it is never made to land at once, far from its landing. (One
+        // landing may go back to an earlier point of a swing: it swings a little longer.)
+        if ss.relax < relax::SWING_HALF {
+            let swinging = all & !planted;
+            let late = (lib.db.frame_flags()[f] >> frame_flags::LATE_SWING_SHIFT) & swinging;
+            filter.forbid_flags |= (swinging & !late) << frame_flags::LATE_SWING_SHIFT;
+        }
     }
-    if ss.relax < 1 {
-        let remaining = goal.path.remaining(body.s);
-        if goal.speed <= 0.0 || goal.path.length() < 1e-3 {
+    if ss.relax < relax::PACE {
+        if !moving {
             filter.speed = 0.0..lib.stop_speed.max(0.05) * 2.0;
-        } else if goal.stop_at_end && remaining <= settings.stop_radius {
-            filter.stop_distance =
-                remaining / settings.max_stop_scale..remaining / settings.min_stop_scale + 0.05;
+        } else if near_stop {
+            filter.stop_distance = remaining / settings.max_stop_scale
+                ..remaining / settings.min_stop_scale + END_REACHED;
         } else {
             let reach = if goal.stop_at_end {
                 remaining.min(settings.stop_radius)
@@ -125,10 +152,15 @@ pub(super) fn build_query(
                 settings.stop_radius
             };
             filter.stop_distance = reach..f32::INFINITY;
-            filter.speed = goal.speed * 0.75..goal.speed * 1.35 + 0.1;
+            let v = desired_speed(lib, settings, goal, remaining);
+            filter.speed = v * 0.75..v * 1.35 + 0.1;
         }
     }
 }
+
+/// Within this distance of its path's end a character stopping there has reached it,
+/// metres (the stop range's slack as well).
+const END_REACHED: f32 = 0.05;
 
 /// What continuing the playing frame is worth to a search: its cost with this query when
 /// continuing is allowed (else +∞), and whether that cost may bound the search.
@@ -154,7 +186,7 @@ pub(super) fn continuing(
 ) -> (f32, bool) {
     let f = pb.frame as usize;
     let speed = lib.db.speed()[f];
-    let v = goal.speed;
+    let v = desired_speed(lib, settings, goal, goal.path.remaining(body.s));
     // Asked to stand (speed 0), only a standing clip may go on.
     let pace_ok = if v <= 0.0 {
         speed <= lib.stop_speed.max(0.05) * 2.0
@@ -164,11 +196,20 @@ pub(super) fn continuing(
     let ending = pb.ended
         || lib.db.frame_flags()[f] & frame_flags::END_ZONE != 0
         || lib.db.frame_tags()[f] & forbid_tags != 0;
-    if !pace_ok || ending {
+    // At the goal (marking time at the path's end), a clip that does not stop there is
+    // left for one that does, unless the stop range has been relaxed for finding nothing.
+    let remaining = goal.path.remaining(body.s);
+    let marking_time = goal.stop_at_end
+        && lib.has_stops
+        && v > 0.0
+        && remaining < END_REACHED
+        && ss.relax < relax::PACE
+        && lib.db.stop_distance()[f] > remaining / settings.min_stop_scale + END_REACHED;
+    if !pace_ok || ending || marking_time {
         return (f32::INFINITY, false);
     }
     let cost = current_cost(lib, query, lib.multipliers(settings.samples), pb.frame);
-    let stopping = goal.stop_at_end && goal.path.remaining(body.s) <= settings.stop_radius;
+    let stopping = goal.stop_at_end && remaining <= settings.stop_radius;
     let standing = v <= 0.0 || goal.path.length() < 1e-3;
     let bounded = settings.bound_searches && !(body.fresh || stopping || standing || ss.relax > 0);
     (cost, bounded)

@@ -138,8 +138,10 @@ pub struct Goal {
     pub facing: Facing,
     /// Desired speed, m/s.
     pub speed: f32,
-    /// Stop exactly at the path's end with a stopping clip (otherwise the character keeps
-    /// its gait and marks time at the end).
+    /// Stop exactly at the path's end: with a stopping clip when the database has one,
+    /// else braking to a slow walk and halting on a frame with every foot planted
+    /// ([`Settings::stop_deceleration`]). Without it the character keeps its gait and marks
+    /// time at the end.
     pub stop_at_end: bool,
 }
 
@@ -184,6 +186,11 @@ pub struct Settings {
     /// Distance from the path's end inside which stopping clips are searched for and the
     /// root motion is scaled to stop exactly at the end, metres.
     pub stop_radius: f32,
+    /// How fast a character stopping at its goal brakes on a database with no stopping
+    /// clip, m/s²: its desired speed falls as √(2·a·remaining) to a slow walk (a clip too
+    /// fast for it is left, the speed control slows the rest), and it halts on the first
+    /// frame at the end with every foot planted or a foot landing.
+    pub stop_deceleration: f32,
     /// Scale limits of a stop (the search asks for clips that stop within them).
     pub min_stop_scale: f32,
     /// Upper limit of the stop scale.
@@ -252,13 +259,14 @@ impl Settings {
                 return bad(field, v, "from 0 to 60");
             }
         }
-        let non_negative: [(&str, f32); 6] = [
+        let non_negative: [(&str, f32); 7] = [
             ("transition_cost", self.transition_cost),
             ("slope_slowdown", self.slope_slowdown),
             ("corner_slowdown", self.corner_slowdown),
             ("step_height_increase", self.step_height_increase),
             ("step_height_decrease", self.step_height_decrease),
             ("stop_radius", self.stop_radius),
+            ("stop_deceleration", self.stop_deceleration),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
@@ -331,6 +339,7 @@ impl Default for Settings {
             corner_slowdown: 0.3,
             corner_lookahead: 1.0,
             stop_radius: 4.0,
+            stop_deceleration: 1.0,
             min_stop_scale: 0.7,
             max_stop_scale: 1.3,
             step_height_increase: 1.0,

@@ -57,6 +57,23 @@ pub(super) fn facing_yaw(goal: &Goal, s: f32, position: Vec3, current: f32) -> f
     }
 }
 
+/// The speed a character wants `remaining` metres from its path's end: the goal's, or,
+/// stopping at the end on a database with no stopping clip, no faster than braking at
+/// `settings.stop_deceleration` allows (down to twice the database's stop speed, a slow
+/// walk's last steps).
+pub(super) fn desired_speed(
+    lib: &LocomotionData,
+    settings: &Settings,
+    goal: &Goal,
+    remaining: f32,
+) -> f32 {
+    if !goal.stop_at_end || lib.has_stops || goal.speed <= 0.0 {
+        return goal.speed;
+    }
+    let braking = (2.0 * settings.stop_deceleration * remaining.max(0.0)).sqrt();
+    goal.speed.min(braking.max(lib.stop_speed.max(0.05) * 2.0))
+}
+
 #[inline]
 pub(super) fn interp(col: &[f32], g0: usize, g1: usize, u: f32) -> f32 {
     let (a, b) = (col[g0], col[g1]);
@@ -129,10 +146,11 @@ pub(super) fn advance(
         && (settings.min_stop_scale..=settings.max_stop_scale).contains(&stop_scale);
     // Asked to stand (speed 0), the character does not move along its path whatever its
     // clip does (the feet's strides shrink to nothing).
-    let mut k_goal = if goal.speed > 0.0 { 1.0 } else { 0.0 };
+    let want = desired_speed(lib, settings, goal, remaining);
+    let mut k_goal = if want > 0.0 { 1.0 } else { 0.0 };
     let v = body.clip_speed.value;
-    if v > 0.05 && goal.speed > 0.0 {
-        k_goal = (goal.speed / v).clamp(settings.min_speed_scale, settings.max_speed_scale);
+    if v > 0.05 && want > 0.0 {
+        k_goal = (want / v).clamp(settings.min_speed_scale, settings.max_speed_scale);
     }
     let hit = ground.ground_under(body.position.x, body.position.z, body.position.y);
     if let Some(h) = hit {
@@ -151,6 +169,7 @@ pub(super) fn advance(
     // The scale changes only when a foot plants (or by much): a foot in the air then lands
     // where it was predicted to at lift-off.
     let planted_bits = |f: usize| (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
+    let all_planted = planted_bits(pb.frame as usize) == (1u32 << lib.legs) - 1;
     let new_plant = planted_bits(pb.frame as usize) & !planted_bits(g0) != 0;
     if new_plant
         || body.fresh
@@ -175,9 +194,14 @@ pub(super) fn advance(
     }
     let remaining = goal.path.remaining(body.s);
     let stop_after = interp(lib.db.stop_distance(), h0, h1, hu);
+    // Arrived: the clip has stopped at the end, or (with no stopping clip under the
+    // character) the first frame at the end with every foot planted or a foot landing
+    // (the feet still in the air then rest where they are: `feet::read_leg`).
     if goal.stop_at_end
         && remaining < 0.005
-        && (stop_after < 0.005 || clip_speed < lib.stop_speed.max(0.05))
+        && (stop_after < 0.005
+            || clip_speed < lib.stop_speed.max(0.05)
+            || (!stopping && (all_planted || new_plant)))
     {
         body.arrived = true;
     }

@@ -64,7 +64,7 @@ pub(super) struct SearchSlot {
     pub(super) waited: u32,
     /// The goal changed: search soon.
     pub(super) repath: bool,
-    /// How many filter conditions are dropped after empty results (0 to 3).
+    /// How many filter conditions are dropped after empty results (`matching::relax`).
     pub(super) relax: u8,
     /// Searches this frame.
     pub(super) wants: bool,
