@@ -148,12 +148,15 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 /// worse than the clips' own), planted soles do not slide (mean within 0.3 mm/frame, p99
 /// within 2 mm/frame), no foot goes into the ground (penetration within 0.5 % of
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
-/// stay rare (at most 1.1/s on steady paths, 1.5/s on any), and stops on LAFAN1 (the
-/// database with stopping clips) arrive exactly. Pops and prediction are printed, met or
-/// not (see docs/locomotion.md).
+/// stay rare (at most 1/s on steady paths, 1.5/s on any), every character told to stop
+/// arrives (within 2 cm, every foot planted on the ground), and pops summed over the runs
+/// are no more than the baseline's. Pops per run and prediction are printed, met or not
+/// (see docs/locomotion.md).
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     let mut failures = Vec::new();
+    // Pops summed over every run, retargeted and baseline.
+    let (mut pops, mut baseline_pops) = (0.0, 0.0);
     for (db, db_name, names) in [
         (human(), "bandai", &BIPED[..]),
         (lafan1(), "lafan1", &BIPED[..]),
@@ -171,6 +174,8 @@ fn every_scenario_retargeted_against_baseline() {
                 },
             );
             println!("{}", row(db_name, name, &r, &b));
+            pops += r.posed.pops_per_second;
+            baseline_pops += b.posed.pops_per_second;
             let at = format!("{db_name}/{name}");
             let p = &r.posed;
             let mut check = |ok: bool, what: String| {
@@ -210,7 +215,7 @@ fn every_scenario_retargeted_against_baseline() {
                 r.landing_height_p99_m <= 0.01,
                 format!("landing p99 {}", r.landing_height_p99_m),
             );
-            let most = if STEADY.contains(name) { 1.1 } else { 1.5 };
+            let most = if STEADY.contains(name) { 1.0 } else { 1.5 };
             check(
                 r.transitions_per_second <= most,
                 format!("{} transitions/s", r.transitions_per_second),
@@ -224,6 +229,14 @@ fn every_scenario_retargeted_against_baseline() {
                 );
             }
         }
+    }
+    println!(
+        "pops per second summed over the runs: {pops:.1} against the baseline's {baseline_pops:.1}"
+    );
+    if pops > baseline_pops {
+        failures.push(format!(
+            "pops summed over the runs {pops:.1}/s against the baseline's {baseline_pops:.1}/s"
+        ));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

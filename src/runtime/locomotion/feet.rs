@@ -234,7 +234,11 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         };
         foot.was_planted_prev = leg.planted_prev;
         foot.landed = leg.planted_next;
-        foot.lifted = false;
+        // A foot placed in the air is lifted: its landing moves at a bounded speed from
+        // here on, as any swing's does, never in a jump.
+        foot.lifted = !planted;
+        foot.interrupted = false;
+        foot.predicted_at_liftoff = foot.next.position;
         foot.blend = Inertializer::default();
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;

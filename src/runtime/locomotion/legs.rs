@@ -29,7 +29,7 @@ const MAX_CLEARANCE: f32 = 0.3;
 const CLEARANCE_HALFLIFE: f32 = 0.05;
 
 /// Below this offset of the animated knee from its hip-ankle line (in thigh lengths) the
-/// knee plane leans on the side the knee last bent to.
+/// knee plane leans on the side the knee last clearly bent to.
 const KNEE_PLANE_BEND: f32 = 0.1;
 
 /// How long after lift-off and before the strike a swinging foot is eased off and onto
@@ -333,15 +333,26 @@ pub(super) fn solve_leg(
     let forward = ctx.facing * Vec3::Z;
     // The knee plane: the animated knee's side while the leg is clearly bent; as the clip's
     // leg straightens (its knee's side is then noise, and flips from frame to frame) the
-    // side it last bent to fills in.
+    // side it last clearly bent to takes over, wholly once the knee is straight or bent
+    // backwards (a capture's hyperextended knee at the strike). Only a clear bend moves
+    // that side, so the noise never feeds back into it.
     let thigh = (k - h).length();
     let animated = knee_bend(h, k, a);
     let last = ctx.facing * foot.knee_side;
-    let fill = (KNEE_PLANE_BEND * thigh - animated.length()).max(0.0);
-    let bend = animated + last * fill;
-    let side = ctx.facing.inverse() * bend.normalize_or_zero();
-    if side != Vec3::ZERO && side.is_finite() {
-        foot.knee_side = side;
+    let len = animated.length();
+    let dir = if len > 0.0 {
+        animated / len
+    } else {
+        Vec3::ZERO
+    };
+    let clear = if last != Vec3::ZERO && dir.dot(last) < 0.0 {
+        0.0
+    } else {
+        (len / (KNEE_PLANE_BEND * thigh)).min(1.0)
+    };
+    let bend = dir * clear + last * (1.0 - clear);
+    if clear >= 1.0 && dir.is_finite() {
+        foot.knee_side = ctx.facing.inverse() * dir;
     }
     let sol = solve_two_bone_bent(h, k, a, goal.position, bend, forward, SOFT_REACH);
     pose.world_rot[hip] = sol.hip_delta * pose.world_rot[hip];

@@ -142,7 +142,8 @@ pub(super) struct Foot {
     pub(super) lock_shift: Spring<Vec3>,
     /// The velocity of `last_ankle_offset` (character space), metres per second.
     pub(super) ankle_velocity: Vec3,
-    /// The side the knee last bent to (character space, unit; zero before the first IK).
+    /// The side the knee last clearly bent to (character space, unit; zero before the
+    /// first clear bend).
     pub(super) knee_side: Vec3,
     /// How far a swinging foot is lifted to clear ground it is about to meet (a step's
     /// edge, a bump), metres, eased toward what its sole points will need.
