@@ -615,9 +615,12 @@ fn the_pose_output_rebuilds_the_world_joints_and_keeps_the_bones() {
                     "joint {j}"
                 );
                 let want = crowd.joint_rotations(crowd.ids()[i]).unwrap()[j];
+                // (Compared component-wise, up to sign: `angle_between` goes through an
+                // arccosine, whose slope near 1 turns float rounding into milliradians.)
+                let (got, want_unit) = (world_rot[j], want.normalize());
                 assert!(
-                    world_rot[j].angle_between(want.normalize()) < 1e-3,
-                    "joint {j}"
+                    (got - want_unit).length().min((got + want_unit).length()) < 1e-4,
+                    "joint {j} frame {frame}: {got} vs {want}"
                 );
                 assert!(
                     (want.length() - 1.0).abs() < 1e-3,
