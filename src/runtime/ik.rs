@@ -100,22 +100,13 @@ pub fn solve_two_bone_bent(
         (a - h).normalize_or(-Vec3::Y)
     };
     // Bend direction: `bend` (by default the animated knee's offset from the animated
-    // hip-ankle line, so the knee plane and its side are kept), else the pole; carried
-    // with the leg as it swings from the animated hip-ankle line onto the hip-target
-    // line (the shortest turn between them: unchanged when the target is the animated
-    // ankle), then made perpendicular to that line. (Projected without the turn, a leg
-    // swung far forward loses the bend's forward part and the knee swings out sideways.)
+    // hip-ankle line, so the knee plane and its side are kept), else the pole; then made
+    // perpendicular to the new hip-target line.
     let side = |v: Vec3, axis: Vec3| v - axis * v.dot(axis);
     let bend = if bend.is_finite() && bend.length_squared() >= 1e-10 * thigh * thigh {
         bend
     } else {
         pole
-    };
-    let animated = (a - h).normalize_or_zero();
-    let bend = if animated.dot(u) > -0.9 && animated != Vec3::ZERO {
-        Quat::from_rotation_arc(animated, u) * bend
-    } else {
-        bend
     };
     let mut w = side(bend, u);
     if w.length_squared() < 1e-12 {
@@ -178,41 +169,6 @@ mod tests {
                 assert!(s.knee.x.abs() < 1e-4 && s.knee.z > 0.0);
             }
         }
-    }
-
-    #[test]
-    fn the_knee_keeps_its_side_when_the_leg_swings_far() {
-        // A leg bent forward (+Z) whose target swings it 70° forward and 60° to the side:
-        // the knee stays on the leg's front, as the animated leg's is (without carrying
-        // the bend with the swing the forward bend projects to almost nothing).
-        let (h, k, a) = (
-            Vec3::new(0.0, 1.0, 0.0),
-            Vec3::new(0.0, 0.55, 0.12),
-            Vec3::new(0.0, 0.1, 0.0),
-        );
-        let front = |s: &TwoBoneSolution, t: Vec3| {
-            // The knee's offset from the hip-target line, in the leg's own frame: the
-            // swing's rotation taken back off.
-            let u = (t - h).normalize();
-            let back = Quat::from_rotation_arc(u, (a - h).normalize());
-            back * (s.knee - h - u * (s.knee - h).dot(u))
-        };
-        for t in [
-            Vec3::new(0.0, 0.1, 0.0),
-            Vec3::new(0.0, 0.75, 0.8),
-            Vec3::new(0.6, 0.6, 0.3),
-            Vec3::new(-0.5, 0.4, -0.4),
-        ] {
-            let s = check(h, k, a, t);
-            let f = front(&s, t);
-            assert!(
-                f.z > 0.0 && f.x.abs() < 1e-3 * f.length().max(1.0),
-                "{t}: {f}"
-            );
-        }
-        // Unchanged when the target is the animated ankle.
-        let s = check(h, k, a, a);
-        assert!((s.knee - k).length() < 1e-4);
     }
 
     #[test]
