@@ -149,9 +149,10 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 /// within 2 mm/frame), no foot goes into the ground (penetration within 0.5 % of
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
 /// stay rare (at most 1/s on steady paths, 1.5/s on any), every character told to stop
-/// arrives (within 2 cm, every foot planted on the ground), and pops summed over the runs
-/// are no more than the baseline's. Pops per run and prediction are printed, met or not
-/// (see docs/locomotion.md).
+/// arrives (within 2 cm, every foot planted on the ground), footstep prediction is within
+/// 3 cm on average, and pops summed over the runs are no more than the baseline's. Pops
+/// per run and the prediction's 95th percentile are printed, met or not (see
+/// docs/locomotion.md).
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     let mut failures = Vec::new();
@@ -214,6 +215,10 @@ fn every_scenario_retargeted_against_baseline() {
             check(
                 r.landing_height_p99_m <= 0.01,
                 format!("landing p99 {}", r.landing_height_p99_m),
+            );
+            check(
+                r.prediction_mean_m <= 0.03,
+                format!("prediction mean {} m", r.prediction_mean_m),
             );
             let most = if STEADY.contains(name) { 1.0 } else { 1.5 };
             check(

@@ -12,14 +12,20 @@ use footfall::offline::synth::truth::{check_stance, match_plants, read_truth};
 use footfall::offline::{ImportOptions, import_bvh};
 use footfall::{Error, Result};
 
-/// Bakes `inputs` into `db` unless `db` is newer than all of them (`None`: reused).
+/// Bakes `inputs` into `db` unless `db` is newer than all of them and than this program
+/// (a rebuilt footfall may bake differently) (`None`: reused).
 fn bake_once(
     inputs: &[std::path::PathBuf],
     db: &Path,
 ) -> Result<Option<footfall::offline::bake::BakeReport>> {
     let modified = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let program = std::env::current_exe().ok();
     if let Some(t) = modified(db)
         && inputs.iter().all(|i| modified(i).is_some_and(|m| m <= t))
+        && program
+            .as_deref()
+            .and_then(modified)
+            .is_some_and(|m| m <= t)
         && footfall::db::Database::open(db).is_ok_and(|d| d.verify().is_ok())
     {
         return Ok(None);
@@ -169,7 +175,7 @@ pub fn run(data: &Path, out_dir: &Path) -> Result<()> {
             report.max_pose_error * 1000.0
         ),
         None => say!(
-            "\nReused {} (newer than the clips): {} clips, {} frames; opened in {open_us:.0} µs, all checksums verified.",
+            "\nReused {} (newer than the clips and this program): {} clips, {} frames; opened in {open_us:.0} µs, all checksums verified.",
             db_path.display(),
             db.clip_count(),
             db.frames()

@@ -235,10 +235,11 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.was_planted_prev = leg.planted_prev;
         foot.landed = leg.planted_next;
         // A foot placed in the air is lifted: its landing moves at a bounded speed from
-        // here on, as any swing's does, never in a jump.
+        // here on, as any swing's does, never in a jump. (No lift-off predicted it: its
+        // landing reports no prediction.)
         foot.lifted = !planted;
         foot.interrupted = false;
-        foot.predicted_at_liftoff = foot.next.position;
+        foot.predicted_at_liftoff = Vec3::NAN;
         foot.blend = Inertializer::default();
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;
@@ -273,7 +274,9 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
                 let arriving = Vec3::new(d.x, 0.0, d.z).length() < ARRIVING && p.y - g < ARRIVING;
                 foot.event = Some(Landing {
                     at: rest.position,
-                    predicted: arriving.then_some(foot.predicted_at_liftoff),
+                    predicted: arriving
+                        .then_some(foot.predicted_at_liftoff)
+                        .filter(|p| p.is_finite()),
                     interrupted: true,
                     corrective: false,
                 });
@@ -301,7 +304,10 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         if !foot.landed {
             foot.event = Some(Landing {
                 at: foot.next.position,
-                predicted: foot.lifted.then_some(foot.predicted_at_liftoff),
+                predicted: foot
+                    .lifted
+                    .then_some(foot.predicted_at_liftoff)
+                    .filter(|p| p.is_finite()),
                 interrupted: foot.interrupted,
                 corrective: false,
             });
@@ -405,7 +411,10 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
         }
         foot.event = Some(Landing {
             at: foot.next.position,
-            predicted: foot.lifted.then_some(foot.predicted_at_liftoff),
+            predicted: foot
+                .lifted
+                .then_some(foot.predicted_at_liftoff)
+                .filter(|p| p.is_finite()),
             interrupted: foot.interrupted,
             corrective: false,
         });

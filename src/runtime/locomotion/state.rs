@@ -100,7 +100,7 @@ pub(super) struct Foot {
     pub(super) landed: bool,
     /// It lifted off in this stride (so a prediction at lift-off exists).
     pub(super) lifted: bool,
-    /// `next` at lift-off.
+    /// `next` at lift-off (NaN for a swing the foot was placed in: nothing predicted it).
     pub(super) predicted_at_liftoff: Vec3,
     /// Damped ground height under `next`.
     pub(super) height: Spring<f32>,
