@@ -74,8 +74,7 @@ pub(super) fn build_query(
     let f = pb.frame as usize;
     let remaining = goal.path.remaining(body.s);
     let moving = goal.speed > 0.0 && goal.path.length() >= 1e-3;
-    let near_stop =
-        moving && goal.stop_at_end && remaining <= settings.stop_radius && lib.has_stops;
+    let near_stop = moving && lib.has_stops && in_stop_zone(lib, settings, goal, pb, body);
 
     lib.db.frame_features(f, q);
     let inv = yaw_quat(-body.yaw.value);
@@ -158,6 +157,23 @@ pub(super) fn build_query(
     }
 }
 
+/// Whether a character stopping at its path's end is near enough to search for a clip that
+/// stops there: the goal nearer than twice the distance the playing pace needs to brake at
+/// `stop_deceleration` (v²/a), and within `stop_radius`. (Searched for from further away,
+/// a database with few stops puts the character on whichever stopping clip fits the
+/// distance, turning or not, long before it has to stop.)
+pub(super) fn in_stop_zone(
+    lib: &LocomotionData,
+    settings: &Settings,
+    goal: &Goal,
+    pb: &Playback,
+    body: &Body,
+) -> bool {
+    let pace = lib.db.speed()[pb.frame as usize];
+    let zone = (pace * pace / settings.stop_deceleration.max(0.01)).min(settings.stop_radius);
+    goal.stop_at_end && goal.path.remaining(body.s) <= zone.max(END_REACHED)
+}
+
 /// Within this distance of its path's end a character stopping there has reached it,
 /// metres (the stop range's slack as well).
 const END_REACHED: f32 = 0.05;
@@ -209,7 +225,7 @@ pub(super) fn continuing(
         return (f32::INFINITY, false);
     }
     let cost = current_cost(lib, query, lib.multipliers(settings.samples), pb.frame);
-    let stopping = goal.stop_at_end && remaining <= settings.stop_radius;
+    let stopping = in_stop_zone(lib, settings, goal, pb, body);
     let standing = v <= 0.0 || goal.path.length() < 1e-3;
     let bounded = settings.bound_searches && !(body.fresh || stopping || standing || ss.relax > 0);
     (cost, bounded)

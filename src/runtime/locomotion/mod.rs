@@ -183,13 +183,15 @@ pub struct Settings {
     pub corner_slowdown: f32,
     /// Metres ahead in which turns slow the character.
     pub corner_lookahead: f32,
-    /// Distance from the path's end inside which stopping clips are searched for and the
-    /// root motion is scaled to stop exactly at the end, metres.
+    /// The farthest from the path's end that stopping clips are searched for (they are
+    /// from twice the distance the playing pace needs to brake at `stop_deceleration`,
+    /// v²/a, within this) and the root motion is scaled to stop exactly at the end, metres.
     pub stop_radius: f32,
-    /// How fast a character stopping at its goal brakes on a database with no stopping
-    /// clip, m/s²: its desired speed falls as √(2·a·remaining) to a slow walk (a clip too
-    /// fast for it is left, the speed control slows the rest), and it halts on the first
-    /// frame at the end with every foot planted or a foot landing.
+    /// How fast a character stopping at its goal brakes, m/s². Stopping clips are searched
+    /// for from v²/a before the goal (v: the playing clip's pace; within `stop_radius`).
+    /// On a database with no stopping clip its desired speed falls as √(2·a·remaining) to a
+    /// slow walk (a clip too fast for it is left, the speed control slows the rest), and it
+    /// halts on the first frame at the end with every foot planted or a foot landing.
     pub stop_deceleration: f32,
     /// Scale limits of a stop (the search asks for clips that stop within them).
     pub min_stop_scale: f32,
