@@ -260,7 +260,7 @@ const SAMPLING: [&str; 8] = [
 
 /// Distance-sampled queries against time-sampled ones, on both human databases: the
 /// trajectory error of the chosen frames, summed over the scenarios and databases. (Per
-/// database docs/locomotion.md reports both: on Bandai alone the time samples do better.)
+/// database docs/locomotion.md reports both.)
 #[test]
 fn distance_samples_choose_closer_trajectories_than_time_samples() {
     let (mut d_sum, mut t_sum) = (0.0, 0.0);
