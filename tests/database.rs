@@ -581,8 +581,55 @@ fn mixed_skeletons_are_refused_and_off_floor_frames_tagged() {
     assert!(low.is_none(), "LAFAN1 walks upright: {:?}", s.tags);
     let (obstacles, walk) = (share("obstacles1_subject1"), share("walk4_subject1"));
     println!("off_floor: obstacles {obstacles:.3}, walk {walk:.3}");
-    assert!(obstacles > 0.05, "obstacles {obstacles}");
+    // (0.41 before swings lifting a foot over an obstacle counted, 0.45 since.)
+    assert!(obstacles > 0.43, "obstacles {obstacles}");
     assert!(walk < 0.01, "walk {walk}");
+}
+
+/// No ordinary walk, run or sprint is `off_floor` (the high-step rule must not take a
+/// running foot kicked up behind the body, or a sprint's knee drive, for one stepping over
+/// an obstacle), on four sources: Bandai, GAMES-105, CMU and LAFAN1.
+#[test]
+fn ordinary_gaits_are_on_the_floor() {
+    let corpus = repo().join("../shared/corpus");
+    let mut inputs: Vec<PathBuf> = ["dash", "run", "walk"]
+        .iter()
+        .flat_map(|g| {
+            ["normal_001", "active_001", "giant_001"]
+                .map(|s| corpus.join(format!("bandai/dataset-1/dataset-1_{g}_{s}.bvh")))
+        })
+        .collect();
+    inputs.extend(
+        [
+            "games105/run_forward.bvh",
+            "games105/walk60.bvh",
+            "cmu/02_01.bvh",
+            "lafan1/walk4_subject1.bvh",
+        ]
+        .map(|f| corpus.join(f)),
+    );
+    let config = BakeConfig {
+        allow_mixed_skeletons: true,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(&inputs, &config, &|| {}).unwrap();
+    let db = Database::from_bytes(&bytes).unwrap();
+    let Some(tag) = db.schema().tags.iter().position(|t| t == "off_floor") else {
+        return; // no frame has it: nothing to check
+    };
+    for c in db.clips() {
+        let (a, n) = (c.first_frame.get() as usize, c.frames.get() as usize);
+        let off = db.frame_tags()[a..a + n]
+            .iter()
+            .filter(|&&t| t >> tag & 1 != 0)
+            .count();
+        assert_eq!(
+            off,
+            0,
+            "{}: {off} of {n} frames off_floor",
+            db.schema().clip_names[c.name.get() as usize]
+        );
+    }
 }
 
 /// The MANN dog's `low_body` frames (hips below 0.6 leg lengths: sitting, lying) are the ones

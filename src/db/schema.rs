@@ -14,8 +14,9 @@ pub const FRAME_TAGS: [&str; 2] = [OFF_FLOOR, LOW_BODY];
 pub const LOW_BODY: &str = "low_body";
 
 /// The frame tag of frames whose support is not the clip's floor: a foot planted well above
-/// it (standing or stepping on an obstacle, climbing), or all feet off the ground for longer
-/// than a stride's flight (a jump). Ground locomotion forbids it by default
+/// it (standing or stepping on an obstacle, climbing), all feet off the ground for longer
+/// than a stride's flight (a jump), or a foot lifted over something (stepping over an
+/// obstacle: the bake's `HIGH_STEP_*`). Ground locomotion forbids it by default
 /// (`Settings::forbid_tags`).
 pub const OFF_FLOOR: &str = "off_floor";
 

@@ -136,8 +136,22 @@ pub const OFF_FLOOR_FLIGHT: f32 = 0.3;
 /// Frames this close to off-floor frames are off-floor too (stepping up, landing), seconds.
 pub const OFF_FLOOR_MARGIN: f32 = 0.2;
 
+/// A swing lifts its foot over something when the foot's lower sole point rises higher than
+/// this many leg lengths while the foot is ahead of its hip (by [`HIGH_STEP_AHEAD`])...
+pub const HIGH_STEP_CLEARANCE: f32 = 0.3;
+
+/// ... and higher than this many times the clip's median swing does there.
+pub const HIGH_STEP_OVER_MEDIAN: f32 = 3.0;
+
+/// How far ahead of its hip a foot counts for [`HIGH_STEP_CLEARANCE`], leg lengths (a
+/// running foot kicked up behind the body is not stepping over anything).
+pub const HIGH_STEP_AHEAD: f32 = 0.2;
+
 /// The [`FRAME_TAGS`] of every frame of an analysed clip.
-fn frame_tag_bits(clip: &ImportedClip, plants: &[Vec<crate::offline::strides::Plant>]) -> Vec<u8> {
+fn frame_tag_bits(
+    clip: &ImportedClip,
+    analysis: &crate::offline::strides::ClipAnalysis,
+) -> Vec<u8> {
     let frames = clip.clip.frames();
     let fps = clip.clip.fps() as f32;
     let margin = (OFF_FLOOR_MARGIN * fps).round() as usize;
@@ -147,7 +161,10 @@ fn frame_tag_bits(clip: &ImportedClip, plants: &[Vec<crate::offline::strides::Pl
             marks[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
         }
     };
-    let mut off = off_floor_frames(frames, fps, plants);
+    let mut off = off_floor_frames(frames, fps, &analysis.plants);
+    for (f, high) in high_step_frames(clip, analysis).into_iter().enumerate() {
+        off[f] |= high;
+    }
     widen(&mut off);
     let legs = clip.rig.legs.len();
     let leg_length = (0..legs)
@@ -171,6 +188,71 @@ fn frame_tag_bits(clip: &ImportedClip, plants: &[Vec<crate::offline::strides::Pl
         .zip(&low)
         .map(|(&o, &l)| u8::from(o) | u8::from(l) << 1)
         .collect()
+}
+
+/// The frames of swings that lift a foot over something (an obstacle stepped over): the
+/// foot's lower sole point, while the foot is [`HIGH_STEP_AHEAD`] of its hip, higher than
+/// [`HIGH_STEP_CLEARANCE`] leg lengths and [`HIGH_STEP_OVER_MEDIAN`] times the clip's median
+/// swing. Swings touching the clip's ends (plants unknown) are left alone.
+fn high_step_frames(
+    clip: &ImportedClip,
+    analysis: &crate::offline::strides::ClipAnalysis,
+) -> Vec<bool> {
+    let frames = clip.clip.frames();
+    let mut high = vec![false; frames];
+    // Per swing: its leg, its frames and how high it lifts the foot ahead of the hip.
+    let mut swings = Vec::new();
+    for (leg, fb) in analysis.footbase.iter().enumerate() {
+        let (Some(plants), Some(rig)) = (analysis.plants.get(leg), clip.rig.legs.get(leg)) else {
+            continue;
+        };
+        let length = crate::offline::strides::leg_length(clip, leg);
+        if length.is_nan() || length <= 0.0 || fb.position.len() < frames {
+            continue;
+        }
+        let mut planted = vec![false; frames];
+        for p in plants {
+            planted[p.start.min(frames)..(p.end + 1).min(frames)].fill(true);
+        }
+        let mut f = 0;
+        while f < frames {
+            if planted[f] {
+                f += 1;
+                continue;
+            }
+            let start = f;
+            let mut lift: f32 = 0.0;
+            while f < frames && !planted[f] {
+                let hip = clip.model.translation(rig.hip, f);
+                let ahead =
+                    (fb.position[f] - hip).dot(clip.root_motion.rotation(f) * glam::Vec3::Z);
+                if ahead > HIGH_STEP_AHEAD * length {
+                    lift = lift.max(fb.heel_height[f].min(fb.toe_height[f]) / length);
+                }
+                f += 1;
+            }
+            if start > 0 && f < frames {
+                swings.push((start..f, lift));
+            }
+        }
+    }
+    let mut lifts: Vec<f32> = swings
+        .iter()
+        .map(|s| s.1)
+        .filter(|l| l.is_finite())
+        .collect();
+    if lifts.is_empty() {
+        return high;
+    }
+    lifts.sort_by(f32::total_cmp);
+    let median = lifts[lifts.len() / 2];
+    let limit = HIGH_STEP_CLEARANCE.max(HIGH_STEP_OVER_MEDIAN * median);
+    for (range, lift) in swings {
+        if lift > limit {
+            high[range].fill(true);
+        }
+    }
+    high
 }
 
 /// Which frames of an analysed clip are off its floor (see [`OFF_FLOOR`]), before the
@@ -360,7 +442,7 @@ fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
     }
     let analysis = analyse(&clip, &AnalysisOptions::default());
     let features = clip_features(&clip, &analysis, &config.features);
-    let frame_tags = frame_tag_bits(&clip, &analysis.plants);
+    let frame_tags = frame_tag_bits(&clip, &analysis);
     // What the file stores of the analysis: the strides and trajectories.
     let mut analysis = analysis;
     analysis.footbase = Vec::new();
