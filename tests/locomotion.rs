@@ -144,7 +144,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
 /// and database (a regression guard: 18.9 when set; 34 the session before, 79 before the
-/// first fixes).
+/// first fixes; the docs' table sums its rounded figures).
 const POPS_SUMMED_AT_MOST: f64 = 20.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
@@ -442,7 +442,12 @@ fn without_stopping_clips_a_character_brakes_and_halts_with_feet_planted() {
             .filter(|(r, _)| (lo..hi).contains(r))
             .map(|&(_, v)| v)
             .collect();
-        v.iter().sum::<f32>() / v.len().max(1) as f32
+        assert!(
+            v.len() > 3,
+            "{} frames between {lo} and {hi} m from the end",
+            v.len()
+        );
+        v.iter().sum::<f32>() / v.len() as f32
     };
     let (cruise, last_step) = (mean(3.0, 6.0), mean(0.02, 0.4));
     assert!(
@@ -475,7 +480,21 @@ fn transitions_keep_early_swings_out_of_the_last_third() {
     use footfall::db::format::frame_flags::{LATE_SWING_SHIFT, PLANTED_SHIFT};
     use footfall::runtime::locomotion::debug::SearchOutcome;
     let db = human();
-    let flags = db.frame_flags();
+    let flags = &db.frame_flags()[..db.frames()];
+    // The bake marks the last third of the frames in the air.
+    for leg in 0..2 {
+        let air = flags
+            .iter()
+            .filter(|&&f| f >> (PLANTED_SHIFT + leg) & 1 == 0);
+        let (air, late) = air.fold((0, 0), |(a, l), &f| {
+            (a + 1, l + (f >> (LATE_SWING_SHIFT + leg) & 1))
+        });
+        let share = late as f64 / air as f64;
+        assert!(
+            (0.25..0.45).contains(&share),
+            "leg {leg}: {late} of {air} in the air late"
+        );
+    }
     let (mut checked, mut relaxed) = (0, 0);
     for name in ["zigzag", "corners_135"] {
         let sc = scenario(name);
@@ -505,6 +524,9 @@ fn transitions_keep_early_swings_out_of_the_last_third() {
                 continue;
             }
             let (from, to) = (flags[r.playing as usize], flags[chosen as usize]);
+            if from >> PLANTED_SHIFT & 0xff == 0 {
+                continue; // no foot planted: the rule does not apply
+            }
             for leg in 0..2 {
                 let in_air = from >> (PLANTED_SHIFT + leg) & 1 == 0;
                 let early = from >> (LATE_SWING_SHIFT + leg) & 1 == 0;

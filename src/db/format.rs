@@ -490,9 +490,10 @@ pub mod frame_flags {
     /// is bit `SAMPLE_EXTRAPOLATED_SHIFT + i` (up to 8 samples).
     pub const SAMPLE_EXTRAPOLATED_SHIFT: u32 = 16;
     /// First bit of the per-leg late-swing bits: leg `i` in the last third of its time in
-    /// the air is bit `LATE_SWING_SHIFT + i` (up to 8 legs). A transition never takes a
-    /// foot from earlier in its swing into the last third of one, so the foot never has
-    /// to finish at once a swing it has barely started.
+    /// the air is bit `LATE_SWING_SHIFT + i` (up to 8 legs). The runtime's transition filter
+    /// keeps a foot earlier in its swing out of the last third of one (the first condition
+    /// it drops after finding nothing), so the foot does not have to finish at once a swing
+    /// it has barely started.
     pub const LATE_SWING_SHIFT: u32 = 24;
 }
 

@@ -207,7 +207,10 @@ fn high_step_frames(
             continue;
         };
         let length = crate::offline::strides::leg_length(clip, leg);
-        if length.is_nan() || length <= 0.0 || fb.position.len() < frames {
+        let short = [fb.position.len(), fb.heel_height.len(), fb.toe_height.len()]
+            .iter()
+            .any(|&l| l < frames);
+        if length.is_nan() || length <= 0.0 || short {
             continue;
         }
         let mut planted = vec![false; frames];

@@ -393,8 +393,8 @@ pub fn clip_features(
 
 /// Per frame, the [`frame_flags::LATE_SWING_SHIFT`] bits: leg `i` (of the first 8) is in
 /// the last third of a run of frames in the air (neither on its previous nor on its next
-/// footstep). A clip that starts or ends in the air counts the run from its first or to
-/// its last frame.
+/// footstep). A looping clip's run across its seam is one run; a one-shot clip that starts
+/// or ends in the air counts the run from its first or to its last frame.
 fn late_swing_bits(analysis: &ClipAnalysis, legs: usize, n: usize) -> Vec<u32> {
     let mut bits = vec![0u32; n];
     let on_ground = |leg: usize, f: usize| {
@@ -403,6 +403,8 @@ fn late_swing_bits(analysis: &ClipAnalysis, legs: usize, n: usize) -> Vec<u32> {
             != 0
     };
     for leg in 0..legs.min(8) {
+        // The runs of frames in the air, as [start, end).
+        let mut runs = Vec::new();
         let mut f = 0;
         while f < n {
             if on_ground(leg, f) {
@@ -413,13 +415,35 @@ fn late_swing_bits(analysis: &ClipAnalysis, legs: usize, n: usize) -> Vec<u32> {
             while f < n && !on_ground(leg, f) {
                 f += 1;
             }
-            // Frames [start, f) are in the air; those in its last third (by their middles)
-            // are late.
-            for (g, b) in bits.iter_mut().enumerate().take(f).skip(start) {
-                if 6 * (g - start) + 3 >= 4 * (f - start) {
-                    *b |= 1 << (frame_flags::LATE_SWING_SHIFT + leg as u32);
+            runs.push((start, f));
+        }
+        // Frames of a run in its last third (by their middles) are late; `at` is a frame's
+        // place in its run.
+        let bit = 1 << (frame_flags::LATE_SWING_SHIFT + leg as u32);
+        let mut mark = |frames: &mut dyn Iterator<Item = (usize, usize)>, len: usize| {
+            for (g, at) in frames {
+                if 6 * at + 3 >= 4 * len {
+                    bits[g] |= bit;
                 }
             }
+        };
+        let seam = analysis.looping.is_some()
+            && runs.len() >= 2
+            && runs[0].0 == 0
+            && runs[runs.len() - 1].1 == n;
+        if seam {
+            let ((_, head_end), (tail_start, _)) = (runs.remove(0), runs.pop().unwrap_or((n, n)));
+            let tail = n - tail_start;
+            let len = tail + head_end;
+            mark(
+                &mut (tail_start..n)
+                    .map(|g| (g, g - tail_start))
+                    .chain((0..head_end).map(|g| (g, tail + g))),
+                len,
+            );
+        }
+        for (start, end) in runs {
+            mark(&mut (start..end).map(|g| (g, g - start)), end - start);
         }
     }
     bits

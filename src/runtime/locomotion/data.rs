@@ -158,9 +158,9 @@ pub struct LocomotionData {
     pub(crate) skeletons: Vec<SkeletonRig>,
     pub(crate) max_joints: usize,
     pub(crate) stop_speed: f32,
-    /// Whether any clip comes to a stop (a finite stop distance somewhere): without one a
-    /// character stopping at its goal brakes by speed control and settles on a frame with
-    /// every foot planted.
+    /// Whether any clip comes to a stop from walking (a finite stop distance on a frame
+    /// moving faster than twice the stop speed): without one a character stopping at its
+    /// goal brakes by speed control and settles on a frame with every foot planted.
     pub(crate) has_stops: bool,
 }
 
@@ -322,9 +322,12 @@ impl LocomotionData {
             schema.mean.clone(),
         );
         let stop_speed = schema.stop_speed;
+        // A clip that comes to a stop from walking (a finite stop distance on a moving
+        // frame): an idle clip, or one slow only in its last frames, does not count.
         let has_stops = db.stop_distance()[..db.frames()]
             .iter()
-            .any(|d| d.is_finite());
+            .zip(db.speed())
+            .any(|(d, &v)| d.is_finite() && v > 2.0 * stop_speed.max(0.05));
         let mut lib = LocomotionData {
             db,
             dims,

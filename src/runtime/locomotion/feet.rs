@@ -142,7 +142,9 @@ pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usi
     let fb_clip = clip_footbase(ctx.lib, &samples);
     if body.arrived {
         // Standing at the goal on a held frame: a foot the frame has in the air rests on
-        // the footstep it is nearer in its swing (it has just left it, or is landing).
+        // the footstep it left, or, in the last third of its swing, on the one it was
+        // landing on (arrival waits for a landing or every foot planted, so the other feet
+        // have just left theirs).
         let on = sflags::PLANTED_PREV | sflags::PLANTED_NEXT;
         let late = leg < 8
             && ctx.lib.db.frame_flags()[ctx.pb.frame as usize]

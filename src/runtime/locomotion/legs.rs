@@ -334,8 +334,8 @@ pub(super) fn solve_leg(
     // The knee plane: the animated knee's side while the leg is clearly bent; as the clip's
     // leg straightens (its knee's side is then noise, and flips from frame to frame) the
     // side it last clearly bent to takes over, wholly once the knee is straight or bent
-    // backwards (a capture's hyperextended knee at the strike). Only a clear bend moves
-    // that side, so the noise never feeds back into it.
+    // slightly backwards (a capture's hyperextended knee at the strike). Only a clear bend
+    // moves that side, so the noise never feeds back into it.
     let thigh = (k - h).length();
     let animated = knee_bend(h, k, a);
     let last = ctx.facing * foot.knee_side;
@@ -345,10 +345,13 @@ pub(super) fn solve_leg(
     } else {
         Vec3::ZERO
     };
-    let clear = if last != Vec3::ZERO && dir.dot(last) < 0.0 {
+    // (A bend against the remembered side counts only once it is large: a knee that
+    // really bends the other way, after a straight stretch, takes over again.)
+    let threshold = KNEE_PLANE_BEND * thigh;
+    let clear = if last != Vec3::ZERO && dir.dot(last) < 0.0 && len < 2.0 * threshold {
         0.0
     } else {
-        (len / (KNEE_PLANE_BEND * thigh)).min(1.0)
+        (len / threshold).min(1.0)
     };
     let bend = dir * clear + last * (1.0 - clear);
     if clear >= 1.0 && dir.is_finite() {

@@ -169,9 +169,20 @@ pub(super) fn in_stop_zone(
     pb: &Playback,
     body: &Body,
 ) -> bool {
-    let pace = lib.db.speed()[pb.frame as usize];
+    if !goal.stop_at_end {
+        return false;
+    }
+    let f = pb.frame as usize;
+    let remaining = goal.path.remaining(body.s);
+    // On a clip stopping on the goal the character stays in the zone, however slow its
+    // last steps are.
+    let stop = lib.db.stop_distance()[f];
+    let stopping_here = remaining <= settings.stop_radius
+        && stop >= remaining / settings.max_stop_scale
+        && stop <= remaining / settings.min_stop_scale + END_REACHED;
+    let pace = lib.db.speed()[f];
     let zone = (pace * pace / settings.stop_deceleration.max(0.01)).min(settings.stop_radius);
-    goal.stop_at_end && goal.path.remaining(body.s) <= zone.max(END_REACHED)
+    stopping_here || remaining <= zone.max(END_REACHED)
 }
 
 /// Within this distance of its path's end a character stopping there has reached it,

@@ -261,14 +261,13 @@ impl Settings {
                 return bad(field, v, "from 0 to 60");
             }
         }
-        let non_negative: [(&str, f32); 7] = [
+        let non_negative: [(&str, f32); 6] = [
             ("transition_cost", self.transition_cost),
             ("slope_slowdown", self.slope_slowdown),
             ("corner_slowdown", self.corner_slowdown),
             ("step_height_increase", self.step_height_increase),
             ("step_height_decrease", self.step_height_decrease),
             ("stop_radius", self.stop_radius),
-            ("stop_deceleration", self.stop_deceleration),
         ];
         for (field, v) in non_negative {
             if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
@@ -285,6 +284,10 @@ impl Settings {
             if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
                 return bad(field, v, "a speed from 0 to 100 m/s");
             }
+        }
+        let a = self.stop_deceleration;
+        if !(a.is_finite() && a > 0.0 && a <= 1000.0) {
+            return bad("stop_deceleration", a, "above 0 and at most 1000");
         }
         for (lo_name, lo, hi_name, hi) in [
             (

@@ -196,7 +196,7 @@ pub(super) fn advance(
     let stop_after = interp(lib.db.stop_distance(), h0, h1, hu);
     // Arrived: the clip has stopped at the end, or (with no stopping clip under the
     // character) the first frame at the end with every foot planted or a foot landing
-    // (the feet still in the air then rest where they are: `feet::read_leg`).
+    // (the feet still in the air then rest on a footstep: `feet::read_leg`).
     if goal.stop_at_end
         && remaining < 0.005
         && (stop_after < 0.005
