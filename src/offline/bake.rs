@@ -215,7 +215,10 @@ fn high_step_frames(
         }
         let mut planted = vec![false; frames];
         for p in plants {
-            planted[p.start.min(frames)..(p.end + 1).min(frames)].fill(true);
+            let (a, b) = (p.start.min(frames), p.end.saturating_add(1).min(frames));
+            if a < b {
+                planted[a..b].fill(true);
+            }
         }
         let mut f = 0;
         while f < frames {
