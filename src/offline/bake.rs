@@ -31,7 +31,7 @@ use crate::offline::features::{ClipFeatures, FeatureConfig, clip_features, layou
 use crate::offline::import::{ImportOptions, import_clip};
 use crate::offline::mirror::mirror_clip;
 use crate::offline::rig_detect::name_words;
-use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse};
+use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse, runs_in_air};
 use crate::search::index::build::{IndexInput, build, standard_box_sets};
 
 /// Settings of a bake (`footfall bake --config CFG`, TOML).
@@ -148,10 +148,7 @@ pub const HIGH_STEP_OVER_MEDIAN: f32 = 3.0;
 pub const HIGH_STEP_AHEAD: f32 = 0.2;
 
 /// The [`FRAME_TAGS`] of every frame of an analysed clip.
-fn frame_tag_bits(
-    clip: &ImportedClip,
-    analysis: &crate::offline::strides::ClipAnalysis,
-) -> Vec<u8> {
+fn frame_tag_bits(clip: &ImportedClip, analysis: &ClipAnalysis) -> Vec<u8> {
     let frames = clip.clip.frames();
     let fps = clip.clip.fps() as f32;
     let margin = (OFF_FLOOR_MARGIN * fps).round() as usize;
@@ -194,10 +191,7 @@ fn frame_tag_bits(
 /// foot's lower sole point, while the foot is [`HIGH_STEP_AHEAD`] of its hip, higher than
 /// [`HIGH_STEP_CLEARANCE`] leg lengths and [`HIGH_STEP_OVER_MEDIAN`] times the clip's median
 /// swing. Swings touching the clip's ends (plants unknown) are left alone.
-fn high_step_frames(
-    clip: &ImportedClip,
-    analysis: &crate::offline::strides::ClipAnalysis,
-) -> Vec<bool> {
+fn high_step_frames(clip: &ImportedClip, analysis: &ClipAnalysis) -> Vec<bool> {
     let frames = clip.clip.frames();
     let mut high = vec![false; frames];
     // Per swing: its leg, its frames and how high it lifts the foot ahead of the hip.
@@ -220,26 +214,20 @@ fn high_step_frames(
                 planted[a..b].fill(true);
             }
         }
-        let mut f = 0;
-        while f < frames {
-            if planted[f] {
-                f += 1;
+        for run in runs_in_air(frames, |f| planted[f]) {
+            if run.start == 0 || run.end == frames {
                 continue;
             }
-            let start = f;
-            let mut lift: f32 = 0.0;
-            while f < frames && !planted[f] {
-                let hip = clip.model.translation(rig.hip, f);
-                let ahead =
-                    (fb.position[f] - hip).dot(clip.root_motion.rotation(f) * glam::Vec3::Z);
-                if ahead > HIGH_STEP_AHEAD * length {
-                    lift = lift.max(fb.heel_height[f].min(fb.toe_height[f]) / length);
-                }
-                f += 1;
-            }
-            if start > 0 && f < frames {
-                swings.push((start..f, lift));
-            }
+            let lift = run
+                .clone()
+                .filter(|&f| {
+                    let hip = clip.model.translation(rig.hip, f);
+                    let forward = clip.root_motion.rotation(f) * glam::Vec3::Z;
+                    (fb.position[f] - hip).dot(forward) > HIGH_STEP_AHEAD * length
+                })
+                .map(|f| fb.heel_height[f].min(fb.toe_height[f]) / length)
+                .fold(0.0f32, f32::max);
+            swings.push((run, lift));
         }
     }
     let mut lifts: Vec<f32> = swings
@@ -278,18 +266,9 @@ fn off_floor_frames(
     }
     // Flights inside the clip (not touching its ends, where the plants are unknown).
     let longest = (OFF_FLOOR_FLIGHT * fps).ceil() as usize;
-    let mut f = 0;
-    while f < frames {
-        if planted[f] {
-            f += 1;
-            continue;
-        }
-        let start = f;
-        while f < frames && !planted[f] {
-            f += 1;
-        }
-        if start > 0 && f < frames && f - start > longest {
-            off[start..f].fill(true);
+    for run in runs_in_air(frames, |f| planted[f]) {
+        if run.start > 0 && run.end < frames && run.len() > longest {
+            off[run].fill(true);
         }
     }
     off

@@ -28,7 +28,7 @@ use crate::anim::rotation::yaw_quat;
 use crate::anim::stride::flags as stride_flags;
 use crate::db::format::frame_flags;
 use crate::offline::ImportedClip;
-use crate::offline::strides::ClipAnalysis;
+use crate::offline::strides::{ClipAnalysis, runs_in_air};
 
 /// Which features to compute and how to weight them (the bake configuration).
 #[derive(Debug, Clone, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -403,50 +403,34 @@ fn late_swing_bits(analysis: &ClipAnalysis, legs: usize, n: usize) -> Vec<u32> {
             != 0
     };
     for leg in 0..legs.min(8) {
-        // The runs of frames in the air, as [start, end).
-        let mut runs = Vec::new();
-        let mut f = 0;
-        while f < n {
-            if on_ground(leg, f) {
-                f += 1;
-                continue;
-            }
-            let start = f;
-            while f < n && !on_ground(leg, f) {
-                f += 1;
-            }
-            runs.push((start, f));
-        }
-        // Frames of a run in its last third (by their middles) are late; `at` is a frame's
-        // place in its run.
         let bit = 1 << (frame_flags::LATE_SWING_SHIFT + leg as u32);
-        let mut mark = |frames: &mut dyn Iterator<Item = (usize, usize)>, len: usize| {
-            for (g, at) in frames {
-                if 6 * at + 3 >= 4 * len {
-                    bits[g] |= bit;
-                }
-            }
-        };
+        let mut runs: Vec<_> = runs_in_air(n, |f| on_ground(leg, f)).collect();
         let seam = analysis.looping.is_some()
             && runs.len() >= 2
-            && runs[0].0 == 0
-            && runs[runs.len() - 1].1 == n;
+            && runs[0].start == 0
+            && runs[runs.len() - 1].end == n;
         if seam {
-            let ((_, head_end), (tail_start, _)) = (runs.remove(0), runs.pop().unwrap_or((n, n)));
-            let tail = n - tail_start;
-            let len = tail + head_end;
-            mark(
-                &mut (tail_start..n)
-                    .map(|g| (g, g - tail_start))
-                    .chain((0..head_end).map(|g| (g, tail + g))),
-                len,
-            );
+            // Across a looping clip's seam: its tail, then its head, as one run.
+            let (head, tail) = (runs.remove(0), runs.pop().unwrap_or(n..n));
+            let len = head.len() + tail.len();
+            mark_last_third(&mut bits, bit, tail.chain(head), len);
         }
-        for (start, end) in runs {
-            mark(&mut (start..end).map(|g| (g, g - start)), end - start);
+        for run in runs {
+            let len = run.len();
+            mark_last_third(&mut bits, bit, run, len);
         }
     }
     bits
+}
+
+/// Sets `bit` on the frames of a run of `len` frames in the air (in order) that lie in its
+/// last third, by their middles.
+fn mark_last_third(bits: &mut [u32], bit: u32, run: impl Iterator<Item = usize>, len: usize) {
+    for (at, f) in run.enumerate() {
+        if 6 * at + 3 >= 4 * len {
+            bits[f] |= bit;
+        }
+    }
 }
 
 /// Per frame: root distance until the clip comes to a stop (the root stays below

@@ -117,6 +117,28 @@ impl ClipAnalysis {
     }
 }
 
+/// The runs of frames `0..frames` in which `on_ground` is false (a foot in the air), as
+/// `start..end` ranges in order.
+pub(crate) fn runs_in_air(
+    frames: usize,
+    on_ground: impl Fn(usize) -> bool,
+) -> impl Iterator<Item = std::ops::Range<usize>> {
+    let mut f = 0;
+    std::iter::from_fn(move || {
+        while f < frames && on_ground(f) {
+            f += 1;
+        }
+        if f >= frames {
+            return None;
+        }
+        let start = f;
+        while f < frames && !on_ground(f) {
+            f += 1;
+        }
+        Some(start..f)
+    })
+}
+
 /// Hip-to-ankle length of a leg in the clip's rest offsets, metres.
 pub fn leg_length(clip: &ImportedClip, leg: usize) -> f32 {
     let l = &clip.rig.legs[leg];

@@ -74,7 +74,7 @@ pub(super) fn build_query(
     let f = pb.frame as usize;
     let remaining = goal.path.remaining(body.s);
     let moving = goal.speed > 0.0 && goal.path.length() >= 1e-3;
-    let near_stop = moving && lib.has_stops && in_stop_zone(lib, settings, goal, pb, body);
+    let near_stop = moving && lib.has_stops && in_stop_zone(lib, settings, goal, pb, remaining);
 
     lib.db.frame_features(f, q);
     let inv = yaw_quat(-body.yaw.value);
@@ -142,8 +142,7 @@ pub(super) fn build_query(
         if !moving {
             filter.speed = 0.0..lib.stop_speed.max(0.05) * 2.0;
         } else if near_stop {
-            filter.stop_distance = remaining / settings.max_stop_scale
-                ..remaining / settings.min_stop_scale + END_REACHED;
+            filter.stop_distance = stop_range(settings, remaining);
         } else {
             let reach = if goal.stop_at_end {
                 remaining.min(settings.stop_radius)
@@ -167,19 +166,18 @@ pub(super) fn in_stop_zone(
     settings: &Settings,
     goal: &Goal,
     pb: &Playback,
-    body: &Body,
+    remaining: f32,
 ) -> bool {
     if !goal.stop_at_end {
         return false;
     }
     let f = pb.frame as usize;
-    let remaining = goal.path.remaining(body.s);
     // On a clip stopping on the goal the character stays in the zone, however slow its
     // last steps are.
     let stop = lib.db.stop_distance()[f];
-    let stopping_here = remaining <= settings.stop_radius
-        && stop >= remaining / settings.max_stop_scale
-        && stop <= remaining / settings.min_stop_scale + END_REACHED;
+    let range = stop_range(settings, remaining);
+    let stopping_here =
+        remaining <= settings.stop_radius && stop >= range.start && stop <= range.end;
     let pace = lib.db.speed()[f];
     let zone = (pace * pace / settings.stop_deceleration.max(0.01)).min(settings.stop_radius);
     stopping_here || remaining <= zone.max(END_REACHED)
@@ -188,6 +186,12 @@ pub(super) fn in_stop_zone(
 /// Within this distance of its path's end a character stopping there has reached it,
 /// metres (the stop range's slack as well).
 const END_REACHED: f32 = 0.05;
+
+/// The stop distances of clips that stop on a goal `remaining` metres ahead within the
+/// stop scale limits.
+fn stop_range(settings: &Settings, remaining: f32) -> std::ops::Range<f32> {
+    remaining / settings.max_stop_scale..remaining / settings.min_stop_scale + END_REACHED
+}
 
 /// What continuing the playing frame is worth to a search: its cost with this query when
 /// continuing is allowed (else +∞), and whether that cost may bound the search.
@@ -213,7 +217,8 @@ pub(super) fn continuing(
 ) -> (f32, bool) {
     let f = pb.frame as usize;
     let speed = lib.db.speed()[f];
-    let v = desired_speed(lib, settings, goal, goal.path.remaining(body.s));
+    let remaining = goal.path.remaining(body.s);
+    let v = desired_speed(lib, settings, goal, remaining);
     // Asked to stand (speed 0), only a standing clip may go on.
     let pace_ok = if v <= 0.0 {
         speed <= lib.stop_speed.max(0.05) * 2.0
@@ -225,18 +230,17 @@ pub(super) fn continuing(
         || lib.db.frame_tags()[f] & forbid_tags != 0;
     // At the goal (marking time at the path's end), a clip that does not stop there is
     // left for one that does, unless the stop range has been relaxed for finding nothing.
-    let remaining = goal.path.remaining(body.s);
     let marking_time = goal.stop_at_end
         && lib.has_stops
         && v > 0.0
         && remaining < END_REACHED
         && ss.relax < relax::PACE
-        && lib.db.stop_distance()[f] > remaining / settings.min_stop_scale + END_REACHED;
+        && lib.db.stop_distance()[f] > stop_range(settings, remaining).end;
     if !pace_ok || ending || marking_time {
         return (f32::INFINITY, false);
     }
     let cost = current_cost(lib, query, lib.multipliers(settings.samples), pb.frame);
-    let stopping = in_stop_zone(lib, settings, goal, pb, body);
+    let stopping = in_stop_zone(lib, settings, goal, pb, remaining);
     let standing = v <= 0.0 || goal.path.length() < 1e-3;
     let bounded = settings.bound_searches && !(body.fresh || stopping || standing || ss.relax > 0);
     (cost, bounded)
