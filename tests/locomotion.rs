@@ -143,8 +143,8 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 }
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 18.9 when set; 34 the session before, 79 before the
-/// first fixes; the docs' table sums its rounded figures).
+/// and database (a regression guard: 18.8 when last measured; 34 the session before, 79
+/// before the first fixes; the docs' table sums its rounded figures).
 const POPS_SUMMED_AT_MOST: f64 = 20.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both

@@ -400,6 +400,7 @@ impl Crowd {
         }
         b.s = s;
         b.arrived = false;
+        b.at_goal = 0.0;
         self.goals[i] = goal;
         self.search[i].repath = true;
         self.search[i].relax = relax::NONE;
@@ -448,6 +449,7 @@ impl Crowd {
         goal.stop_at_end = false;
         b.s = 0.0;
         b.arrived = false;
+        b.at_goal = 0.0;
         b.offset.offset = Vec3::new(x0.x - points[0].x, 0.0, x0.z - points[0].z);
         b.offset.velocity = Vec3::ZERO;
         Ok(())
@@ -476,6 +478,7 @@ impl Crowd {
         b.height.value = f32::NAN;
         b.fresh = true;
         b.arrived = false;
+        b.at_goal = 0.0;
         let legs = self.lib.legs();
         for f in &mut self.feet[i * legs..(i + 1) * legs] {
             f.initialised = false;

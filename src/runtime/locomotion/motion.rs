@@ -74,6 +74,10 @@ pub(super) fn desired_speed(
     goal.speed.min(braking.max(lib.stop_speed.max(0.05) * 2.0))
 }
 
+/// How long a character may mark time at its goal looking for a stopping clip before it
+/// halts on its own (on a frame with every foot planted or a foot landing), seconds.
+pub(super) const MARKING_TIME_LIMIT: f32 = 1.0;
+
 #[inline]
 pub(super) fn interp(col: &[f32], g0: usize, g1: usize, u: f32) -> f32 {
     let (a, b) = (col[g0], col[g1]);
@@ -194,14 +198,22 @@ pub(super) fn advance(
     }
     let remaining = goal.path.remaining(body.s);
     let stop_after = interp(lib.db.stop_distance(), h0, h1, hu);
-    // Arrived: the clip has stopped at the end, or (with no stopping clip under the
-    // character) the first frame at the end with every foot planted or a foot landing
-    // (the feet still in the air then rest on a footstep: `feet::read_leg`).
-    if goal.stop_at_end
-        && remaining < 0.005
+    // Arrived: the clip has stopped at the end; or, when no stopping clip can take the
+    // character there (the database has none, or none was found within
+    // `MARKING_TIME_LIMIT` of reaching the end), the first frame at the end with every
+    // foot planted or a foot landing (the feet still in the air then rest on a footstep:
+    // `feet::read_leg`).
+    let at_end = goal.stop_at_end && remaining < 0.005;
+    body.at_goal = if at_end && !body.arrived {
+        body.at_goal + dt
+    } else {
+        0.0
+    };
+    let no_stop = !lib.has_stops || body.at_goal > MARKING_TIME_LIMIT;
+    if at_end
         && (stop_after < 0.005
             || clip_speed < lib.stop_speed.max(0.05)
-            || (!stopping && (all_planted || new_plant)))
+            || (no_stop && !stopping && (all_planted || new_plant)))
     {
         body.arrived = true;
     }

@@ -44,6 +44,8 @@ pub(super) struct Body {
     pub(super) drop: Spring<f32>,
     /// Stopped at the end of its path (holds its pose).
     pub(super) arrived: bool,
+    /// Seconds spent at the path's end, told to stop, without having arrived.
+    pub(super) at_goal: f32,
     /// A transition started this frame (feet and pose re-base).
     pub(super) transitioned: bool,
     /// Spawned or teleported and not yet placed.
