@@ -45,10 +45,17 @@ fn tiny_config() -> BakeConfig {
 }
 
 fn tiny_db() -> Vec<u8> {
-    let dir = temp_dir("tiny");
-    let (bytes, _) = bake_to_bytes(&tiny_inputs(&dir), &tiny_config(), &|| {}).unwrap();
-    std::fs::remove_dir_all(dir).ok();
-    bytes
+    // Baked once for every test (they ran in parallel in one folder, and one removing it
+    // while another wrote its clips failed now and then).
+    static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    BYTES
+        .get_or_init(|| {
+            let dir = temp_dir("tiny");
+            let (bytes, _) = bake_to_bytes(&tiny_inputs(&dir), &tiny_config(), &|| {}).unwrap();
+            std::fs::remove_dir_all(dir).ok();
+            bytes
+        })
+        .clone()
 }
 
 fn biped_inputs() -> Vec<PathBuf> {
