@@ -309,3 +309,28 @@ fn sole_points_are_alike_left_and_right_and_under_their_joints() {
         failures.join("\n")
     );
 }
+
+/// A closed loop (its last frame repeats its first: Bandai's dataset-1 walk, run and
+/// walk backwards, 31, 24 and 31 frames) is baked open, its repeated frame dropped, and
+/// flagged looping: the runtime plays a looping clip's first frame after its last, so the
+/// repeat would play twice at every seam.
+#[test]
+fn closed_loops_are_baked_open() {
+    use footfall::db::format::clip_flags;
+    use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+    use footfall::offline::strides::detect_loop;
+    let dir = corpus_dir().join("bandai/dataset-1");
+    for name in ["walk_normal_002", "run_normal_001", "walk-back_normal_001"] {
+        let file = dir.join(format!("dataset-1_{name}.bvh"));
+        let clip = import_bvh(&file, &ImportOptions::default()).unwrap();
+        let frames = clip.clip.frames();
+        let lp = detect_loop(&clip.model, &clip.root_motion).expect("a loop");
+        assert!(lp.closed && lp.period == frames - 1, "{name}: {lp:?}");
+        let (bytes, _) =
+            bake_to_bytes(std::slice::from_ref(&file), &BakeConfig::default(), &|| {}).unwrap();
+        let db = footfall::db::Database::from_bytes(&bytes).unwrap();
+        let c = &db.clips()[0];
+        assert_eq!(c.frames.get() as usize, frames - 1, "{name}");
+        assert_ne!(c.flags.get() & clip_flags::LOOPING, 0, "{name}");
+    }
+}

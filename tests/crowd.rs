@@ -13,6 +13,9 @@ use footfall::runtime::route::Route;
 use footfall::search::Budget;
 use glam::Vec3;
 
+mod common;
+use common::{body_data, browser, chromium, element};
+
 /// The bundled bipeds, mirrored.
 fn db() -> &'static Arc<Database> {
     static DB: OnceLock<Arc<Database>> = OnceLock::new();
@@ -173,60 +176,6 @@ fn a_work_budget_defers_but_serves_everyone_within_the_bound() {
     }
 }
 
-/// Runs headless Chromium (fresh profile, nothing fetched) on `url` with `extra` and returns
-/// what it printed.
-fn chromium(browser: &str, profile: &FsPath, url: &str, extra: &str) -> String {
-    let _ = std::fs::remove_dir_all(profile);
-    let out = std::process::Command::new(browser)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--no-first-run",
-            "--hide-scrollbars",
-            "--window-size=1600,1200",
-            "--virtual-time-budget=3000",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(extra)
-        .arg(url)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{browser} {extra} {url} failed: {out:?}"
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
-/// The inside of the element `<tag id="id" ...>` in `dom`, up to the first `</tag>`.
-fn element<'a>(dom: &'a str, tag: &str, id: &str) -> &'a str {
-    let open = format!("<{tag} id=\"{id}\"");
-    let Some(at) = dom.find(&open) else {
-        panic!("no {open} in the page");
-    };
-    let inside = &dom[at..];
-    let inside = &inside[inside.find('>').unwrap() + 1..];
-    &inside[..inside.find(&format!("</{tag}>")).unwrap_or(inside.len())]
-}
-
-/// The value of `<body data-NAME="...">` in `dom`.
-fn body_data(dom: &str, name: &str) -> String {
-    let body = dom
-        .split("<body")
-        .nth(1)
-        .and_then(|b| b.split('>').next())
-        .unwrap_or_default();
-    body.split(&format!(" data-{name}=\""))
-        .nth(1)
-        .and_then(|v| v.split('"').next())
-        .unwrap_or_else(|| panic!("no data-{name} in <body{body}>"))
-        .to_string()
-}
-
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
@@ -245,20 +194,7 @@ fn html_escape(s: &str) -> String {
 fn the_viewer_draws_in_a_headless_browser() {
     use footfall::runtime::locomotion::Mode;
     use footfall::runtime::locomotion::debug::SearchOutcome;
-    let Some(browser) = ["chromium", "chromium-browser", "google-chrome"]
-        .into_iter()
-        .find(|b| {
-            std::process::Command::new(b)
-                .arg("--version")
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-    else {
-        assert!(
-            std::env::var_os("FOOTFALL_BROWSER_TEST").is_none(),
-            "FOOTFALL_BROWSER_TEST is set but no Chromium was found"
-        );
-        println!("no Chromium on this machine: skipped (.ci/run installs it)");
+    let Some(browser) = browser() else {
         return;
     };
     let db = db();
@@ -302,6 +238,7 @@ fn the_viewer_draws_in_a_headless_browser() {
             },
         ],
         ground.as_ref(),
+        None,
         step,
     )
     .unwrap();

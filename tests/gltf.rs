@@ -11,6 +11,8 @@ use footfall::offline::units::Unit;
 use footfall::offline::{ImportOptions, import_file};
 use glam::{Mat4, Quat, Vec3};
 
+mod common;
+
 fn corpus(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/corpus/gltf")
@@ -513,6 +515,7 @@ fn exported_run(
 ) -> (
     std::sync::Arc<footfall::db::Database>,
     footfall::sim::Recording,
+    Box<dyn footfall::runtime::ground::Ground>,
 ) {
     use footfall::offline::bake::{BakeConfig, bake_to_bytes};
     use footfall::sim::{self, Scenario};
@@ -532,7 +535,7 @@ fn exported_run(
         export: true,
         ..sim::Output::default()
     };
-    let (rec, _) = sim::run(
+    let (rec, ground) = sim::run(
         &db,
         &scenario,
         &Default::default(),
@@ -541,7 +544,7 @@ fn exported_run(
         footfall::search::Budget::Unlimited,
     )
     .unwrap();
-    (db, rec)
+    (db, rec, ground)
 }
 
 #[test]
@@ -552,7 +555,7 @@ fn exported_animations_read_back_to_the_runs_joints() {
         .iter()
         .map(|n| synth.join(format!("{n}.bvh")))
         .collect();
-    let (db, rec) = exported_run(&inputs, 4.0);
+    let (db, rec, _) = exported_run(&inputs, 4.0);
     let dir = std::env::temp_dir().join(format!("footfall-export-{}", std::process::id()));
     let files = sim::export::write_animations(&dir, &rec, &db.schema().skeletons, None).unwrap();
     assert_eq!(files.len(), 2 * rec.names.len());
@@ -594,7 +597,7 @@ fn exported_animations_read_back_to_the_runs_joints() {
 fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
     use footfall::sim;
     let source = corpus("Soldier.glb");
-    let (db, rec) = exported_run(std::slice::from_ref(&source), 3.0);
+    let (db, rec, _) = exported_run(std::slice::from_ref(&source), 3.0);
     let character = sim::export::SkinnedSource::read(&source).unwrap();
     let unit = character.scale_to_metres();
     assert_eq!(unit, 10.0);
@@ -638,4 +641,180 @@ fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
         );
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The viewer of a run on a glTF database draws the character skinned: in headless
+/// Chromium the mesh loads (three.js inlined, nothing fetched, no error), and at two frames
+/// metres apart its pixels cover most of the focused character's joints and none of four
+/// points a metre to its sides: the mesh stands where the run's skeleton is, posed as it
+/// is. A viewer without a mesh carries no three.js. Screenshots under
+/// `target/tmp/viewer-skinned/`.
+#[test]
+fn the_viewer_draws_a_gltf_character_skinned() {
+    use footfall::sim::viewer::{Mesh, Run, THREE_BUNDLE, write_viewer};
+    let Some(browser) = common::browser() else {
+        return;
+    };
+    let source = corpus("Soldier.glb");
+    let (db, rec, ground) = exported_run(std::slice::from_ref(&source), 6.0);
+    let character = footfall::sim::export::SkinnedSource::read(&source).unwrap();
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("viewer-skinned");
+    std::fs::create_dir_all(&out).unwrap();
+    let runs = [Run {
+        title: "retargeted",
+        recording: &rec,
+        summary: None,
+    }];
+    let mesh = Mesh {
+        source: &character,
+        skeletons: &db.schema().skeletons,
+    };
+    let html = out.join("skinned.html");
+    write_viewer(&html, "skinned", &runs, ground.as_ref(), Some(&mesh), 1).unwrap();
+    let plain = out.join("plain.html");
+    write_viewer(&plain, "plain", &runs, ground.as_ref(), None, 1).unwrap();
+    let plain_text = std::fs::read_to_string(&plain).unwrap();
+    assert!(!plain_text.contains(THREE_BUNDLE.get(..200).unwrap()));
+    assert!(plain_text.len() < THREE_BUNDLE.len());
+    // The character walks: two frames a few metres apart.
+    let root = |f: usize| {
+        let r = rec.root[f * rec.names.len()];
+        Vec3::new(r[0], r[1], r[2])
+    };
+    let (a, b) = (60, 300);
+    assert!(root(a).distance(root(b)) > 2.0, "{} {}", root(a), root(b));
+    let profile = out.join("profile");
+    for frame in [a, b] {
+        let url = format!("file://{}#frame={frame}&char=0", html.display());
+        let dom = common::chromium(browser, &profile, &url, "--dump-dom");
+        let data = |k: &str| common::body_data(&dom, k);
+        assert_eq!(data("errors"), "0", "frame {frame}");
+        assert_eq!(data("mesh"), "ready", "frame {frame}");
+        assert_eq!(data("frame"), frame.to_string());
+        let count = |v: String| -> (usize, usize) {
+            let (k, n) = v.split_once('/').unwrap();
+            (k.parse().unwrap(), n.parse().unwrap())
+        };
+        let (covered, joints) = count(data("mesh-cover"));
+        let (beside, points) = count(data("mesh-beside"));
+        println!(
+            "frame {frame}: the mesh covers {covered}/{joints} joints, {beside}/{points} points beside"
+        );
+        assert!(
+            joints > 40 && covered * 10 >= joints * 8,
+            "frame {frame}: {covered}/{joints}"
+        );
+        assert_eq!((beside, points), (0, 4), "frame {frame}");
+        common::chromium(
+            browser,
+            &profile,
+            &url,
+            &format!(
+                "--screenshot={}",
+                out.join(format!("frame-{frame}.png")).display()
+            ),
+        );
+    }
+}
+
+/// A database baked from the soldier's clips (in place, 24 fps loops: root motion made from
+/// the planted feet, played at 60 Hz through every loop's seam) walks the shipped paths
+/// with its feet on the ground, measured on the posed skeleton as the corpus runs are
+/// (`tests/locomotion.rs`): planted soles on the ground and still, nothing in the floor,
+/// bones rigid; and the root moves on evenly through each seam (at 60 Hz a 24 fps clip
+/// had held its last frame for 2.5 frames and then jumped, and a planted foot whose stance
+/// spans the seam jumped to its next footstep).
+#[test]
+fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
+    use footfall::offline::bake::{BakeConfig, bake_to_bytes};
+    use footfall::sim::{self, Scenario};
+    let config = BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let (bytes, _) = bake_to_bytes(&[corpus("Soldier.glb")], &config, &|| {}).unwrap();
+    let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
+    let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
+    for name in ["straight", "s_curve", "zigzag"] {
+        let scenario = Scenario::read(&scenarios.join(format!("{name}.json"))).unwrap();
+        let settings = Default::default();
+        let (rec, _) = sim::run(
+            &db,
+            &scenario,
+            &settings,
+            1,
+            &sim::Output {
+                keep: true,
+                ..sim::Output::default()
+            },
+            footfall::search::Budget::Unlimited,
+        )
+        .unwrap();
+        let m = sim::measure(&rec, &scenario, &settings).unwrap();
+        let p = &m.posed;
+        println!(
+            "soldier {name}: contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, bones {:.2} mm, pops {:.1}/s, transitions {:.2}/s, prediction {:.1}/{:.1} mm",
+            p.contact_p99_m * 1e3,
+            p.slide_mean_mm,
+            p.slide_p99_mm,
+            p.penetration * 100.0,
+            p.bone_error_max_m * 1e3,
+            p.pops_per_second,
+            m.transitions_per_second,
+            m.prediction_mean_m * 1e3,
+            m.prediction_p95_m * 1e3,
+        );
+        assert!(
+            p.contact_p99_m < 0.01,
+            "{name}: contact {}",
+            p.contact_p99_m
+        );
+        assert!(
+            p.slide_mean_mm < 0.3 && p.slide_p99_mm < 2.0,
+            "{name}: slide {} / {}",
+            p.slide_mean_mm,
+            p.slide_p99_mm
+        );
+        assert!(
+            p.penetration < 0.005,
+            "{name}: penetration {}",
+            p.penetration
+        );
+        assert!(
+            p.bone_error_max_m < 1e-3,
+            "{name}: bones {}",
+            p.bone_error_max_m
+        );
+        // Walking (before it stops at the end), the root's step from frame to frame stays
+        // near its neighbours': no frame holds still, none catches up (the speed itself
+        // changes smoothly with the path).
+        let n = rec.names.len();
+        let steps: Vec<f32> = (31..rec.frames)
+            .map(|f| {
+                let (a, b) = (rec.root[(f - 1) * n], rec.root[f * n]);
+                ((b[0] - a[0]).powi(2) + (b[2] - a[2]).powi(2)).sqrt()
+            })
+            .collect();
+        let mut sorted = steps.clone();
+        sorted.sort_by(f32::total_cmp);
+        let median = sorted[sorted.len() / 2];
+        let moving = steps.iter().rposition(|&s| s > 0.5 * median).unwrap();
+        let stalls = (3..moving.saturating_sub(60))
+            .filter(|&f| {
+                let mut around: Vec<f32> = (f - 3..=f + 3)
+                    .filter(|&g| g != f)
+                    .map(|g| steps[g])
+                    .collect();
+                around.sort_by(f32::total_cmp);
+                let local = (around[2] + around[3]) / 2.0;
+                steps[f] < 0.5 * local || steps[f] > 1.6 * local
+            })
+            .count();
+        println!(
+            "  root step median {:.1} mm, {stalls} uneven frames",
+            median * 1e3
+        );
+        assert!(median > 0.01, "{name}: the character does not walk");
+        assert_eq!(stalls, 0, "{name}: the root stalls or jumps");
+    }
 }

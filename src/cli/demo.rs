@@ -325,6 +325,7 @@ fn crowd(data: &Path, out_dir: &Path, db: &Arc<footfall::db::Database>) -> Resul
             },
         ],
         ground.as_ref(),
+        None,
         2,
     )?;
     sim::plots::footsteps_svg(&out_dir.join("footsteps.svg"), &rec, &scenario.name)?;

@@ -198,9 +198,9 @@ enum Command {
         /// `<name>.bvh` and `<name>.glb` (for Blender or any glTF viewer).
         #[arg(long)]
         export: Option<PathBuf>,
-        /// With --export: skin the glTF files with this character's meshes (the `.glb`
-        /// the database was baked from).
-        #[arg(long, requires = "export")]
+        /// Skin the exported glTF files (--export) and draw the viewer's characters
+        /// (--html) with this character's meshes: the `.glb` the database was baked from.
+        #[arg(long)]
         character: Option<PathBuf>,
     },
     /// The main job: run the pipeline on the bundled data and print what it finds.

@@ -28,14 +28,37 @@ pub struct Options<'a> {
     pub debug: bool,
     /// Write every character's animation after IK (BVH and glTF) into this folder.
     pub export: Option<&'a Path>,
-    /// The source `.glb` whose meshes the exported glTF files are skinned with.
+    /// The source `.glb` whose meshes the exported glTF files and the viewer's characters
+    /// are skinned with.
     pub character: Option<&'a Path>,
+}
+
+/// The glTF file the database's clips came from (clip names `FILE.glb#animation`), if any.
+fn gltf_source(db: &Database) -> Option<String> {
+    db.schema().clip_names.iter().find_map(|name| {
+        let (file, _) = name.split_once('#')?;
+        (file.ends_with(".glb") || file.ends_with(".gltf")).then(|| file.to_string())
+    })
 }
 
 pub fn run(o: &Options) -> Result<()> {
     let db = Arc::new(Database::open(o.db)?);
     if o.verify {
         db.verify()?;
+    }
+    if o.character.is_some() && o.export.is_none() && o.html.is_none() {
+        return Err(footfall::Error::InvalidArgument(
+            "--character skins the files of --export and the viewer of --html: give one".into(),
+        ));
+    }
+    let character = o
+        .character
+        .map(sim::export::SkinnedSource::read)
+        .transpose()?;
+    if let (Some(_), None, Some(file)) = (o.html, o.character, gltf_source(&db)) {
+        say!(
+            "  (the database's clips came from {file}: --character {file} draws its mesh in the viewer)"
+        );
     }
     let scenario = Scenario::read(o.scenario)?;
     let base = match o.settings {
@@ -71,15 +94,11 @@ pub fn run(o: &Options) -> Result<()> {
             joints: o.joints,
             keep: o.html.is_some(),
             debug: o.debug,
-            export: o.export.is_some(),
+            export: o.export.is_some() || (o.html.is_some() && character.is_some()),
         },
         Budget::Unlimited,
     )?;
     if let Some(dir) = o.export {
-        let character = o
-            .character
-            .map(sim::export::SkinnedSource::read)
-            .transpose()?;
         let files =
             sim::export::write_animations(dir, &rec, &db.schema().skeletons, character.as_ref())?;
         say!("exported {} files into {}", files.len(), dir.display());
@@ -104,6 +123,7 @@ pub fn run(o: &Options) -> Result<()> {
             &sim::Output {
                 keep: true,
                 debug: o.debug,
+                export: character.is_some(),
                 ..sim::Output::default()
             },
             Budget::Unlimited,
@@ -130,6 +150,13 @@ pub fn run(o: &Options) -> Result<()> {
                 },
             ],
             ground.as_ref(),
+            character
+                .as_ref()
+                .map(|source| sim::viewer::Mesh {
+                    source,
+                    skeletons: &db.schema().skeletons,
+                })
+                .as_ref(),
             1,
         )?;
         if !o.json {

@@ -31,7 +31,9 @@ use crate::offline::features::{ClipFeatures, FeatureConfig, clip_features, layou
 use crate::offline::import::{ImportOptions, import_clip};
 use crate::offline::mirror::mirror_clip;
 use crate::offline::rig_detect::name_words;
-use crate::offline::strides::{AnalysisOptions, ClipAnalysis, analyse, runs_in_air};
+use crate::offline::strides::{
+    AnalysisOptions, ClipAnalysis, LoopMode, analyse, detect_loop, runs_in_air,
+};
 use crate::search::index::build::{IndexInput, build, standard_box_sets};
 
 /// Settings of a bake (`footfall bake --config CFG`, TOML).
@@ -425,7 +427,22 @@ fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
         // Dropped after import (see `drop_model`): made again for the analysis.
         clip.model = clip.clip.model_poses();
     }
-    let analysis = analyse(&clip, &AnalysisOptions::default());
+    // A closed loop (its last frame repeats its first) is stored open, as the database's
+    // looping clips play: their first frame follows their last (else the repeated frame
+    // plays twice, and the root and the feet stall and then jump at every seam).
+    let closed = detect_loop(&clip.model, &clip.root_motion).is_some_and(|l| l.closed);
+    if closed {
+        clip.drop_last_frame();
+    }
+    let options = AnalysisOptions {
+        looping: if closed {
+            LoopMode::Always
+        } else {
+            LoopMode::Auto
+        },
+        ..AnalysisOptions::default()
+    };
+    let analysis = analyse(&clip, &options);
     let features = clip_features(&clip, &analysis, &config.features);
     let frame_tags = frame_tag_bits(&clip, &analysis);
     // What the file stores of the analysis: the strides and trajectories.

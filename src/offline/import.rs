@@ -80,6 +80,25 @@ pub struct ImportedClip {
     pub in_place: Option<InPlace>,
 }
 
+impl ImportedClip {
+    /// Drops the last frame (a closed loop's repeat of its first): the clip's poses, its
+    /// model-space poses and its root motion.
+    pub fn drop_last_frame(&mut self) {
+        let n = self.clip.frames();
+        if n < 2 {
+            return;
+        }
+        self.clip.local = self.clip.local.slice_frames(0, n - 1);
+        if self.model.frames() == n {
+            self.model = self.model.slice_frames(0, n - 1);
+        }
+        let rm = &mut self.root_motion;
+        rm.position.truncate(n - 1);
+        rm.yaw.truncate(n - 1);
+        rm.distance.truncate(n - 1);
+    }
+}
+
 /// Imports a BVH file.
 pub fn import_bvh(path: &Path, options: &ImportOptions) -> Result<ImportedClip> {
     let clip = parse_bvh_file(path)?;

@@ -273,6 +273,8 @@ fn rot_or_pos_not_finite(clip: &Clip) -> bool {
 /// once, its document, binary chunk, joint nodes and the unit it imports with.
 pub struct SkinnedSource {
     path: PathBuf,
+    /// The file as read.
+    bytes: Vec<u8>,
     doc: serde_json::Value,
     bin: Vec<u8>,
     file: crate::offline::gltf::GltfAnimations,
@@ -300,6 +302,7 @@ impl SkinnedSource {
         let doc = serde_json::from_slice(&glb.json).map_err(|e| bad(format!("JSON chunk: {e}")))?;
         Ok(SkinnedSource {
             path: path.to_path_buf(),
+            bytes: bytes.clone(),
             doc,
             bin: glb.bin.map(|b| b.into_owned()).unwrap_or_default(),
             file,
@@ -312,9 +315,89 @@ impl SkinnedSource {
         self.scale_to_metres
     }
 
+    /// The source file's bytes, as read.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
     /// The source file with its animations replaced by `clip` (see [`to_skinned_glb`]).
     pub fn animate(&self, clip: &Clip) -> Result<Vec<u8>> {
         to_skinned_glb(clip, self)
+    }
+
+    /// `clip`'s frames as the source file's joint nodes take them: each joint's node and,
+    /// per frame, its local rotation and translation in the file's units under the file's
+    /// own node transforms (the inverse of the import's folding).
+    pub fn node_poses(&self, clip: &Clip) -> Result<NodePoses> {
+        let unsupported =
+            |what: String| Error::Unsupported(format!("{}: {what}", self.path.display()));
+        let (file, scale_to_metres) = (&self.file, self.scale_to_metres);
+        let nodes: Vec<usize> = clip
+            .skeleton
+            .joints
+            .iter()
+            .map(|j| {
+                file.skeleton
+                    .joints
+                    .iter()
+                    .position(|s| s.name == j.name)
+                    .map(|k| file.nodes[k])
+                    .ok_or_else(|| unsupported(format!("no joint named {:?}", j.name)))
+            })
+            .collect::<Result<_>>()?;
+        let (above_scale, above_rot, above_t) = file.above.to_scale_rotation_translation();
+        let s = above_scale.x * scale_to_metres;
+        if !(s.is_finite() && s > 0.0) || rot_or_pos_not_finite(clip) {
+            return Err(Error::NonFinite(format!("a pose of {}", clip.name)));
+        }
+        let (frames, joints) = (clip.frames(), nodes.len());
+        let inv_above = above_rot.inverse();
+        let mut rotations = Vec::with_capacity(frames * joints);
+        let mut translations = Vec::with_capacity(frames * joints);
+        for (j, joint) in clip.skeleton.joints.iter().enumerate() {
+            for f in 0..frames {
+                let (r, t) = (clip.local.rotation(j, f), clip.local.translation(j, f));
+                // Metres back to the file's units, then out of the folded transform above.
+                let (r, t) = if joint.parent.is_none() {
+                    (
+                        (inv_above * r).normalize(),
+                        inv_above * (t / scale_to_metres - above_t) / above_scale.x,
+                    )
+                } else {
+                    (r.normalize(), t / s)
+                };
+                rotations.push(r);
+                translations.push(t);
+            }
+        }
+        Ok(NodePoses {
+            nodes,
+            frames,
+            rotations,
+            translations,
+        })
+    }
+}
+
+/// A clip on a source file's joint nodes ([`SkinnedSource::node_poses`]).
+pub struct NodePoses {
+    /// The file's node index of each joint of the clip.
+    pub nodes: Vec<usize>,
+    /// Frames of the clip.
+    pub frames: usize,
+    rotations: Vec<Quat>,
+    translations: Vec<Vec3>,
+}
+
+impl NodePoses {
+    /// Joint `j`'s node rotation at frame `f`.
+    pub fn rotation(&self, j: usize, f: usize) -> Quat {
+        self.rotations[j * self.frames + f]
+    }
+
+    /// Joint `j`'s node translation at frame `f`, in the file's units.
+    pub fn translation(&self, j: usize, f: usize) -> Vec3 {
+        self.translations[j * self.frames + f]
     }
 }
 
@@ -325,26 +408,8 @@ impl SkinnedSource {
 fn to_skinned_glb(clip: &Clip, source: &SkinnedSource) -> Result<Vec<u8>> {
     let unsupported =
         |what: String| Error::Unsupported(format!("{}: {what}", source.path.display()));
-    let (file, scale_to_metres) = (&source.file, source.scale_to_metres);
+    let poses = source.node_poses(clip)?;
     let (mut doc, mut bin) = (source.doc.clone(), source.bin.clone());
-    let node_of: Vec<usize> = clip
-        .skeleton
-        .joints
-        .iter()
-        .map(|j| {
-            file.skeleton
-                .joints
-                .iter()
-                .position(|s| s.name == j.name)
-                .map(|k| file.nodes[k])
-                .ok_or_else(|| unsupported(format!("no joint named {:?}", j.name)))
-        })
-        .collect::<Result<_>>()?;
-    let (above_scale, above_rot, above_t) = file.above.to_scale_rotation_translation();
-    let s = above_scale.x * scale_to_metres;
-    if !(s.is_finite() && s > 0.0) || rot_or_pos_not_finite(clip) {
-        return Err(Error::NonFinite(format!("a pose of {}", clip.name)));
-    }
     let frames = clip.frames();
     let mut views = doc["bufferViews"].as_array().cloned().unwrap_or_default();
     let mut accessors = doc["accessors"].as_array().cloned().unwrap_or_default();
@@ -375,28 +440,15 @@ fn to_skinned_glb(clip: &Clip, source: &SkinnedSource) -> Result<Vec<u8>> {
     let end = *times.last().unwrap_or(&0.0);
     let input = push(&times, "SCALAR", frames, Some((0.0, end)));
     let (mut samplers, mut channels) = (Vec::new(), Vec::new());
-    let inv_above = above_rot.inverse();
-    for (j, joint) in clip.skeleton.joints.iter().enumerate() {
-        let root = joint.parent.is_none();
+    for (j, &node) in poses.nodes.iter().enumerate() {
         let (mut rot, mut pos) = (
             Vec::with_capacity(4 * frames),
             Vec::with_capacity(3 * frames),
         );
         for f in 0..frames {
-            let (r, t) = (clip.local.rotation(j, f), clip.local.translation(j, f));
-            // Metres back to the file's units, then out of the folded transform above.
-            let (r, t) = if root {
-                (
-                    (inv_above * r).normalize(),
-                    inv_above * (t / scale_to_metres - above_t) / above_scale.x,
-                )
-            } else {
-                (r.normalize(), t / s)
-            };
-            rot.extend(r.to_array());
-            pos.extend(t.to_array());
+            rot.extend(poses.rotation(j, f).to_array());
+            pos.extend(poses.translation(j, f).to_array());
         }
-        let node = node_of[j];
         let a = push(&rot, "VEC4", frames, None);
         samplers.push(json!({"input": input, "output": a, "interpolation": "LINEAR"}));
         channels.push(

@@ -9,6 +9,7 @@ use glam::{Quat, Vec3};
 
 use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
+use crate::anim::stride::Footstep;
 use crate::db::Database;
 use crate::db::format::{RootColumn, StrideRecord, TrajectoryColumn};
 use crate::db::schema::SkeletonInfo;
@@ -516,7 +517,12 @@ impl LocomotionData {
         let (g0, g1, u) = span.frames_at(t);
         let col = |c: RootColumn| {
             let v = self.db.root_column(c);
-            v[g0] + (v[g1] - v[g0]) * u
+            if g1 < g0 {
+                // Across a looping clip's seam: on from its last frame by its last step.
+                v[g0] + (v[g0] - v[g0 - 1]) * u
+            } else {
+                v[g0] + (v[g1] - v[g0]) * u
+            }
         };
         RootSample {
             position: Vec3::new(col(RootColumn::X), 0.0, col(RootColumn::Z)),
@@ -538,13 +544,44 @@ impl LocomotionData {
         }
         // Past the end: to the end, then on through the loop (or nothing more for a one-shot
         // clip, whose partial last stride ends at its last frame).
-        let to_end = (dist[last] - now).max(0.0);
         if !span.looping || span.frames < 2 {
-            return to_end;
+            return (dist[last] - now).max(0.0);
         }
+        // (From the seam, when `t` is past the last frame, only what is left of its step.)
         let wrapped = ((end_local - span.frames as i64) as usize).min(span.frames - 1);
         let step = (dist[last] - dist[last - 1]).max(0.0);
-        to_end + step + (dist[span.first + wrapped] - dist[span.first]).max(0.0)
+        (dist[last] + step - now).max(0.0)
+            + (dist[span.first + wrapped] - dist[span.first]).max(0.0)
+    }
+
+    /// Where a looping clip's first frame lies when it follows its last one (the next
+    /// cycle): its root one step on from the last frame's ([`Self::root_at`] across the
+    /// seam). Clip-space values of the first frame go through [`NextCycle::apply`].
+    pub(crate) fn next_cycle(&self, span: &ClipSpan) -> NextCycle {
+        let (first, last) = (span.first, span.first + span.frames - 1);
+        let col = |c: RootColumn| self.db.root_column(c);
+        // One step on from the last frame (its own step again), as `root_at` goes.
+        let on = |v: &[f32]| v[last] + (v[last] - v[last.saturating_sub(1).max(first)]);
+        let (x, z, yaw) = (col(RootColumn::X), col(RootColumn::Z), col(RootColumn::Yaw));
+        NextCycle {
+            turn: on(yaw) - yaw[first],
+            from: Vec3::new(x[first], 0.0, z[first]),
+            to: Vec3::new(on(x), 0.0, on(z)),
+        }
+    }
+
+    /// Whether stride `b` (at a looping clip's first frames) is stride `a` (at its last)
+    /// one cycle on: the same footsteps, a period apart (the bake finds strides over three
+    /// cycles, so a stride across the seam is stored once per cycle it starts in).
+    pub(crate) fn seam_twins(&self, span: &ClipSpan, a: usize, b: usize) -> bool {
+        if !span.looping || a == b {
+            return false;
+        }
+        let (ra, rb) = (self.stride(a), self.stride(b));
+        let period = span.frames as i64;
+        ra.foot == rb.foot
+            && (rb.start.get() as i64 + period - ra.start.get() as i64).abs() <= 1
+            && (rb.end.get() as i64 + period - ra.end.get() as i64).abs() <= 1
     }
 
     /// Stride record `i`.
@@ -561,6 +598,7 @@ impl LocomotionData {
         clip: usize,
         span: &ClipSpan,
         t: f32,
+        roots: &[usize],
         rot: &mut [Quat],
         pos: &mut [Vec3],
         rot_b: &mut [Quat],
@@ -575,12 +613,50 @@ impl LocomotionData {
             return;
         }
         if l1 != l0 && u > 1e-4 && self.db.pose(clip, l1, rot_b, pos_b).is_ok() {
+            if g1 < g0 {
+                // Across a looping clip's seam: the first frame's root joints (clip space)
+                // where the next cycle puts them.
+                let next = self.next_cycle(span);
+                for &j in roots {
+                    let fs = next.apply(Footstep {
+                        position: pos_b[j],
+                        yaw: 0.0,
+                    });
+                    pos_b[j] = fs.position;
+                    rot_b[j] = yaw_quat(next.turn) * rot_b[j];
+                }
+            }
             for j in 0..joints {
                 // Neighbouring frames differ by a few degrees: glam's normalised lerp (on
                 // the shorter arc) is as good as a slerp there and much cheaper.
                 rot[j] = rot[j].lerp(rot_b[j], u);
                 pos[j] = pos[j].lerp(pos_b[j], u);
             }
+        }
+    }
+}
+
+/// The map from a looping clip's first frame (clip space) to the same frame one cycle on,
+/// after its last ([`LocomotionData::next_cycle`]): a turn about the first frame's root and
+/// a move to where the next cycle's root is.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NextCycle {
+    /// Yaw change, radians.
+    pub turn: f32,
+    /// The first frame's root (clip space, y = 0).
+    pub from: Vec3,
+    /// The next cycle's root there.
+    pub to: Vec3,
+}
+
+impl NextCycle {
+    /// A first-cycle footstep (clip space) in the next cycle.
+    pub fn apply(&self, fs: Footstep) -> Footstep {
+        let d = fs.position - self.from;
+        Footstep {
+            position: yaw_quat(self.turn) * Vec3::new(d.x, 0.0, d.z)
+                + Vec3::new(self.to.x, fs.position.y, self.to.z),
+            yaw: fs.yaw + self.turn,
         }
     }
 }
@@ -598,18 +674,34 @@ pub(crate) struct ClipSpan {
 impl ClipSpan {
     /// The two global frames around local time `t` and the blend between them.
     #[inline]
+    /// A looping clip's first frame follows its last: between them (the seam) the second
+    /// frame returned is the first, before the first returned ([`LocomotionData::root_at`]
+    /// and the pose carry it on through [`LocomotionData::next_cycle`]); a one-shot clip
+    /// holds its last frame.
     pub fn frames_at(&self, t: f32) -> (usize, usize, f32) {
         let last = (self.frames - 1) as f32;
+        let seam = self.looping && self.frames > 1;
+        let end = if seam { self.frames as f32 } else { last };
         let t = if t.is_finite() {
-            t.clamp(0.0, last)
+            t.clamp(0.0, end)
         } else {
             0.0
         };
         let i = t.floor();
         let u = t - i;
         let i = i as usize;
-        let j = (i + 1).min(self.frames - 1);
-        (self.first + i, self.first + j, u)
+        if i + 1 >= self.frames {
+            return if seam && u > 0.0 && i + 1 == self.frames {
+                (self.first + i, self.first, u)
+            } else {
+                (
+                    self.first + self.frames - 1,
+                    self.first + self.frames - 1,
+                    0.0,
+                )
+            };
+        }
+        (self.first + i, self.first + i + 1, u)
     }
 
     /// Last local time.

@@ -3,7 +3,7 @@
 
 use glam::{Quat, Vec3};
 
-use super::data::{ClipSpan, LocomotionData, RootSample, SkeletonRig};
+use super::data::{ClipSpan, LocomotionData, NextCycle, RootSample, SkeletonRig};
 use super::motion::facing_yaw;
 use super::pose::clip_position;
 use super::state::{Body, CORRECTION_TIME, Correction, Foot, Landing, Playback, PoseBuffers};
@@ -22,6 +22,17 @@ pub(super) struct Samples {
     pub(super) stride1: usize,
     pub(super) sample1: TrajectorySample,
     pub(super) u: f32,
+    /// Across a looping clip's seam: where its next cycle puts the second frame's clip-space
+    /// footsteps, and whether its stride is the first's one cycle on.
+    pub(super) seam: Option<(NextCycle, bool)>,
+}
+
+impl Samples {
+    /// Whether both frames are in one stride (a stride across a looping clip's seam is one
+    /// stride, stored once per cycle).
+    pub(super) fn one_stride(&self) -> bool {
+        self.stride1 == self.stride || self.seam.is_some_and(|(_, twins)| twins)
+    }
 }
 
 pub(super) fn read_sample(lib: &LocomotionData, leg: usize, g: usize) -> (usize, TrajectorySample) {
@@ -49,6 +60,7 @@ pub(super) fn sample_at(lib: &LocomotionData, span: &ClipSpan, leg: usize, t: f3
         stride1,
         sample1,
         u,
+        seam: (g1 < g0).then(|| (lib.next_cycle(span), lib.seam_twins(span, stride, stride1))),
     }
 }
 
@@ -56,9 +68,13 @@ pub(super) fn sample_at(lib: &LocomotionData, span: &ClipSpan, leg: usize, t: f3
 /// rebuilt from its stride's footsteps, blended.
 pub(super) fn clip_footbase(lib: &LocomotionData, samples: &Samples) -> Footstep {
     let (rec, rec1) = (lib.stride(samples.stride), lib.stride(samples.stride1));
+    let mut fb1 = rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1);
+    if let Some((next, _)) = samples.seam {
+        fb1 = next.apply(fb1);
+    }
     lerp_footstep(
         rebuild_footbase(&footstep(rec.prev), &footstep(rec.next), &samples.sample),
-        rebuild_footbase(&footstep(rec1.prev), &footstep(rec1.next), &samples.sample1),
+        fb1,
         samples.u,
     )
 }
@@ -298,6 +314,14 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.stride = stride;
         foot.interrupted |= foot.lifted && !leg.planted_prev;
         foot.was_planted_prev = leg.planted_prev;
+    } else if stride != foot.stride
+        && ctx
+            .lib
+            .seam_twins(&ctx.span, foot.stride as usize, stride as usize)
+    {
+        // Across a looping clip's seam into the same stride one cycle on: its footsteps
+        // stay.
+        foot.stride = stride;
     } else if stride != foot.stride {
         // A new stride: the footstep it lands on is its new previous footstep. (A clip
         // whose stride changes while the foot is in the air makes the swing jump: the
@@ -511,7 +535,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // The footbase at both neighbouring frames, blended: the next frame's sample is in the
     // same stride, or starts the next one on the footstep this one lands on.
     let fb0 = at(&samples.sample);
-    let fb1 = if samples.stride1 == samples.stride {
+    let fb1 = if samples.one_stride() {
         at(&samples.sample1)
     } else if samples.sample1.flags & sflags::PLANTED_PREV != 0 {
         foot.next

@@ -109,12 +109,12 @@ pub(super) fn advance(
     pb.ended = false;
     if t > span.last() {
         if span.looping && span.frames > 1 && t >= span.frames as f32 {
+            // Through the seam (the first frame follows the last, a step on) and on.
             t -= span.frames as f32;
             let dist = lib.db.root_column(crate::db::format::RootColumn::Distance);
             let last = span.first + span.frames - 1;
             let step = (dist[last] - dist[last - 1]).max(0.0);
-            travelled = (dist[last] - old.distance).max(0.0)
-                + step
+            travelled = (dist[last] + step - old.distance).max(0.0)
                 + (lib.root_at(&span, t).distance - dist[span.first]).max(0.0);
         } else if span.looping {
             travelled = (lib.root_at(&span, t).distance - old.distance).max(0.0);

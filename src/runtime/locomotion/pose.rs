@@ -36,7 +36,7 @@ fn local_pose(
     let [pos, pos_b] = pos;
     let root = lib.root_at(span, time);
     let inv = yaw_quat(-root.yaw);
-    lib.pose_at(clip, span, time, rot, pos, rot_b, pos_b);
+    lib.pose_at(clip, span, time, &rig.roots, rot, pos, rot_b, pos_b);
     for &j in &rig.roots {
         rot[j] = inv * rot[j];
         pos[j] = inv * (pos[j] - root.position);

@@ -1,6 +1,7 @@
-//! The viewer: one self-contained HTML file (no network, plain canvas 2D) that plays
-//! recorded runs back side by side — skeletons, footbase targets, predicted footsteps, paths
-//! and terrain — and debugs the motion matching: play/pause, scrub, frame steps (buttons, ←
+//! The viewer: one self-contained HTML file (no network; canvas 2D, and three.js inlined
+//! for a glTF character's skinned mesh, [`Mesh`]) that plays recorded runs back side by
+//! side — skeletons or skinned meshes, footbase targets, predicted footsteps, paths and
+//! terrain — and debugs the motion matching: play/pause, scrub, frame steps (buttons, ←
 //! and →), speed, character selection (the camera fits every character, or follows the one
 //! selected), orbit/top view and zoom; per character a panel (the clip and clip frame
 //! playing, the planted feet, the last search and the next, the run's figures); feet
@@ -14,9 +15,12 @@
 //! nearest shown one), `char=NAME` (or an index) selects a character, `focus=NAME` shows
 //! one in the panel without the camera following it, `search=N` opens the character's
 //! search at simulation frame `N`, or the nearest (pausing there), `run=K` picks the run whose searches
-//! are listed, `cam=top`, `speed=2`. It writes what it shows into `<body>`'s data
-//! attributes (`data-frame`, `data-focus`, `data-clip`, `data-speed`, `data-canvas`: a
-//! checksum of the canvases while paused, `data-roots-in-view`, `data-errors`), for tests.
+//! are listed, `cam=top`, `speed=2`, `draw=mesh|both|skeleton`. It writes what it shows into
+//! `<body>`'s data attributes (`data-frame`, `data-focus`, `data-clip`, `data-speed`,
+//! `data-canvas`: a checksum of the canvases while paused, `data-roots-in-view`,
+//! `data-errors`; with a mesh `data-mesh` = `ready` once loaded and, paused, `data-mesh-cover`
+//! and `data-mesh-beside`: how many of the focused character's joints, and of four points a
+//! metre to its sides, its mesh covers), for tests.
 
 use std::fmt::Write as _;
 use std::path::Path as FsPath;
@@ -26,8 +30,11 @@ use glam::Vec3;
 use crate::anim::rotation::yaw_quat;
 use serde_json::{Value, json};
 
+use crate::db::schema::SkeletonInfo;
 use crate::error::{Error, Result};
 use crate::runtime::ground::Ground;
+
+use super::export::SkinnedSource;
 
 use super::posed::{height, planted_slide};
 use super::{CONTACT_TOLERANCE, Recording, Summary};
@@ -58,6 +65,53 @@ pub struct Run<'a> {
     /// Its figures ([`super::measure`] of `recording`), shown per character in the panel
     /// (`None`: none shown).
     pub summary: Option<&'a Summary>,
+}
+
+/// A glTF character to draw the runs' characters with, skinned: its source file and the
+/// database's skeletons (the recordings must keep their poses, [`super::Output::export`]).
+/// The viewer then inlines three.js ([`THREE_BUNDLE`]) and the file.
+pub struct Mesh<'a> {
+    /// The character's `.glb` (the one the database's clips came from).
+    pub source: &'a SkinnedSource,
+    /// The database's skeletons.
+    pub skeletons: &'a [SkeletonInfo],
+}
+
+/// The parts of three.js (MIT licence) the viewer inlines to draw skinned characters, one
+/// minified script defining `FFThree`; `three/build.sh` makes it from pinned versions.
+pub const THREE_BUNDLE: &str = include_str!("three/three-bundle.js");
+
+/// Bytes per joint per frame of a skinned pose: the node rotation as four `i16` (× 32767),
+/// its translation as three `f32`, little-endian.
+const POSE_BYTES: usize = 20;
+
+/// Character `c`'s poses on the mesh's joint nodes, every `step`-th frame: `{"nodes":[..],
+/// "data":"base64"}` ([`POSE_BYTES`] per joint per frame).
+fn skin_json(out: &mut String, rec: &Recording, mesh: &Mesh, c: usize, step: usize) -> Result<()> {
+    use base64::Engine as _;
+    let clip = super::export::character_clip(rec, mesh.skeletons, c)?;
+    let poses = mesh.source.node_poses(&clip)?;
+    let joints = poses.nodes.len();
+    let mut bytes = Vec::with_capacity(poses.frames.div_ceil(step) * joints * POSE_BYTES);
+    for f in (0..poses.frames).step_by(step) {
+        for j in 0..joints {
+            for v in poses.rotation(j, f).to_array() {
+                bytes.extend_from_slice(
+                    &((v.clamp(-1.0, 1.0) * 32767.0).round() as i16).to_le_bytes(),
+                );
+            }
+            for v in poses.translation(j, f).to_array() {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    let _ = write!(
+        out,
+        "{{\"nodes\":{},\"data\":\"{}\"}}",
+        json!(poses.nodes),
+        base64::engine::general_purpose::STANDARD.encode(&bytes)
+    );
+    Ok(())
 }
 
 fn push_num(out: &mut String, v: f32) {
@@ -238,7 +292,13 @@ fn metrics_json(summary: Option<&Summary>) -> Value {
     })
 }
 
-fn run_json(out: &mut String, run: &Run, ground: &dyn Ground, step: usize) {
+fn run_json(
+    out: &mut String,
+    run: &Run,
+    ground: &dyn Ground,
+    mesh: Option<&Mesh>,
+    step: usize,
+) -> Result<()> {
     let rec = run.recording;
     let n = rec.names.len();
     let legs = rec.legs;
@@ -291,7 +351,18 @@ fn run_json(out: &mut String, run: &Run, ground: &dyn Ground, step: usize) {
         }
         let _ = write!(out, "{p:?}");
     }
-    out.push_str("],\"paths\":[");
+    out.push(']');
+    if let Some(mesh) = mesh {
+        out.push_str(",\"skin\":[");
+        for c in 0..n {
+            if c > 0 {
+                out.push(',');
+            }
+            skin_json(out, rec, mesh, c, step)?;
+        }
+        out.push(']');
+    }
+    out.push_str(",\"paths\":[");
     for (i, p) in rec.paths.iter().enumerate() {
         if i > 0 {
             out.push(',');
@@ -380,14 +451,17 @@ fn run_json(out: &mut String, run: &Run, ground: &dyn Ground, step: usize) {
         out.push(']');
     }
     out.push_str("]}");
+    Ok(())
 }
 
-/// Writes the viewer for `runs` (recorded frames are shown every `step`-th) over `ground`.
+/// Writes the viewer for `runs` (recorded frames are shown every `step`-th) over `ground`,
+/// the characters drawn skinned with `mesh` when given (else as skeletons).
 pub fn write_viewer(
     path: &FsPath,
     title: &str,
     runs: &[Run],
     ground: &dyn Ground,
+    mesh: Option<&Mesh>,
     step: usize,
 ) -> Result<()> {
     if runs.is_empty() {
@@ -402,7 +476,7 @@ pub fn write_viewer(
         if i > 0 {
             data.push(',');
         }
-        run_json(&mut data, r, ground, step);
+        run_json(&mut data, r, ground, mesh, step)?;
     }
     // Terrain heights over the area of the paths.
     let (mut lo, mut hi) = ((f32::MAX, f32::MAX), (f32::MIN, f32::MIN));
@@ -434,15 +508,37 @@ pub fn write_viewer(
             push_num(&mut data, h);
         }
     }
-    data.push_str("]}}");
+    data.push_str("]}");
+    if let Some(mesh) = mesh {
+        use base64::Engine as _;
+        let _ = write!(
+            data,
+            ",\"mesh\":{{\"scale\":{},\"glb\":\"{}\"}}",
+            mesh.source.scale_to_metres(),
+            base64::engine::general_purpose::STANDARD.encode(mesh.source.bytes())
+        );
+    }
+    data.push('}');
     // No "</script>" (or any "</") inside the script: "<\/" reads the same in JSON strings.
     let data = data.replace("</", "<\\/");
-    let html = TEMPLATE
-        .replace(
-            "__TITLE__",
-            &title.replace('&', "&amp;").replace('<', "&lt;"),
-        )
-        .replace("__DATA__", &data);
+    // Pieces put together, not replaced: three.js's own text holds such tokens.
+    let (head, rest) = TEMPLATE
+        .split_once("__MESH_LIBRARY__")
+        .expect("the template has a place for the mesh library");
+    let (middle, tail) = rest
+        .split_once("__DATA__")
+        .expect("the template has a place for the data");
+    let title = title.replace('&', "&amp;").replace('<', "&lt;");
+    let mut html = String::with_capacity(data.len() + TEMPLATE.len() + THREE_BUNDLE.len());
+    html.push_str(&head.replace("__TITLE__", &title));
+    if mesh.is_some() {
+        html.push_str("<script>");
+        html.push_str(THREE_BUNDLE);
+        html.push_str("</script>\n");
+    }
+    html.push_str(middle);
+    html.push_str(&data);
+    html.push_str(tail);
     std::fs::write(path, html).map_err(|e| Error::io(path, e))
 }
 
@@ -466,6 +562,7 @@ button{padding:1px 8px;cursor:pointer}
 #views{flex:1;min-width:0;display:flex;gap:6px}
 .view{flex:1;min-width:0;position:relative}
 .view canvas{position:absolute;left:0;top:0;width:100%;height:100%;background:#1d2027;border-radius:4px;display:block;cursor:grab}
+.view canvas.over{background:transparent}
 .view .label{position:absolute;left:10px;top:8px;font-weight:600;pointer-events:none}
 aside{width:400px;flex:none;overflow-y:auto;background:#1a1d23;border-radius:4px;padding:2px 8px 8px;font-size:12px}
 aside h2{font-size:13px;margin:6px 0 3px;color:#9cf}
@@ -496,6 +593,7 @@ th{color:#999;font-weight:normal}
 <label>speed <select id="speed"><option>0.25</option><option>0.5</option><option selected>1</option><option>2</option></select></label>
 <label>character <select id="who"><option value="-1">all</option></select></label>
 <label>view <select id="cam"><option value="orbit">orbit</option><option value="top">top</option></select></label>
+<label id="drawLabel" hidden>draw <select id="drawSel"><option value="mesh">mesh</option><option value="both">mesh + skeleton</option><option value="skeleton">skeleton</option></select></label>
 <div class="legend">
 <span style="color:#e8e8e8">— skeleton</span>
 <span><i style="background:#4fc3f7"></i>footbase planted</span>
@@ -517,7 +615,7 @@ th{color:#999;font-weight:normal}
 <section id="metrics"></section>
 </aside></div>
 <div id="status"></div>
-<script>
+__MESH_LIBRARY__<script>
 "use strict";
 window.__viewerErrors = [];
 window.addEventListener("error", e => { window.__viewerErrors.push(String(e.message)); document.getElementById("status").textContent = "error: " + e.message; document.body.dataset.errors = String(window.__viewerErrors.length); });
@@ -528,7 +626,7 @@ const nFrames = Math.min(...runs.map(r => r.frames.length));
 const dt = runs[0].dt, simDt = dt / STEP;
 const $ = id => document.getElementById(id);
 const scrub = $("scrub"), playBtn = $("play");
-const who = $("who"), speedSel = $("speed"), camSel = $("cam");
+const who = $("who"), speedSel = $("speed"), camSel = $("cam"), drawSel = $("drawSel");
 const FLOATS = 1, SLIDES = 2, PENETRATES = 4;
 const COL = { planted: "#4fc3f7", air: "#2a6d8a", float: "#ffea00", slide: "#ff40ff", pen: "#ff1744", desired: "#ffffff", matched: "#1de9b6" };
 scrub.max = String(Math.max(0, nFrames - 1));
@@ -582,9 +680,10 @@ $("fwd").onclick = () => goTo(curFrame() + 1);
 scrub.oninput = () => { t = Number(scrub.value); draw(); };
 who.onchange = () => { if (Number(who.value) >= 0) focus = Number(who.value); draw(); };
 camSel.onchange = () => draw();
+drawSel.onchange = () => draw();
 // Controls give the keys back once used (← → step frames, space plays).
 document.querySelectorAll("header button").forEach(b => b.addEventListener("click", () => b.blur()));
-[who, camSel, speedSel].forEach(s => s.addEventListener("change", () => s.blur()));
+[who, camSel, speedSel, drawSel].forEach(s => s.addEventListener("change", () => s.blur()));
 window.addEventListener("keydown", e => {
   const tag = e.target && e.target.tagName;
   if (tag === "SELECT" || tag === "INPUT") return;
@@ -652,11 +751,87 @@ function camera(v, frame) {
     d *= zoom;
   }
   const eye = [c[0] - d * f[0], c[1] - d * f[1], c[2] - d * f[2]];
-  return pt => {
+  const P = pt => {
     const q = [pt[0] - eye[0], pt[1] - eye[1], pt[2] - eye[2]];
     const z = dot(q, f); if (z < 0.1) return null;
     return [w / 2 + focal * dot(q, r) / z, h / 2 - focal * dot(q, u) / z];
   };
+  P.cam = { eye, f, u, r, focal, w, h, dpr };
+  return P;
+}
+// Skinned characters (DATA.mesh: the run's database came from glTF): three.js draws each
+// character's mesh in a WebGL canvas under the 2D one, its joint nodes posed from the run
+// (run.skin[c]: node indices and, per shown frame and joint, a rotation as four i16 and a
+// translation as three f32), through the same camera.
+const MESH = { ready: false };
+function bytesOf(b64) { const s = atob(b64), out = new Uint8Array(s.length); for (let i = 0; i < s.length; i++) out[i] = s.charCodeAt(i); return out; }
+function loadMeshes() {
+  if (!DATA.mesh) return;
+  const T3 = window.FFThree;
+  if (!T3) { window.__viewerErrors.push("the mesh library is missing"); return; }
+  $("drawLabel").hidden = false;
+  runs.forEach(run => (run.skin || []).forEach(s => { s.view = new DataView(bytesOf(s.data).buffer); s.data = null; }));
+  const fail = e => { const m = "the character's glTF: " + (e && e.message ? e.message : e); window.__viewerErrors.push(m); $("status").textContent = "error: " + m; document.body.dataset.errors = String(window.__viewerErrors.length); };
+  try {
+    // Images through <img> elements (a resource load, which headless browsers wait for)
+    // rather than createImageBitmap.
+    const loader = new T3.GLTFLoader().register(parser => { parser.textureLoader = new T3.TextureLoader(parser.options.manager); return { name: "footfall_images" }; });
+    loader.parse(bytesOf(DATA.mesh.glb).buffer, "", gltf => {
+      const byNode = [];
+      gltf.scene.traverse(o => { const a = gltf.parser.associations.get(o); if (a && a.nodes !== undefined) byNode[a.nodes] = o; });
+      const original = []; gltf.scene.traverse(o => original.push(o));
+      views.forEach(v => {
+        const canvas = document.createElement("canvas");
+        v.canvas.parentNode.insertBefore(canvas, v.canvas); v.canvas.classList.add("over");
+        const renderer = new T3.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
+        renderer.setClearColor(0x1d2027, 1);
+        const scene = new T3.Scene();
+        scene.add(new T3.HemisphereLight(0xeef4ff, 0x30343c, 2.2));
+        const sun = new T3.DirectionalLight(0xffffff, 1.8); sun.position.set(3, 8, 4); scene.add(sun);
+        const chars = (v.run.skin || []).map(s => {
+          const copy = T3.cloneSkinned(gltf.scene), twin = new Map(); let k = 0;
+          copy.traverse(o => { twin.set(original[k++], o); o.frustumCulled = false; });
+          const group = new T3.Group(); group.scale.setScalar(DATA.mesh.scale); group.add(copy); scene.add(group);
+          return { group, nodes: s.nodes.map(n => twin.get(byNode[n]) || null), skin: s };
+        });
+        v.gl = { canvas, renderer, scene, chars, camera: new T3.PerspectiveCamera(40, 1, 0.05, 5000) };
+      });
+      MESH.ready = true; document.body.dataset.mesh = "ready"; shownKey = ""; draw();
+    }, fail);
+  } catch (e) { fail(e); }
+}
+// Poses every character of view `v` at shown frame `frame` and renders them.
+function drawMeshes(v, frame, P) {
+  const g = v.gl, show = drawSel.value !== "skeleton";
+  g.chars.forEach(ch => {
+    const J = ch.nodes.length, at = frame * J * 20, dv = ch.skin.view;
+    ch.group.visible = show && at + J * 20 <= dv.byteLength;
+    if (!ch.group.visible) return;
+    ch.nodes.forEach((o, j) => {
+      if (!o) return;
+      const b = at + 20 * j;
+      o.quaternion.set(dv.getInt16(b, true), dv.getInt16(b + 2, true), dv.getInt16(b + 4, true), dv.getInt16(b + 6, true)).normalize();
+      o.position.set(dv.getFloat32(b + 8, true), dv.getFloat32(b + 12, true), dv.getFloat32(b + 16, true));
+    });
+  });
+  const c = P.cam, cam = g.camera;
+  cam.aspect = c.w / c.h; cam.fov = 2 * Math.atan(c.h / 2 / c.focal) * 180 / Math.PI;
+  cam.position.set(c.eye[0], c.eye[1], c.eye[2]); cam.up.set(c.u[0], c.u[1], c.u[2]);
+  cam.lookAt(c.eye[0] + c.f[0], c.eye[1] + c.f[1], c.eye[2] + c.f[2]); cam.updateProjectionMatrix();
+  g.renderer.setPixelRatio(c.dpr); g.renderer.setSize(c.w, c.h, false);
+  g.renderer.render(g.scene, cam);
+}
+// Of world points, how many the mesh covers in view `v` (its pixel unlike the background).
+function meshCovers(v, pts) {
+  const gl = v.gl.renderer.getContext(), c = v.P.cam, px = new Uint8Array(4); let k = 0;
+  for (const pt of pts) {
+    const p = v.P(pt); if (!p) continue;
+    const x = Math.round(p[0] * c.dpr), y = Math.round(gl.drawingBufferHeight - 1 - p[1] * c.dpr);
+    if (x < 0 || y < 0 || x >= gl.drawingBufferWidth || y >= gl.drawingBufferHeight) continue;
+    gl.readPixels(x, y, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    if (Math.abs(px[0] - 0x1d) + Math.abs(px[1] - 0x20) + Math.abs(px[2] - 0x27) > 12) k++;
+  }
+  return k;
 }
 function line(ctx, P, a, b) { const p = P(a), q = P(b); if (!p || !q) return; ctx.beginPath(); ctx.moveTo(p[0], p[1]); ctx.lineTo(q[0], q[1]); ctx.stroke(); }
 // A polyline through world points (broken where a point is behind the camera), into the current path.
@@ -684,6 +859,8 @@ function nextSearch(run, c, sf) {
 function drawView(v, frame) {
   const ctx = v.ctx, P = camera(v, frame), run = v.run;
   v.P = P;
+  if (MESH.ready && v.gl) drawMeshes(v, frame, P);
+  const skeletons = !(MESH.ready && v.gl) || drawSel.value !== "mesh";
   ctx.clearRect(0, 0, v.canvas.width, v.canvas.height);
   // Terrain: a line every metre, through every grid point.
   ctx.strokeStyle = "#2f3440"; ctx.lineWidth = 1; ctx.beginPath();
@@ -717,7 +894,7 @@ function drawView(v, frame) {
       const p = P([ch.r[0], ground(ch.r[0], ch.r[2]) + 0.02, ch.r[2]]);
       if (p) { ctx.strokeStyle = "#9cf"; ctx.lineWidth = 1.5; ctx.beginPath(); ctx.ellipse(p[0], p[1], 16, 7, 0, 0, 7); ctx.stroke(); }
     }
-    if (ch.j) {
+    if (ch.j && skeletons) {
       const par = run.parents[ch.s];
       ctx.strokeStyle = dim ? "#666" : "#e8e8e8"; ctx.lineWidth = dim ? 1.5 : 2.5;
       ctx.beginPath();
@@ -882,22 +1059,35 @@ function draw() {
   b.sideScroll = String(document.querySelector("aside").scrollTop);
   b.rootsInView = runs[0].frames[frame].filter(ch => { const p = v0.P([ch.r[0], ch.r[1], ch.r[2]]); return p && p[0] >= 0 && p[0] <= w && p[1] >= 0 && p[1] <= h; }).length + "/" + nChars;
   if (!playing) b.canvas = views.map(checksum).join(",");
+  // With meshes, paused: how many of the focused character's joints its mesh covers in the
+  // first view, and how many of four points a metre to its sides (it should cover none).
+  const ch0 = runs[0].frames[frame][focus];
+  if (!playing && MESH.ready && v0.gl && ch0 && ch0.j) {
+    const joints = []; for (let k = 0; k + 2 < ch0.j.length; k += 3) joints.push([ch0.j[k], ch0.j[k + 1], ch0.j[k + 2]]);
+    const r = v0.P.cam.r, side = [];
+    for (const s of [-1.2, 1.2]) for (const y of [0.3, 1.0]) side.push([ch0.r[0] + s * r[0], ch0.r[1] + y, ch0.r[2] + s * r[2]]);
+    b.meshCover = meshCovers(v0, joints) + "/" + joints.length;
+    b.meshBeside = meshCovers(v0, side) + "/" + side.length;
+  }
   window.__framesDrawn++;
 }
 function tick(now) {
   const el = (now - last) / 1000; last = now;
-  if (playing && nFrames > 1) { t += el / dt * Number(speedSel.value); if (t >= nFrames) t = 0; }
-  draw(); requestAnimationFrame(tick);
+  // Paused, nothing moves: the controls redraw when they change something.
+  if (playing && nFrames > 1) { t += el / dt * Number(speedSel.value); if (t >= nFrames) t = 0; draw(); }
+  requestAnimationFrame(tick);
 }
 // The URL's fragment: #frame=N (simulation frame; pauses), char=NAME|index (selects),
 // focus=NAME|index (the panel only), run=K (whose searches are listed), search=N (opens the
-// character's search at simulation frame N), cam=top|orbit, speed=0.25|0.5|1|2.
+// character's search at simulation frame N), cam=top|orbit, speed=0.25|0.5|1|2,
+// draw=mesh|both|skeleton.
 function character(v) { const i = runs[0].names.indexOf(v); const k = i >= 0 ? i : Number(v); return Number.isInteger(k) && k >= 0 && k < nChars ? k : -1; }
 function applyHash() {
   const q = new URLSearchParams(location.hash.slice(1));
   if (q.has("char")) { const c = character(q.get("char")); if (c >= 0) { who.value = String(c); focus = c; } }
   if (q.has("focus")) { const c = character(q.get("focus")); if (c >= 0) focus = c; }
   if (q.has("cam")) camSel.value = q.get("cam") === "top" ? "top" : "orbit";
+  if (q.has("draw") && [...drawSel.options].some(o => o.value === q.get("draw"))) drawSel.value = q.get("draw");
   if (q.has("speed") && [...speedSel.options].some(o => o.value === q.get("speed"))) speedSel.value = q.get("speed");
   if (q.has("run") && searchRuns.includes(Number(q.get("run")))) searchRun = Number(q.get("run"));
   if (q.has("frame")) goTo(Math.round(Number(q.get("frame")) / STEP) || 0);
@@ -925,6 +1115,7 @@ window.addEventListener("hashchange", () => { applyHash(); draw(); });
   setTimeout(() => { document.body.dataset.errors = String(window.__viewerErrors.length); document.body.dataset.framesDrawn = String(window.__framesDrawn); }, 500);
 })();
 $("status").textContent = runs.length + " runs, " + plural(nChars, "character", "characters") + ", " + nFrames + " frames shown" + (STEP > 1 ? " (one in " + STEP + " simulated frames)" : "") + ". Drag to orbit, wheel to zoom, click a character to inspect it, ← → step a frame, space plays. The address takes #frame=N&char=NAME&search=N.";
+loadMeshes();
 requestAnimationFrame(tick);
 </script></body></html>
 "##;
