@@ -117,7 +117,7 @@ fn the_soldier_imports_with_its_legs_units_and_four_animations() {
 }
 
 #[test]
-fn the_robots_controller_feet_are_found_and_the_runtime_says_it_cannot_drive_them() {
+fn the_robots_controller_feet_are_found_and_driven() {
     let path = corpus("RobotExpressive.glb");
     let file = read_gltf(&path, None).unwrap();
     assert_eq!(file.skeleton.joint_count(), 43);
@@ -159,19 +159,100 @@ fn the_robots_controller_feet_are_found_and_the_runtime_says_it_cannot_drive_the
         w.speed, walk.standing_height
     );
     assert!(w.speed > 0.5 * walk.standing_height && w.speed < 2.0 * walk.standing_height);
-    // It bakes; the runtime refuses it with what is missing instead of IK that leaves the
-    // feet behind.
-    let (bytes, _) = footfall::offline::bake::bake_to_bytes(
-        std::slice::from_ref(&path),
-        &Default::default(),
-        &|| {},
+    // It bakes and walks: the runtime's leg IK turns the hip and knee and places the
+    // controller (under the root) where the knee's turn carries the ankle, and every joint
+    // under the controller with it.
+    let config = footfall::offline::bake::BakeConfig {
+        mirror: true,
+        ..Default::default()
+    };
+    let (bytes, _) =
+        footfall::offline::bake::bake_to_bytes(std::slice::from_ref(&path), &config, &|| {})
+            .unwrap();
+    let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
+    let lib = footfall::runtime::locomotion::LocomotionData::new(db.clone()).unwrap();
+    let skel = &db.schema().skeletons[0];
+    let foot = skel.joints.iter().position(|j| j.name == "Foot.L").unwrap();
+    let knee = skel
+        .joints
+        .iter()
+        .position(|j| j.name == "LowerLeg.L")
+        .unwrap();
+    assert_eq!(
+        skel.joints[foot].parent,
+        Some(0),
+        "the controller hangs from the root"
+    );
+    drop(lib);
+    let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
+    let scenario = footfall::sim::Scenario::read(&scenarios.join("s_curve.json")).unwrap();
+    let settings = Default::default();
+    let (rec, _) = footfall::sim::run(
+        &db,
+        &scenario,
+        &settings,
+        1,
+        &footfall::sim::Output {
+            keep: true,
+            joints: true,
+            ..Default::default()
+        },
+        footfall::search::Budget::Unlimited,
     )
     .unwrap();
-    let db = footfall::db::Database::from_bytes(&bytes).unwrap();
-    let e = footfall::runtime::locomotion::LocomotionData::new(db)
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("Foot.L") && e.contains("IK-controller"), "{e}");
+    let m = footfall::sim::measure(&rec, &scenario, &settings).unwrap();
+    let p = &m.posed;
+    println!(
+        "robot s_curve: contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, bones {:.2} mm",
+        p.contact_p99_m * 1e3,
+        p.slide_mean_mm,
+        p.slide_p99_mm,
+        p.penetration * 100.0,
+        p.bone_error_max_m * 1e3
+    );
+    assert!(p.contact_p99_m < 0.01 && p.slide_mean_mm < 0.3 && p.slide_p99_mm < 2.0);
+    assert!(p.penetration < 0.005 && p.bone_error_max_m < 1e-3);
+    // The IK turns the leg and does not stretch it: the knee stays as far from the
+    // controller as the clip frames played keep it (the robot's clips do not hold it at one
+    // length: it leaves the leg's reach at times). Away from transitions that holds within
+    // 5 mm; a transition's blend moves the controller and turns the knee apart, so there it
+    // is only reported.
+    let mut clip_length = vec![0.0f32; db.frames()];
+    for (c, clip) in db.clips().iter().enumerate() {
+        let sk = &db.schema().skeletons[clip.skeleton.get() as usize];
+        let n = sk.joints.len();
+        let (mut rot, mut pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+        for f in 0..clip.frames.get() as usize {
+            db.pose(c, f, &mut rot, &mut pos).unwrap();
+            let (mut wr, mut wp) = (rot.clone(), pos.clone());
+            for j in 0..n {
+                if let Some(p) = sk.joints[j].parent {
+                    wp[j] = wp[p] + wr[p] * pos[j];
+                    wr[j] = wr[p] * rot[j];
+                }
+            }
+            clip_length[clip.first_frame.get() as usize + f] = wp[knee].distance(wp[foot]);
+        }
+    }
+    let transitions = &rec.transition_frames[0];
+    let (mut steady, mut blending) = (0.0f32, 0.0f32);
+    for (f, (_, j)) in rec.joints.iter().enumerate() {
+        let g = rec.played[f] as usize;
+        let (a, b) = (clip_length[g], clip_length[(g + 1).min(db.frames() - 1)]);
+        let d = j[knee].distance(j[foot]);
+        let off = (a.min(b) - d).max(d - a.max(b)).max(0.0);
+        if transitions.iter().any(|&t| t <= f && f < t + 30) || f < 30 {
+            blending = blending.max(off);
+        } else {
+            steady = steady.max(off);
+        }
+    }
+    println!(
+        "robot: knee to controller within {:.2} mm of the clips' away from transitions, {:.1} mm in their blends",
+        steady * 1e3,
+        blending * 1e3
+    );
+    assert!(steady < 0.005, "{steady}");
 }
 
 /// World matrices of every node, from the file's own transforms (an independent product).

@@ -766,8 +766,10 @@ fn validate(db: &Database) -> Result<()> {
                     return bad(format!("skeleton {s} leg {l}: joint {j} of {n}"));
                 }
             }
-            // The two-bone IK turns the hip and the knee to carry the ankle: a foot that is
-            // not under its knee (an IK-controller bone) would not follow.
+            // The two-bone IK turns the hip and the knee and puts the ankle where the knee's
+            // turn carries it, so the knee must turn with the hip. The ankle may be under the
+            // knee or an IK-controller bone elsewhere (the robot's feet hang from the root):
+            // either way it is placed in the world and its local pose follows from there.
             let under = |child: usize, ancestor: usize| {
                 let mut p = sk.joints.get(child).and_then(|j| j.parent);
                 while let Some(a) = p {
@@ -778,12 +780,12 @@ fn validate(db: &Database) -> Result<()> {
                 }
                 false
             };
-            let [hip, knee, ankle] = leg.chain;
-            if hip < n && knee < n && ankle < n && !(under(knee, hip) && under(ankle, knee)) {
+            let [hip, knee, _] = leg.chain;
+            if hip < n && knee < n && !under(knee, hip) {
                 return Err(Error::Unsupported(format!(
-                    "skeleton {s} leg {}: its foot `{}` is not under its knee `{}` (an IK-controller \
-                     bone): the runtime's leg IK cannot drive it yet",
-                    leg.name, sk.joints[ankle].name, sk.joints[knee].name
+                    "skeleton {s} leg {}: its knee `{}` is not under its hip `{}`: the runtime's \
+                     two-bone leg IK turns the knee with the hip",
+                    leg.name, sk.joints[knee].name, sk.joints[hip].name
                 )));
             }
             let points = leg.heel.offset.iter().chain(&leg.toe_tip.offset);

@@ -15,7 +15,7 @@
 //! nearest shown one), `char=NAME` (or an index) selects a character, `focus=NAME` shows
 //! one in the panel without the camera following it, `search=N` opens the character's
 //! search at simulation frame `N`, or the nearest (pausing there), `run=K` picks the run whose searches
-//! are listed, `cam=top`, `speed=2`, `draw=mesh|both|skeleton`. It writes what it shows into
+//! are listed, `cam=top`, `speed=2`, `draw=mesh|both|skeleton`, `zoom=2` (twice as far). It writes what it shows into
 //! `<body>`'s data attributes (`data-frame`, `data-focus`, `data-clip`, `data-speed`,
 //! `data-canvas`: a checksum of the canvases while paused, `data-roots-in-view`,
 //! `data-errors`; with a mesh `data-mesh` = `ready` once loaded and, paused, `data-mesh-cover`
@@ -1080,13 +1080,14 @@ function tick(now) {
 // The URL's fragment: #frame=N (simulation frame; pauses), char=NAME|index (selects),
 // focus=NAME|index (the panel only), run=K (whose searches are listed), search=N (opens the
 // character's search at simulation frame N), cam=top|orbit, speed=0.25|0.5|1|2,
-// draw=mesh|both|skeleton.
+// draw=mesh|both|skeleton, zoom=Z (the camera's distance, times).
 function character(v) { const i = runs[0].names.indexOf(v); const k = i >= 0 ? i : Number(v); return Number.isInteger(k) && k >= 0 && k < nChars ? k : -1; }
 function applyHash() {
   const q = new URLSearchParams(location.hash.slice(1));
   if (q.has("char")) { const c = character(q.get("char")); if (c >= 0) { who.value = String(c); focus = c; } }
   if (q.has("focus")) { const c = character(q.get("focus")); if (c >= 0) focus = c; }
   if (q.has("cam")) camSel.value = q.get("cam") === "top" ? "top" : "orbit";
+  if (q.has("zoom") && Number(q.get("zoom")) > 0) zoom = clamp(Number(q.get("zoom")), 0.05, 20);
   if (q.has("draw") && [...drawSel.options].some(o => o.value === q.get("draw"))) drawSel.value = q.get("draw");
   if (q.has("speed") && [...speedSel.options].some(o => o.value === q.get("speed"))) speedSel.value = q.get("speed");
   if (q.has("run") && searchRuns.includes(Number(q.get("run")))) searchRun = Number(q.get("run"));
