@@ -212,11 +212,12 @@ fn the_robots_controller_feet_are_found_and_driven() {
     );
     assert!(p.contact_p99_m < 0.01 && p.slide_mean_mm < 0.3 && p.slide_p99_mm < 2.0);
     assert!(p.penetration < 0.005 && p.bone_error_max_m < 1e-3);
-    // The IK turns the leg and does not stretch it: the knee stays as far from the
-    // controller as the clip frames played keep it (the robot's clips do not hold it at one
-    // length: it leaves the leg's reach at times). Away from transitions that holds within
-    // 5 mm; a transition's blend moves the controller and turns the knee apart, so there it
-    // is only reported.
+    // The IK turns the leg and does not stretch it, and a transition's blend (the
+    // controller's offset in character space, the knee's in local rotations) keeps the
+    // knee as far from the controller as the clip does: within 5 cm of the two clip frames
+    // played, everywhere (between two 24 fps keys the controller moves along a straight
+    // line while the knee turns, up to 4 cm closer; a blend without the correction pulled
+    // them 11 cm apart).
     let mut clip_length = vec![0.0f32; db.frames()];
     for (c, clip) in db.clips().iter().enumerate() {
         let sk = &db.schema().skeletons[clip.skeleton.get() as usize];
@@ -234,25 +235,18 @@ fn the_robots_controller_feet_are_found_and_driven() {
             clip_length[clip.first_frame.get() as usize + f] = wp[knee].distance(wp[foot]);
         }
     }
-    let transitions = &rec.transition_frames[0];
-    let (mut steady, mut blending) = (0.0f32, 0.0f32);
+    let mut worst = 0.0f32;
     for (f, (_, j)) in rec.joints.iter().enumerate() {
         let g = rec.played[f] as usize;
         let (a, b) = (clip_length[g], clip_length[(g + 1).min(db.frames() - 1)]);
         let d = j[knee].distance(j[foot]);
-        let off = (a.min(b) - d).max(d - a.max(b)).max(0.0);
-        if transitions.iter().any(|&t| t <= f && f < t + 30) || f < 30 {
-            blending = blending.max(off);
-        } else {
-            steady = steady.max(off);
-        }
+        worst = worst.max((a.min(b) - d).max(d - a.max(b)));
     }
     println!(
-        "robot: knee to controller within {:.2} mm of the clips' away from transitions, {:.1} mm in their blends",
-        steady * 1e3,
-        blending * 1e3
+        "robot: knee to controller within {:.1} mm of the clip frames played",
+        worst * 1e3
     );
-    assert!(steady < 0.005, "{steady}");
+    assert!(worst < 0.05, "{worst}");
 }
 
 /// World matrices of every node, from the file's own transforms (an independent product).

@@ -28,8 +28,11 @@ pub(crate) struct SkeletonRig {
     pub below_ankle: Vec<Vec<usize>>,
     /// Per leg: the heel and toe sole points (joint, offset in its space).
     pub soles: Vec<[(usize, Vec3); 2]>,
-    /// Per leg: hip to ankle in the rest offsets, metres.
+    /// Per leg: hip to knee plus knee to ankle in the rest pose, metres.
     pub leg_lengths: Vec<f32>,
+    /// Per leg: the ankle is an IK-controller bone, not under the knee (it is then placed,
+    /// not carried by the knee).
+    pub controllers: Vec<bool>,
     /// Joints without a parent.
     pub roots: Vec<usize>,
     /// Roots that only hold animated children (a ground-level or capture-space reference
@@ -265,13 +268,28 @@ impl LocomotionData {
                         ]
                     })
                     .collect();
+                // Rest positions (offsets only), for lengths between joints that need not be
+                // parent and child (a controller foot hangs from elsewhere).
+                let mut rest = vec![Vec3::ZERO; parents.len()];
+                for j in 0..parents.len() {
+                    let o = Vec3::from_array(s.joints[j].offset);
+                    rest[j] = parents[j].map_or(o, |p| rest[p] + o);
+                }
                 let leg_lengths = chains
                     .iter()
-                    .map(|c| {
-                        let o = |j: usize| Vec3::from_array(s.joints[j].offset).length();
-                        o(c[1]) + o(c[2])
-                    })
+                    .map(|c| rest[c[0]].distance(rest[c[1]]) + rest[c[1]].distance(rest[c[2]]))
                     .collect();
+                let under = |child: usize, ancestor: usize| {
+                    let mut p = parents[child];
+                    while let Some(a) = p {
+                        if a == ancestor {
+                            return true;
+                        }
+                        p = parents[a];
+                    }
+                    false
+                };
+                let controllers = chains.iter().map(|c| !under(c[2], c[1])).collect();
                 let reference_roots = (0..parents.len())
                     .filter(|&r| parents[r].is_none())
                     .filter_map(|r| {
@@ -285,6 +303,7 @@ impl LocomotionData {
                 SkeletonRig {
                     reference_roots,
                     leg_lengths,
+                    controllers,
                     family: 0,
                     align_from: Vec::new(),
                     roots: (0..parents.len())

@@ -247,6 +247,26 @@ pub(super) fn sample_pose(
             }
         }
     }
+    // A controller foot (not under its knee) blends in character space while its knee
+    // turns by local offsets, which pulls the two apart: it is put back at the clip's own
+    // distance from the knee, in the blended direction, with every joint below it.
+    if active {
+        for (leg, &[_, knee, ankle]) in rig.chains.iter().enumerate() {
+            if !rig.controllers[leg] {
+                continue;
+            }
+            let want = pose.cs_clip[ankle].distance(pose.cs_clip[knee]);
+            let d = pose.cs[ankle] - pose.cs[knee];
+            let len = d.length();
+            if len > 1e-6 && want.is_finite() {
+                let shift = d * (want / len - 1.0);
+                pose.cs[ankle] += shift;
+                for &j in &rig.below_ankle[leg] {
+                    pose.cs[j] += shift;
+                }
+            }
+        }
+    }
     pose.blending = active;
     root
 }
