@@ -809,6 +809,14 @@ fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
     };
     let (bytes, _) = bake_to_bytes(&[corpus("Soldier.glb")], &config, &|| {}).unwrap();
     let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
+    // The soldier and its mirror image are one family: they animate the same translations
+    // (the mirror's right thumb tip alone had, and jumped 0.67 m at every transition).
+    let skeletons = &db.schema().skeletons;
+    assert_eq!(skeletons.len(), 2);
+    assert!(skeletons[0].same_joints(&skeletons[1]));
+    let translated =
+        |s: usize| -> Vec<bool> { skeletons[s].joints.iter().map(|j| j.translated).collect() };
+    assert_eq!(translated(0), translated(1));
     let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
     for name in ["straight", "s_curve", "zigzag"] {
         let scenario = Scenario::read(&scenarios.join(format!("{name}.json"))).unwrap();
@@ -820,6 +828,7 @@ fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
             1,
             &sim::Output {
                 keep: true,
+                joints: true,
                 ..sim::Output::default()
             },
             footfall::search::Budget::Unlimited,
@@ -827,14 +836,29 @@ fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
         .unwrap();
         let m = sim::measure(&rec, &scenario, &settings).unwrap();
         let p = &m.posed;
+        // No joint jumps: the largest second difference of any joint (the clips' own 24 fps
+        // keys, played at 60 Hz, reach 8 cm at the toes).
+        let worst_jump = rec
+            .joints
+            .windows(3)
+            .flat_map(|w| {
+                (0..w[1].1.len()).map(move |j| (w[2].1[j] - 2.0 * w[1].1[j] + w[0].1[j]).length())
+            })
+            .fold(0.0f32, f32::max);
         println!(
-            "soldier {name}: contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, bones {:.2} mm, pops {:.1}/s, transitions {:.2}/s, prediction {:.1}/{:.1} mm",
+            "  the largest joint second difference {:.1} mm",
+            worst_jump * 1e3
+        );
+        assert!(worst_jump < 0.1, "{name}: a joint jumps {worst_jump} m");
+        println!(
+            "soldier {name}: contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, bones {:.2} mm, pops {:.1}/s (the clips' own {:.1}/s), transitions {:.2}/s, prediction {:.1}/{:.1} mm",
             p.contact_p99_m * 1e3,
             p.slide_mean_mm,
             p.slide_p99_mm,
             p.penetration * 100.0,
             p.bone_error_max_m * 1e3,
             p.pops_per_second,
+            m.source_pops_per_second,
             m.transitions_per_second,
             m.prediction_mean_m * 1e3,
             m.prediction_p95_m * 1e3,

@@ -105,7 +105,7 @@ const STEADY: [&str; 5] = ["straight", "s_curve", "slope", "steps", "steps_then_
 /// One row of the comparison table.
 fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     format!(
-        "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  transitions {:4.2}/s  corrective {:4.1}/min  cut {:4.1}/min  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
+        "{db:7} {name:14} contact p99 {:5.1} vs {:6.1} mm ({:4.1} % > 1 cm)  slide {:5.2}/{:6.2} vs {:6.2}/{:6.1} mm/frame  penetration {:5.2} vs {:5.2} %  bones {:4.2} mm  pops {:5.1} vs {:5.1} (clips {:4.2}) /s  jump {:3.0} vs {:3.0} mm  transitions {:4.2}/s  corrective {:4.1}/min  cut {:4.1}/min  landing p99 {:4.1} mm  prediction {:5.1}/{:5.1} mm  trajectory {:4.0} mm  stop {}",
         r.posed.contact_p99_m * 1e3,
         b.posed.contact_p99_m * 1e3,
         r.posed.contact_over_1cm * 100.0,
@@ -119,6 +119,8 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
         r.posed.pops_per_second,
         b.posed.pops_per_second,
         r.source_pops_per_second,
+        r.posed.jump_max_m * 1e3,
+        b.posed.jump_max_m * 1e3,
         r.transitions_per_second,
         r.corrective_steps_per_minute,
         r.cut_swings_per_minute,
@@ -142,16 +144,21 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     )
 }
 
+/// The largest second difference any joint may make over three frames, metres (89 mm at
+/// worst when last measured, the baseline's 63 mm; 164 mm before arriving feet were set
+/// down with a step and a landing's yaw turned at a bounded rate).
+const MAX_JUMP: f64 = 0.1;
+
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 18.8 when last measured; 34 the session before, 79
+/// and database (a regression guard: 17.7 when last measured; 18.8 and 34 the sessions before, 79
 /// before the first fixes; the docs' table sums its rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 20.0;
+const POPS_SUMMED_AT_MOST: f64 = 19.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
 /// (bones within 1 mm), planted feet stand on the ground (contact p99 within 1 cm, never
 /// worse than the clips' own), planted soles do not slide (mean within 0.3 mm/frame, p99
-/// within 2 mm/frame), no foot goes into the ground (penetration within 0.5 % of
+/// within 2 mm/frame), no joint jumps (second differences within [`MAX_JUMP`]), no foot goes into the ground (penetration within 0.5 % of
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
 /// stay rare (at most 1/s on steady paths, 1.5/s on any), every character told to stop
 /// arrives (within 2 cm, every foot planted on the ground), footstep prediction is within
@@ -194,6 +201,10 @@ fn every_scenario_retargeted_against_baseline() {
                 format!("bones {}", p.bone_error_max_m),
             );
             check(r.footsteps.0 > 4, format!("{:?} footsteps", r.footsteps));
+            check(
+                p.jump_max_m < MAX_JUMP,
+                format!("a joint jumps {:.0} mm", p.jump_max_m * 1e3),
+            );
             check(
                 p.contact_p99_m <= 0.01,
                 format!("contact p99 {}", p.contact_p99_m),

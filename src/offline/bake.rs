@@ -790,6 +790,28 @@ fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<S
         }
         skeleton_of.push(idx);
     }
+    // The skeletons of one family (the same joint names and parents: a clip and its mirror
+    // image) animate the same translations: the runtime blends a joint across a transition
+    // in one way for the whole family (the soldier's mirrored right thumb tip, translated
+    // only in the mirror, jumped 0.67 m at every transition to the original).
+    let same_joints = |a: &Skeleton, b: &Skeleton| {
+        a.joint_count() == b.joint_count()
+            && a.joints
+                .iter()
+                .zip(&b.joints)
+                .all(|(x, y)| x.name == y.name && x.parent == y.parent)
+    };
+    for a in 0..skeletons.len() {
+        let family: Vec<usize> = (0..skeletons.len())
+            .filter(|&b| same_joints(&skeletons[a].0.clip.skeleton, &skeletons[b].0.clip.skeleton))
+            .collect();
+        let union: Vec<bool> = (0..skeletons[a].1.len())
+            .map(|j| family.iter().any(|&b| skeletons[b].1[j]))
+            .collect();
+        for &b in &family {
+            skeletons[b].1.clone_from(&union);
+        }
+    }
     let skeleton_infos: Vec<SkeletonInfo> = skeletons
         .iter()
         .map(|(c, translated)| SkeletonInfo {

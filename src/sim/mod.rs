@@ -1094,7 +1094,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
 /// and the README print them.
 pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
     let both = |f: &dyn Fn(&Summary) -> f64| (f(a), f(b));
-    let rows: [(&'static str, (f64, f64)); 14] = [
+    let rows: [(&'static str, (f64, f64)); 15] = [
         ("contact p99, mm", both(&|s| s.posed.contact_p99_m * 1e3)),
         (
             "contact over 1 cm, %",
@@ -1117,6 +1117,10 @@ pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
             both(&|s| s.posed.bone_error_max_m * 1e3),
         ),
         ("pops per second", both(&|s| s.posed.pops_per_second)),
+        (
+            "largest joint jump, mm",
+            both(&|s| s.posed.jump_max_m * 1e3),
+        ),
         (
             "transitions per second",
             both(&|s| s.transitions_per_second),

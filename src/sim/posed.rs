@@ -139,6 +139,8 @@ pub struct PosedSamples {
     pub bone_error_max: f64,
     /// Joint-frames whose acceleration exceeds [`POP_ACCELERATION`].
     pub pops: usize,
+    /// The largest second difference of any joint over three frames, metres.
+    pub jump_max: f64,
     /// Seconds simulated.
     pub seconds: f64,
 }
@@ -153,6 +155,7 @@ impl PosedSamples {
         self.penetrating += other.penetrating;
         self.bone_error_max = self.bone_error_max.max(other.bone_error_max);
         self.pops += other.pops;
+        self.jump_max = self.jump_max.max(other.jump_max);
         self.seconds += other.seconds;
     }
 }
@@ -217,6 +220,7 @@ impl PosedMeter {
             penetrating: self.joints.penetrating,
             bone_error_max: self.joints.bone_error_max,
             pops: self.joints.pops,
+            jump_max: self.joints.jump_max,
             seconds: self.frames as f64 * dt as f64,
         }
     }
@@ -230,6 +234,8 @@ pub struct JointMeter {
     before: [(Option<usize>, Vec<Vec3>); 2],
     /// Joint-frames whose acceleration exceeds [`POP_ACCELERATION`].
     pub pops: usize,
+    /// The largest second difference of any joint over three frames, metres.
+    pub jump_max: f64,
     /// The largest deviation of any bone from its rest length, metres.
     pub bone_error_max: f64,
     /// Foot-frames.
@@ -284,8 +290,11 @@ impl JointMeter {
         if *s0 == Some(s) && *s1 == Some(s) {
             let limit = POP_ACCELERATION * rec.dt * rec.dt;
             for j in 0..b.len().min(a.len()).min(js.len()) {
-                let acc = js[j] - 2.0 * b[j] + a[j];
-                self.pops += usize::from(acc.length() > limit);
+                let acc = (js[j] - 2.0 * b[j] + a[j]).length();
+                self.pops += usize::from(acc > limit);
+                if acc.is_finite() {
+                    self.jump_max = self.jump_max.max(acc as f64);
+                }
             }
         }
         // Keep this frame (reusing the oldest buffer: no allocation once warm).
@@ -318,6 +327,9 @@ pub struct PosedFigures {
     pub bone_error_max_m: f64,
     /// Joint-frames with an acceleration spike per character-second.
     pub pops_per_second: f64,
+    /// The worst pop: the largest second difference of any joint over three frames,
+    /// metres (a joint that jumps).
+    pub jump_max_m: f64,
 }
 
 impl PosedFigures {
@@ -345,6 +357,7 @@ impl PosedFigures {
             } else {
                 0.0
             },
+            jump_max_m: p.jump_max,
         }
     }
 }

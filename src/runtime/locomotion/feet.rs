@@ -142,6 +142,9 @@ pub(super) struct LegFrame {
     pub(super) planted_prev: bool,
     /// The foot rests on its next footstep.
     pub(super) planted_next: bool,
+    /// The clip has the foot in the air but the character has arrived: it is set down on
+    /// a footstep (with a short step from where it is, not in a jump).
+    pub(super) set_down: bool,
 }
 
 impl LegFrame {
@@ -156,12 +159,13 @@ impl LegFrame {
 pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usize) -> LegFrame {
     let mut samples = sample_at(ctx.lib, &ctx.span, leg, ctx.pb.time);
     let fb_clip = clip_footbase(ctx.lib, &samples);
+    let on = sflags::PLANTED_PREV | sflags::PLANTED_NEXT;
+    let set_down = body.arrived && samples.sample.flags & on == 0;
     if body.arrived {
         // Standing at the goal on a held frame: a foot the frame has in the air rests on
         // the footstep it left, or, in the last third of its swing, on the one it was
         // landing on (arrival waits for a landing or every foot planted, so the other feet
         // have just left theirs).
-        let on = sflags::PLANTED_PREV | sflags::PLANTED_NEXT;
         let late = leg < 8
             && ctx.lib.db.frame_flags()[ctx.pb.frame as usize]
                 & (1 << (frame_flags::LATE_SWING_SHIFT + leg as u32))
@@ -192,6 +196,7 @@ pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usi
         ankle_offset: ctx.facing * (pose.cs[ankle] - fb_cs),
         planted_prev: flags & sflags::PLANTED_PREV != 0,
         planted_next: flags & sflags::PLANTED_NEXT != 0,
+        set_down,
     }
 }
 
@@ -345,6 +350,10 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
     }
 }
 
+/// The fastest a swinging foot's predicted landing turns, radians per second (a third of
+/// a turn in a second: path curves pass, a corner's jump in the path's heading does not).
+const MAX_LANDING_TURN_SPEED: f32 = 6.0;
+
 /// A swinging foot put down by a transition this close to its predicted landing (and the
 /// ground) was landing anyway, metres.
 const ARRIVING: f32 = 0.05;
@@ -352,6 +361,9 @@ const ARRIVING: f32 = 0.05;
 /// A planted foot whose ankle falls this far short of its goal makes a corrective step,
 /// metres.
 const RELEASE_SHORTFALL: f32 = 0.01;
+
+/// A foot set down at arrival further than this from its footstep steps there, metres.
+const SET_DOWN_GAP: f32 = 0.005;
 
 /// The height of a corrective step's arc, in leg lengths.
 const CORRECTION_CLEARANCE: f32 = 0.06;
@@ -399,6 +411,13 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
                     next.position.y,
                     foot.next.position.z + h.z,
                 );
+                // Its yaw turns at a bounded rate too: a landing that moves past a corner
+                // of the path would otherwise turn the foot by the whole corner at once.
+                let turn = wrap_angle(next.yaw - foot.next.yaw);
+                let most = MAX_LANDING_TURN_SPEED * dt;
+                if foot.next.yaw.is_finite() {
+                    next.yaw = foot.next.yaw + turn.clamp(-most, most);
+                }
             }
             // The ground under the landing it will really make (not under the raw
             // prediction, which may be far ahead of it on a slope).
@@ -618,13 +637,28 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let mut on_footstep = planted && fb0 == fb1;
     // (Only a foot that stood on its footstep last frame as well: one landing this frame
     // may still be above the ground.)
+    // A foot set down at arrival from the air steps onto its footstep.
+    let set_down = leg.set_down
+        && !foot.out.planted
+        && foot.out.footbase.position.distance(target.position) > SET_DOWN_GAP;
     if foot.correction.is_none()
         && on_footstep
-        && foot.out.planted
-        && foot.shortfall > RELEASE_SHORTFALL
+        && (set_down || foot.out.planted && foot.shortfall > RELEASE_SHORTFALL)
     {
+        // (Set down: on the ground under where the foot is, not back to the footstep it
+        // left half a stride away.)
+        let here = foot.out.footbase;
+        let to = set_down.then(|| Footstep {
+            position: Vec3::new(
+                here.position.x,
+                ctx.ground_under(here.position).unwrap_or(target.position.y),
+                here.position.z,
+            ),
+            yaw: here.yaw,
+        });
         foot.correction = Some(Correction {
             from: foot.out.footbase,
+            to,
             elapsed: 0.0,
         });
     }
@@ -633,7 +667,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         // the foot under the body, on the ground, in an arc.
         c.elapsed += ctx.dt;
         let u = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
-        let mut to = leg.anim;
+        let mut to = c.to.unwrap_or(leg.anim);
         if let Some(g) = ctx.ground_under(to.position) {
             to.position.y = g;
         }

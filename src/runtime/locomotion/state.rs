@@ -179,6 +179,9 @@ pub(super) struct Landing {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) struct Correction {
     pub(super) from: Footstep,
+    /// Where it steps: `None`, where the clip puts the foot (a stretched leg's step);
+    /// a footstep, there (a foot set down at arrival, under where it was).
+    pub(super) to: Option<Footstep>,
     pub(super) elapsed: f32,
 }
 

@@ -243,7 +243,7 @@ fn metrics_json(summary: Option<&Summary>) -> Value {
         &'static str,
         fn(&super::CharacterMetrics) -> Option<f64>,
     );
-    let rows: [Row; 16] = [
+    let rows: [Row; 17] = [
         ("contact p99", "mm", |m| Some(m.posed.contact_p99_m * 1e3)),
         ("contact over 1 cm", "% planted foot-frames", |m| {
             Some(m.posed.contact_over_1cm * 100.0)
@@ -258,6 +258,9 @@ fn metrics_json(summary: Option<&Summary>) -> Value {
             Some(m.posed.penetration * 100.0)
         }),
         ("pops", "per second", |m| Some(m.posed.pops_per_second)),
+        ("largest joint jump", "mm", |m| {
+            Some(m.posed.jump_max_m * 1e3)
+        }),
         ("bone length error max", "mm", |m| {
             Some(m.posed.bone_error_max_m * 1e3)
         }),
