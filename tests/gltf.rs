@@ -536,11 +536,12 @@ fn walking_on_the_spot_gets_the_root_motion_of_its_planted_feet() {
 }
 
 /// Both corpus characters' walks and runs on the spot, reconstructed: speed, stride length
-/// and planted slide, each printed. The aim, at most 1 mm per frame of planted slide, is
-/// asserted for both walks. Not met for the runs: the soldier's (17 frames at 24 fps, its
-/// feet rolling onto the toes) slides 2.7 mm per frame (held to 3.5 here); in the robot's
-/// (a foot on the ground one or two frames of 24 between 2.5 m flights) the stride analysis
-/// finds no plant at all, so only its speed is checked.
+/// and planted slide, each printed and asserted: the aim, at most 1 mm per frame, of the
+/// footbase (what the reconstruction keeps still, by the plants the stride analysis finds)
+/// and, independently, of the sole point on the ground. Not met for the robot's run (a foot
+/// on the ground one or two frames of 24 between 2.5 m flights): the first reconstruction,
+/// from the ankles' heights, leaves its stance feet sliding, the stride analysis finds no
+/// plant at all and nothing corrects it, so only its speed is checked.
 #[test]
 fn both_characters_walks_and_runs_get_root_motion_that_keeps_planted_feet_still() {
     use footfall::offline::strides::{AnalysisOptions, analyse};
@@ -558,15 +559,39 @@ fn both_characters_walks_and_runs_get_root_motion_that_keeps_planted_feet_still(
             let ip = c.in_place.expect("in place");
             let (slide, slide_max, plants) = planted_slide(c);
             let a = analyse(c, &AnalysisOptions::default());
+            // Independently of the footbase (which the reconstruction keeps still): the sole
+            // point on the ground (the lower of heel and toe) of each planted foot.
+            let (mut sole_sum, mut sole_n) = (0.0f32, 0usize);
+            for (leg, plants) in a.plants.iter().enumerate() {
+                let l = &c.rig.legs[leg];
+                for p in plants {
+                    for f in p.start + 1..=p.end {
+                        let at = |f: usize| {
+                            let (h, t) = (
+                                l.heel.position(&c.model, f),
+                                l.toe_tip.position(&c.model, f),
+                            );
+                            if h.y <= t.y { (h, t) } else { (t, h) }
+                        };
+                        let ((a0, b0), (a1, b1)) = (at(f - 1), at(f));
+                        // The point that is down at both frames; else the one that moved least.
+                        let d = |p: Vec3, q: Vec3| Vec3::new(q.x - p.x, 0.0, q.z - p.z).length();
+                        sole_sum += d(a0, a1).min(d(b0, b1));
+                        sole_n += 1;
+                    }
+                }
+            }
+            let sole = sole_sum / sole_n.max(1) as f32;
             let mean_stride = a.strides.length.iter().sum::<f32>() / a.strides.length.len() as f32;
             let height = c.standing_height;
             println!(
-                "{name}: {:.2} m/s ({:.2} heights/s), strides {:.2} m, {plants} plants, planted slide {:.2} mm/frame (max {:.2})",
+                "{name}: {:.2} m/s ({:.2} heights/s), strides {:.2} m, {plants} plants, planted slide {:.2} mm/frame (max {:.2}) of the footbase, {:.2} of the sole point down",
                 ip.speed,
                 ip.speed / height,
                 mean_stride,
                 slide * 1e3,
-                slide_max * 1e3
+                slide_max * 1e3,
+                sole * 1e3
             );
             assert!(
                 speeds.contains(&(ip.speed / height)),
@@ -586,11 +611,15 @@ fn both_characters_walks_and_runs_get_root_motion_that_keeps_planted_feet_still(
                 "{name}: strides {:?}",
                 a.strides.length
             );
-            let aim = if name == "Soldier#Run" { 3.5e-3 } else { 1e-3 };
             assert!(
-                slide <= aim,
+                slide <= 1e-3,
                 "{name}: planted slide {} mm/frame",
                 slide * 1e3
+            );
+            assert!(
+                sole <= 1e-3,
+                "{name}: the sole point slides {} mm/frame",
+                sole * 1e3
             );
         }
     }
@@ -781,7 +810,7 @@ fn a_glb_character_exports_skinned_and_reads_back_to_the_runs_joints() {
 
 /// The viewer of a run on a glTF database draws the character skinned: in headless
 /// Chromium the mesh loads (three.js inlined, nothing fetched, no error), and at two frames
-/// metres apart its pixels cover most of the focused character's joints and none of four
+/// metres apart its pixels cover 90 % of the focused character's joints and none of four
 /// points a metre to its sides: the mesh stands where the run's skeleton is, posed as it
 /// is. A viewer without a mesh carries no three.js. Screenshots under
 /// `target/tmp/viewer-skinned/`.
@@ -837,7 +866,7 @@ fn the_viewer_draws_a_gltf_character_skinned() {
             "frame {frame}: the mesh covers {covered}/{joints} joints, {beside}/{points} points beside"
         );
         assert!(
-            joints > 40 && covered * 10 >= joints * 8,
+            joints > 40 && covered * 10 >= joints * 9,
             "frame {frame}: {covered}/{joints}"
         );
         assert_eq!((beside, points), (0, 4), "frame {frame}");

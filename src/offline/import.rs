@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use crate::anim::{Clip, PoseColumns, Rig, RootMotion};
 use crate::error::Result;
 use crate::offline::bvh::{parse_bvh, parse_bvh_file};
-use crate::offline::in_place::{InPlace, reconstruct_root_motion, walks_on_the_spot};
+use crate::offline::in_place::{
+    InPlace, reconstruct_root_motion, refine_root_motion, walks_on_the_spot,
+};
 use crate::offline::rig_detect::{LegChain, build_rig, detect_legs, find_rig_file, read_rig_file};
 use crate::offline::root_motion::{RootMotionOptions, extract_root_motion};
 use crate::offline::units::{
@@ -209,7 +211,7 @@ pub fn import_clip_among(
     .then(|| reconstruct_root_motion(&mut clip, &mut model, &chains));
     let rig = build_rig(&clip, &model, &chains);
     let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);
-    Ok(ImportedClip {
+    let mut imported = ImportedClip {
         clip,
         model,
         scale_to_metres: scale,
@@ -219,5 +221,37 @@ pub fn import_clip_among(
         root_motion,
         rig_file,
         in_place,
-    })
+    };
+    if imported.in_place.is_some() {
+        // The first reconstruction guesses the plants from the ankles' heights; the stride
+        // analysis then finds them on the footbases, and the root motion is corrected to
+        // keep those still (a few passes: the plants it finds move with the motion).
+        for _ in 0..REFINE_PASSES {
+            let a = crate::offline::strides::analyse(&imported, &Default::default());
+            let footbase: Vec<Vec<glam::Vec3>> =
+                a.footbase.into_iter().map(|t| t.position).collect();
+            let worst = refine_root_motion(&mut imported.clip, &a.plants, &footbase);
+            imported.model = imported.clip.model_poses();
+            imported.rig = build_rig(&imported.clip, &imported.model, &chains);
+            imported.root_motion = extract_root_motion(
+                &imported.model,
+                &imported.rig,
+                imported.clip.frame_time,
+                &options.root_motion,
+            );
+            if worst < 1e-4 {
+                break;
+            }
+        }
+        let rm = &imported.root_motion;
+        let duration = (rm.frames().max(2) - 1) as f64 * rm.frame_time;
+        if let Some(ip) = imported.in_place.as_mut() {
+            ip.distance = rm.path_length();
+            ip.speed = (rm.path_length() as f64 / duration) as f32;
+        }
+    }
+    Ok(imported)
 }
+
+/// Passes of [`refine_root_motion`] over a clip that walks on the spot.
+const REFINE_PASSES: usize = 3;

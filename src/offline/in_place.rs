@@ -115,8 +115,20 @@ pub fn reconstruct_root_motion(
         })
         .collect();
     let known = steps.iter().filter(|v| v.is_some()).count();
-    // Steps without a planted foot (a run's flight): interpolated between the nearest that
-    // have one.
+    let distance = add_root_steps(clip, &steps);
+    *model = clip.model_poses();
+    let duration = (n.max(2) - 1) as f32 * dt;
+    InPlace {
+        speed: distance / duration,
+        distance,
+        planted_share: known as f32 / steps.len().max(1) as f32,
+    }
+}
+
+/// Adds to the root joint (joint 0) the per-frame steps `steps` (from each frame to the
+/// next; `None` where no foot is planted on both: a run's flight, interpolated between the
+/// nearest that have one). Returns the distance the steps add up to.
+fn add_root_steps(clip: &mut Clip, steps: &[Option<Vec3>]) -> f32 {
     let m = steps.len();
     let filled: Vec<Vec3> = (0..m)
         .map(|f| {
@@ -134,7 +146,7 @@ pub fn reconstruct_root_motion(
         .collect();
     let mut offset = Vec3::ZERO;
     let mut distance = 0.0f32;
-    for f in 0..n {
+    for f in 0..clip.frames() {
         if f > 0 {
             offset += filled[f - 1];
             distance += filled[f - 1].length();
@@ -142,11 +154,39 @@ pub fn reconstruct_root_motion(
         let t = clip.local.translation(0, f);
         clip.local.set_translation(0, f, t + offset);
     }
-    *model = clip.model_poses();
-    let duration = (n.max(2) - 1) as f32 * dt;
-    InPlace {
-        speed: distance / duration,
-        distance,
-        planted_share: known as f32 / m.max(1) as f32,
-    }
+    distance
+}
+
+/// Corrects a reconstructed clip's root motion by the plants its stride analysis finds
+/// (`plants`, per leg: clip frame ranges) and its footbases (`footbase`, per leg: world
+/// positions per frame): from each frame to the next, the root takes the opposite of the
+/// mean footbase step of the feet planted on both, so each planted footbase stays where it
+/// is. Returns the largest correction of a step, metres.
+pub fn refine_root_motion(
+    clip: &mut Clip,
+    plants: &[Vec<crate::offline::strides::Plant>],
+    footbase: &[Vec<Vec3>],
+) -> f32 {
+    let n = clip.frames();
+    let flat = |p: Vec3| Vec3::new(p.x, 0.0, p.z);
+    let steps: Vec<Option<Vec3>> = (1..n)
+        .map(|f| {
+            let feet: Vec<Vec3> = plants
+                .iter()
+                .zip(footbase)
+                .filter(|(p, _)| p.iter().any(|p| p.start < f && f <= p.end))
+                .map(|(_, fb)| flat(fb[f] - fb[f - 1]))
+                .collect();
+            (!feet.is_empty()).then(|| -feet.iter().copied().sum::<Vec3>() / feet.len() as f32)
+        })
+        .collect();
+    let worst = steps
+        .iter()
+        .flatten()
+        .map(|v| v.length())
+        .fold(0.0f32, f32::max);
+    // Where no foot is planted, the correction is interpolated (not the step: the root
+    // already moves there).
+    add_root_steps(clip, &steps);
+    worst
 }

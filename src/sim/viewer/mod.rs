@@ -20,7 +20,7 @@
 //! `data-canvas`: a checksum of the canvases while paused, `data-roots-in-view`,
 //! `data-errors`; with a mesh `data-mesh` = `ready` once loaded and, paused, `data-mesh-cover`
 //! and `data-mesh-beside`: how many of the focused character's joints, and of four points a
-//! metre to its sides, its mesh covers), for tests.
+//! metre to its sides, its mesh covers within 2 pixels), for tests.
 
 use std::fmt::Write as _;
 use std::path::Path as FsPath;
@@ -824,15 +824,16 @@ function drawMeshes(v, frame, P) {
   g.renderer.setPixelRatio(c.dpr); g.renderer.setSize(c.w, c.h, false);
   g.renderer.render(g.scene, cam);
 }
-// Of world points, how many the mesh covers in view `v` (its pixel unlike the background).
+// Of world points, how many the mesh covers in view `v` (a pixel unlike the background
+// within 2 pixels: a joint on the mesh's surface counts).
 function meshCovers(v, pts) {
-  const gl = v.gl.renderer.getContext(), c = v.P.cam, px = new Uint8Array(4); let k = 0;
+  const gl = v.gl.renderer.getContext(), c = v.P.cam, px = new Uint8Array(4 * 25); let k = 0;
   for (const pt of pts) {
     const p = v.P(pt); if (!p) continue;
-    const x = Math.round(p[0] * c.dpr), y = Math.round(gl.drawingBufferHeight - 1 - p[1] * c.dpr);
-    if (x < 0 || y < 0 || x >= gl.drawingBufferWidth || y >= gl.drawingBufferHeight) continue;
-    gl.readPixels(x, y, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    if (Math.abs(px[0] - 0x1d) + Math.abs(px[1] - 0x20) + Math.abs(px[2] - 0x27) > 12) k++;
+    const x = Math.round(p[0] * c.dpr) - 2, y = Math.round(gl.drawingBufferHeight - 1 - p[1] * c.dpr) - 2;
+    if (x < 0 || y < 0 || x + 5 > gl.drawingBufferWidth || y + 5 > gl.drawingBufferHeight) continue;
+    gl.readPixels(x, y, 5, 5, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    for (let i = 0; i < 25; i++) if (Math.abs(px[4 * i] - 0x1d) + Math.abs(px[4 * i + 1] - 0x20) + Math.abs(px[4 * i + 2] - 0x27) > 12) { k++; break; }
   }
   return k;
 }
