@@ -538,10 +538,12 @@ fn walking_on_the_spot_gets_the_root_motion_of_its_planted_feet() {
 /// Both corpus characters' walks and runs on the spot, reconstructed: speed, stride length
 /// and planted slide, each printed and asserted: the aim, at most 1 mm per frame, of the
 /// footbase (what the reconstruction keeps still, by the plants the stride analysis finds)
-/// and, independently, of the sole point on the ground. Not met for the robot's run (a foot
-/// on the ground one or two frames of 24 between 2.5 m flights): the first reconstruction,
-/// from the ankles' heights, leaves its stance feet sliding, the stride analysis finds no
-/// plant at all and nothing corrects it, so only its speed is checked.
+/// and, independently, of the sole point on the ground. Not met for the robot's run: each
+/// foot touches down for one or two keys of 24 between 2.5 m flights, rising 20 cm a key
+/// on either side; reconstructed again from the ankles' lowest frames (the first guess
+/// found no plant) it runs at 6.3 m/s, but the stride analysis finds the left foot's plant
+/// only (the right one's vertical speed is never below its contact thresholds), so only
+/// its speed is checked.
 #[test]
 fn both_characters_walks_and_runs_get_root_motion_that_keeps_planted_feet_still() {
     use footfall::offline::strides::{AnalysisOptions, analyse};

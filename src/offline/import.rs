@@ -6,7 +6,8 @@ use crate::anim::{Clip, PoseColumns, Rig, RootMotion};
 use crate::error::Result;
 use crate::offline::bvh::{parse_bvh, parse_bvh_file};
 use crate::offline::in_place::{
-    InPlace, reconstruct_root_motion, refine_root_motion, walks_on_the_spot,
+    InPlace, reconstruct_root_motion, reconstruct_root_motion_low, refine_root_motion,
+    walks_on_the_spot,
 };
 use crate::offline::rig_detect::{LegChain, build_rig, detect_legs, find_rig_file, read_rig_file};
 use crate::offline::root_motion::{RootMotionOptions, extract_root_motion};
@@ -201,14 +202,16 @@ pub fn import_clip_among(
     // forward-kinematics pass, and no second copy of them held.
     let mut model = model_file_units;
     model.scale_translations(scale);
-    let in_place = (options.reconstruct_in_place
+    let on_the_spot = options.reconstruct_in_place
         && clip
             .skeleton
             .joints
             .first()
             .is_some_and(|j| j.parent.is_none())
-        && walks_on_the_spot(&model, &chains))
-    .then(|| reconstruct_root_motion(&mut clip, &mut model, &chains));
+        && walks_on_the_spot(&model, &chains);
+    // (Kept to start again from, should the first reconstruction give a foot no plant.)
+    let original = on_the_spot.then(|| (clip.clone(), model.clone()));
+    let in_place = on_the_spot.then(|| reconstruct_root_motion(&mut clip, &mut model, &chains));
     let rig = build_rig(&clip, &model, &chains);
     let root_motion = extract_root_motion(&model, &rig, clip.frame_time, &options.root_motion);
     let mut imported = ImportedClip {
@@ -222,10 +225,23 @@ pub fn import_clip_among(
         rig_file,
         in_place,
     };
-    if imported.in_place.is_some() {
-        // The first reconstruction guesses the plants from the ankles' heights; the stride
-        // analysis then finds them on the footbases, and the root motion is corrected to
-        // keep those still (a few passes: the plants it finds move with the motion).
+    if let Some((clip, model)) = original {
+        // The first reconstruction guesses the plants from the ankles' heights; where the
+        // stride analysis then finds no plant for some foot (a run's high flights), it is
+        // made again from the ankles' lowest frames only.
+        let a = crate::offline::strides::analyse(&imported, &Default::default());
+        if a.plants.iter().any(Vec::is_empty) {
+            let (mut clip, mut model) = (clip, model);
+            imported.in_place = Some(reconstruct_root_motion_low(&mut clip, &mut model, &chains));
+            imported.rig = build_rig(&clip, &model, &chains);
+            imported.root_motion =
+                extract_root_motion(&model, &imported.rig, clip.frame_time, &options.root_motion);
+            imported.clip = clip;
+            imported.model = model;
+        }
+        // The stride analysis finds the plants on the footbases, and the root motion is
+        // corrected to keep those still (a few passes: the plants it finds move with the
+        // motion).
         for _ in 0..REFINE_PASSES {
             let a = crate::offline::strides::analyse(&imported, &Default::default());
             let footbase: Vec<Vec<glam::Vec3>> =

@@ -85,8 +85,34 @@ pub fn reconstruct_root_motion(
     model: &mut PoseColumns,
     chains: &[LegChain],
 ) -> InPlace {
+    reconstruct_with(clip, model, chains, f32::INFINITY)
+}
+
+/// [`reconstruct_root_motion`] taking a foot as planted no higher than `rise` leg lengths
+/// above its lowest (for a run whose feet fly high: a quarter of their height range takes
+/// in low frames of the swing, and the stance feet slide too fast for the stride analysis
+/// to find their plants).
+pub fn reconstruct_root_motion_low(
+    clip: &mut Clip,
+    model: &mut PoseColumns,
+    chains: &[LegChain],
+) -> InPlace {
+    reconstruct_with(clip, model, chains, LOW_PLANT_RISE)
+}
+
+/// A foot is planted no higher than this many leg lengths above its lowest, in
+/// [`reconstruct_root_motion_low`].
+const LOW_PLANT_RISE: f32 = 0.05;
+
+fn reconstruct_with(
+    clip: &mut Clip,
+    model: &mut PoseColumns,
+    chains: &[LegChain],
+    rise: f32,
+) -> InPlace {
     let n = clip.frames();
     let dt = clip.frame_time as f32;
+    let leg = leg_length(model, chains);
     let flat = |p: Vec3| Vec3::new(p.x, 0.0, p.z);
     // Per foot: planted frames (lowest quarter of the ankle's height range).
     let planted: Vec<Vec<bool>> = chains
@@ -95,7 +121,7 @@ pub fn reconstruct_root_motion(
             let h: Vec<f32> = (0..n).map(|f| model.translation(c.ankle, f).y).collect();
             let lo = h.iter().copied().fold(f32::INFINITY, f32::min);
             let hi = h.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-            let cut = lo + (PLANTED_SHARE * (hi - lo)).max(0.01);
+            let cut = lo + (PLANTED_SHARE * (hi - lo)).max(0.01).min(rise * leg);
             h.iter().map(|&y| y <= cut).collect()
         })
         .collect();
