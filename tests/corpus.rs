@@ -332,5 +332,19 @@ fn closed_loops_are_baked_open() {
         let c = &db.clips()[0];
         assert_eq!(c.frames.get() as usize, frames - 1, "{name}");
         assert_ne!(c.flags.get() & clip_flags::LOOPING, 0, "{name}");
+        // The last frame kept is the one before the repeat, not the repeat of the first.
+        let joints = db.schema().skeletons[0].joints.len();
+        let pose = |f: usize| {
+            let (mut r, mut p) = (vec![glam::Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+            db.pose(0, f, &mut r, &mut p).unwrap();
+            r
+        };
+        let (first, last) = (pose(0), pose(frames - 2));
+        let turn = first
+            .iter()
+            .zip(&last)
+            .map(|(a, b)| a.angle_between(*b))
+            .fold(0.0f32, f32::max);
+        assert!(turn > 1e-3, "{name}: its last frame repeats its first");
     }
 }

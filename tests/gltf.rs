@@ -170,7 +170,8 @@ fn the_robots_controller_feet_are_found_and_driven() {
         footfall::offline::bake::bake_to_bytes(std::slice::from_ref(&path), &config, &|| {})
             .unwrap();
     let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
-    let lib = footfall::runtime::locomotion::LocomotionData::new(db.clone()).unwrap();
+    footfall::runtime::locomotion::LocomotionData::new(db.clone())
+        .expect("the runtime takes the controller feet");
     let skel = &db.schema().skeletons[0];
     let foot = skel.joints.iter().position(|j| j.name == "Foot.L").unwrap();
     let knee = skel
@@ -183,7 +184,6 @@ fn the_robots_controller_feet_are_found_and_driven() {
         Some(0),
         "the controller hangs from the root"
     );
-    drop(lib);
     let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
     let scenario = footfall::sim::Scenario::read(&scenarios.join("s_curve.json")).unwrap();
     let settings = Default::default();
@@ -219,7 +219,18 @@ fn the_robots_controller_feet_are_found_and_driven() {
     // line while the knee turns, up to 4 cm closer; a blend without the correction pulled
     // them 11 cm apart).
     let mut clip_length = vec![0.0f32; db.frames()];
+    // The frame after each one as the clip plays it (a looping clip's first after its last).
+    let mut next_frame = vec![0usize; db.frames()];
     for (c, clip) in db.clips().iter().enumerate() {
+        let (first, frames) = (clip.first_frame.get() as usize, clip.frames.get() as usize);
+        let looping = clip.flags.get() & footfall::db::format::clip_flags::LOOPING != 0;
+        for f in 0..frames {
+            next_frame[first + f] = match f + 1 {
+                k if k < frames => first + k,
+                _ if looping => first,
+                _ => first + f,
+            };
+        }
         let sk = &db.schema().skeletons[clip.skeleton.get() as usize];
         let n = sk.joints.len();
         let (mut rot, mut pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
@@ -238,7 +249,7 @@ fn the_robots_controller_feet_are_found_and_driven() {
     let mut worst = 0.0f32;
     for (f, (_, j)) in rec.joints.iter().enumerate() {
         let g = rec.played[f] as usize;
-        let (a, b) = (clip_length[g], clip_length[(g + 1).min(db.frames() - 1)]);
+        let (a, b) = (clip_length[g], clip_length[next_frame[g]]);
         let d = j[knee].distance(j[foot]);
         worst = worst.max((a.min(b) - d).max(d - a.max(b)));
     }

@@ -150,9 +150,11 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 17.7 when last measured; 18.8 and 34 the sessions before, 79
-/// before the first fixes; the docs' table sums its rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 19.0;
+/// and database (a regression guard: 19.7 when last measured, counting the jumps as a
+/// character moves between a skeleton and its mirror image, against the baseline's 18.1;
+/// without them 17.7, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
+/// rounded figures).
+const POPS_SUMMED_AT_MOST: f64 = 20.5;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid

@@ -55,6 +55,12 @@ pub fn run(o: &Options) -> Result<()> {
         .character
         .map(sim::export::SkinnedSource::read)
         .transpose()?;
+    if let Some(c) = &character {
+        // Said before the run, not after it.
+        for s in &db.schema().skeletons {
+            c.covers(s)?;
+        }
+    }
     if let (Some(_), None, Some(file)) = (o.html, o.character, gltf_source(&db)) {
         say!(
             "  (the database's clips came from {file}: --character {file} draws its mesh in the viewer)"

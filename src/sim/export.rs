@@ -315,6 +315,23 @@ impl SkinnedSource {
         self.scale_to_metres
     }
 
+    /// Checks that the file has every joint of the database skeleton `info` (by name), so
+    /// that a run on it can be skinned with the file's meshes.
+    pub fn covers(&self, info: &SkeletonInfo) -> Result<()> {
+        match info
+            .joints
+            .iter()
+            .find(|j| !self.file.skeleton.joints.iter().any(|s| s.name == j.name))
+        {
+            Some(j) => Err(Error::Unsupported(format!(
+                "{}: no joint named {:?}: the database's characters are not this file's",
+                self.path.display(),
+                j.name
+            ))),
+            None => Ok(()),
+        }
+    }
+
     /// The source file's bytes, as read.
     pub fn bytes(&self) -> &[u8] {
         &self.bytes

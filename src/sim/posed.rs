@@ -285,9 +285,20 @@ impl JointMeter {
                 self.bone_error_max = self.bone_error_max.max(d);
             }
         }
-        // Pops: second differences over three frames of one skeleton (the middle one's).
+        // Pops: second differences over three frames of one skeleton or of skeletons with
+        // the same joints (a clip and its mirror image: a jump as the character moves
+        // between them counts too).
         let [(s0, a), (s1, b)] = &self.before;
-        if *s0 == Some(s) && *s1 == Some(s) {
+        let alike = |o: &Option<usize>| {
+            o.is_some_and(|o| {
+                o == s
+                    || rec
+                        .parents
+                        .get(o)
+                        .is_some_and(|p| Some(p) == rec.parents.get(s))
+            })
+        };
+        if alike(s0) && alike(s1) {
             let limit = POP_ACCELERATION * rec.dt * rec.dt;
             for j in 0..b.len().min(a.len()).min(js.len()) {
                 let acc = (js[j] - 2.0 * b[j] + a[j]).length();

@@ -28,7 +28,8 @@ pub(crate) struct SkeletonRig {
     pub below_ankle: Vec<Vec<usize>>,
     /// Per leg: the heel and toe sole points (joint, offset in its space).
     pub soles: Vec<[(usize, Vec3); 2]>,
-    /// Per leg: hip to knee plus knee to ankle in the rest pose, metres.
+    /// Per leg: hip to knee plus knee to ankle (their rest offsets; a controller foot's,
+    /// measured on a posed frame), metres.
     pub leg_lengths: Vec<f32>,
     /// Per leg: the ankle is an IK-controller bone, not under the knee (it is then placed,
     /// not carried by the knee).
@@ -268,28 +269,19 @@ impl LocomotionData {
                         ]
                     })
                     .collect();
-                // Rest positions (offsets only), for lengths between joints that need not be
-                // parent and child (a controller foot hangs from elsewhere).
-                let mut rest = vec![Vec3::ZERO; parents.len()];
-                for j in 0..parents.len() {
-                    let o = Vec3::from_array(s.joints[j].offset);
-                    rest[j] = parents[j].map_or(o, |p| rest[p] + o);
-                }
+                // (A controller foot's shin is measured on a posed frame below: its offset is
+                // from the joint it hangs from, not from the knee.)
                 let leg_lengths = chains
                     .iter()
-                    .map(|c| rest[c[0]].distance(rest[c[1]]) + rest[c[1]].distance(rest[c[2]]))
+                    .map(|c| {
+                        let o = |j: usize| Vec3::from_array(s.joints[j].offset).length();
+                        o(c[1]) + o(c[2])
+                    })
                     .collect();
-                let under = |child: usize, ancestor: usize| {
-                    let mut p = parents[child];
-                    while let Some(a) = p {
-                        if a == ancestor {
-                            return true;
-                        }
-                        p = parents[a];
-                    }
-                    false
-                };
-                let controllers = chains.iter().map(|c| !under(c[2], c[1])).collect();
+                let controllers = chains
+                    .iter()
+                    .map(|c| !is_under(&parents, c[2], c[1]))
+                    .collect();
                 let reference_roots = (0..parents.len())
                     .filter(|&r| parents[r].is_none())
                     .filter_map(|r| {
@@ -325,6 +317,7 @@ impl LocomotionData {
             .collect();
         let mut skeletons = skeletons;
         for (i, rig) in skeletons.iter_mut().enumerate() {
+            controller_shins(&db, i, rig);
             let me = &schema.skeletons[i];
             rig.family = (0..i)
                 .find(|&k| schema.skeletons[k].same_joints(me))
@@ -534,14 +527,19 @@ impl LocomotionData {
     #[inline]
     pub(crate) fn root_at(&self, span: &ClipSpan, t: f32) -> RootSample {
         let (g0, g1, u) = span.frames_at(t);
+        if g1 < g0 {
+            // Across a looping clip's seam: on from its last frame by its last step, turned
+            // by its last turn (as the bake's loop goes on into its next cycle).
+            let (p, yaw, dist) = self.step_on(g0, u);
+            return RootSample {
+                position: p,
+                yaw,
+                distance: dist,
+            };
+        }
         let col = |c: RootColumn| {
             let v = self.db.root_column(c);
-            if g1 < g0 {
-                // Across a looping clip's seam: on from its last frame by its last step.
-                v[g0] + (v[g0] - v[g0 - 1]) * u
-            } else {
-                v[g0] + (v[g1] - v[g0]) * u
-            }
+            v[g0] + (v[g1] - v[g0]) * u
         };
         RootSample {
             position: Vec3::new(col(RootColumn::X), 0.0, col(RootColumn::Z)),
@@ -577,16 +575,38 @@ impl LocomotionData {
     /// cycle): its root one step on from the last frame's ([`Self::root_at`] across the
     /// seam). Clip-space values of the first frame go through [`NextCycle::apply`].
     pub(crate) fn next_cycle(&self, span: &ClipSpan) -> NextCycle {
-        let (first, last) = (span.first, span.first + span.frames - 1);
-        let col = |c: RootColumn| self.db.root_column(c);
-        // One step on from the last frame (its own step again), as `root_at` goes.
-        let on = |v: &[f32]| v[last] + (v[last] - v[last.saturating_sub(1).max(first)]);
-        let (x, z, yaw) = (col(RootColumn::X), col(RootColumn::Z), col(RootColumn::Yaw));
+        let first = span.first;
+        let (x, z, yaw) = (
+            self.db.root_column(RootColumn::X),
+            self.db.root_column(RootColumn::Z),
+            self.db.root_column(RootColumn::Yaw),
+        );
+        let (to, next_yaw, _) = self.step_on(first + span.frames - 1, 1.0);
         NextCycle {
-            turn: on(yaw) - yaw[first],
+            turn: next_yaw - yaw[first],
             from: Vec3::new(x[first], 0.0, z[first]),
-            to: Vec3::new(on(x), 0.0, on(z)),
+            to,
         }
+    }
+
+    /// The root `u` of a step on from global frame `last` (the last of a looping clip of
+    /// two frames or more): its own last step again, turned by its last turn. Position,
+    /// yaw and distance.
+    fn step_on(&self, last: usize, u: f32) -> (Vec3, f32, f32) {
+        let (x, z, yaw) = (
+            self.db.root_column(RootColumn::X),
+            self.db.root_column(RootColumn::Z),
+            self.db.root_column(RootColumn::Yaw),
+        );
+        let dist = self.db.root_column(RootColumn::Distance);
+        let prev = last.saturating_sub(1);
+        let turn = yaw[last] - yaw[prev];
+        let step = yaw_quat(turn) * Vec3::new(x[last] - x[prev], 0.0, z[last] - z[prev]);
+        (
+            Vec3::new(x[last], 0.0, z[last]) + step * u,
+            yaw[last] + turn * u,
+            dist[last] + (dist[last] - dist[prev]) * u,
+        )
     }
 
     /// Whether stride `b` (at a looping clip's first frames) is stride `a` (at its last)
@@ -693,10 +713,10 @@ pub(crate) struct ClipSpan {
 impl ClipSpan {
     /// The two global frames around local time `t` and the blend between them.
     #[inline]
-    /// A looping clip's first frame follows its last: between them (the seam) the second
-    /// frame returned is the first, before the first returned ([`LocomotionData::root_at`]
-    /// and the pose carry it on through [`LocomotionData::next_cycle`]); a one-shot clip
-    /// holds its last frame.
+    /// A looping clip's first frame follows its last: between them (the seam) this returns
+    /// (last frame, first frame, blend), the second frame lower than the first
+    /// ([`LocomotionData::root_at`] and the pose carry the first frame on through
+    /// [`LocomotionData::next_cycle`]); a one-shot clip holds its last frame.
     pub fn frames_at(&self, t: f32) -> (usize, usize, f32) {
         let last = (self.frames - 1) as f32;
         let seam = self.looping && self.frames > 1;
@@ -749,6 +769,52 @@ const MAX_TRANSLATION: f32 = 1e5;
 /// (radians, unwrapped), event frames, length and duration.
 const MAX_STRIDE_VALUE: f32 = 1e8;
 
+/// Whether joint `child` is below joint `ancestor` (`parents`: parent per joint).
+fn is_under(parents: &[Option<usize>], child: usize, ancestor: usize) -> bool {
+    let mut p = parents.get(child).copied().flatten();
+    while let Some(a) = p {
+        if a == ancestor {
+            return true;
+        }
+        p = parents.get(a).copied().flatten();
+    }
+    false
+}
+
+/// A controller foot's leg length: the thigh's rest length plus the knee-to-controller
+/// distance in the first frame of skeleton `skeleton`'s first clip (the controller's rest
+/// offset is from the joint it hangs from, and the rest pose need not be posed).
+fn controller_shins(db: &Database, skeleton: usize, rig: &mut SkeletonRig) {
+    let Some(clip) = db
+        .clips()
+        .iter()
+        .position(|c| c.skeleton.get() as usize == skeleton)
+    else {
+        return;
+    };
+    let n = rig.parents.len();
+    let (mut rot, mut pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+    let (mut model_rot, mut model_pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+    for (leg, &[hip, knee, ankle]) in rig.chains.iter().enumerate() {
+        if !rig.controllers[leg] || db.pose(clip, 0, &mut rot, &mut pos).is_err() {
+            continue;
+        }
+        pose_to_model(
+            &rig.parents,
+            &rig.all,
+            &rot,
+            &pos,
+            &mut model_rot,
+            &mut model_pos,
+        );
+        let thigh = model_pos[hip].distance(model_pos[knee]);
+        let shin = model_pos[knee].distance(model_pos[ankle]);
+        if (thigh + shin).is_finite() && thigh + shin > 0.0 {
+            rig.leg_lengths[leg] = thigh + shin;
+        }
+    }
+}
+
 fn validate(db: &Database) -> Result<()> {
     let bad = |what: String| Err(Error::InvalidArgument(format!("damaged database: {what}")));
     let schema = db.schema();
@@ -789,18 +855,9 @@ fn validate(db: &Database) -> Result<()> {
             // turn carries it, so the knee must turn with the hip. The ankle may be under the
             // knee or an IK-controller bone elsewhere (the robot's feet hang from the root):
             // either way it is placed in the world and its local pose follows from there.
-            let under = |child: usize, ancestor: usize| {
-                let mut p = sk.joints.get(child).and_then(|j| j.parent);
-                while let Some(a) = p {
-                    if a == ancestor {
-                        return true;
-                    }
-                    p = sk.joints.get(a).and_then(|j| j.parent);
-                }
-                false
-            };
+            let parents: Vec<Option<usize>> = sk.joints.iter().map(|j| j.parent).collect();
             let [hip, knee, _] = leg.chain;
-            if hip < n && knee < n && !under(knee, hip) {
+            if hip < n && knee < n && !is_under(&parents, knee, hip) {
                 return Err(Error::Unsupported(format!(
                     "skeleton {s} leg {}: its knee `{}` is not under its hip `{}`: the runtime's \
                      two-bone leg IK turns the knee with the hip",

@@ -350,8 +350,8 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
     }
 }
 
-/// The fastest a swinging foot's predicted landing turns, radians per second (a third of
-/// a turn in a second: path curves pass, a corner's jump in the path's heading does not).
+/// The fastest a swinging foot's predicted landing turns, radians per second (about a
+/// turn in a second: path curves pass, a corner's jump in the path's heading does not).
 const MAX_LANDING_TURN_SPEED: f32 = 6.0;
 
 /// A swinging foot put down by a transition this close to its predicted landing (and the
@@ -362,7 +362,8 @@ const ARRIVING: f32 = 0.05;
 /// metres.
 const RELEASE_SHORTFALL: f32 = 0.01;
 
-/// A foot set down at arrival further than this from its footstep steps there, metres.
+/// A foot set down at arrival further than this from its footstep steps down (where it
+/// is, with a corrective step), metres.
 const SET_DOWN_GAP: f32 = 0.005;
 
 /// The height of a corrective step's arc, in leg lengths.
@@ -635,16 +636,14 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // Planted when both neighbouring frames rest on the same footstep (then the target is
     // exactly the locked footstep).
     let mut on_footstep = planted && fb0 == fb1;
-    // (Only a foot that stood on its footstep last frame as well: one landing this frame
-    // may still be above the ground.)
-    // A foot set down at arrival from the air steps onto its footstep.
+    // A foot set down at arrival from the air steps down where it is.
     let set_down = leg.set_down
         && !foot.out.planted
         && foot.out.footbase.position.distance(target.position) > SET_DOWN_GAP;
-    if foot.correction.is_none()
-        && on_footstep
-        && (set_down || foot.out.planted && foot.shortfall > RELEASE_SHORTFALL)
-    {
+    // A leg that falls short of its planted foot steps to it (only a foot that stood on its
+    // footstep last frame as well: one landing this frame may still be above the ground).
+    let stretched = foot.out.planted && foot.shortfall > RELEASE_SHORTFALL;
+    if foot.correction.is_none() && on_footstep && (set_down || stretched) {
         // (Set down: on the ground under where the foot is, not back to the footstep it
         // left half a stride away.)
         let here = foot.out.footbase;

@@ -684,6 +684,7 @@ scrub.oninput = () => { t = Number(scrub.value); draw(); };
 who.onchange = () => { if (Number(who.value) >= 0) focus = Number(who.value); draw(); };
 camSel.onchange = () => draw();
 drawSel.onchange = () => draw();
+speedSel.onchange = () => draw();
 // Controls give the keys back once used (← → step frames, space plays).
 document.querySelectorAll("header button").forEach(b => b.addEventListener("click", () => b.blur()));
 [who, camSel, speedSel, drawSel].forEach(s => s.addEventListener("change", () => s.blur()));
