@@ -430,15 +430,16 @@ fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
     // A closed loop (its last frame repeats its first) is stored open, as the database's
     // looping clips play: their first frame follows their last (else the repeated frame
     // plays twice, and the root and the feet stall and then jump at every seam).
-    let closed = detect_loop(&clip.model, &clip.root_motion).is_some_and(|l| l.closed);
-    if closed {
+    // (The loop found once: the analysis is told, rather than detecting it again.)
+    let looping = detect_loop(&clip.model, &clip.root_motion);
+    if looping.is_some_and(|l| l.closed) {
         clip.drop_last_frame();
     }
     let options = AnalysisOptions {
-        looping: if closed {
+        looping: if looping.is_some() {
             LoopMode::Always
         } else {
-            LoopMode::Auto
+            LoopMode::Never
         },
         ..AnalysisOptions::default()
     };
