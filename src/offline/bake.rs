@@ -791,29 +791,7 @@ fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<S
         }
         skeleton_of.push(idx);
     }
-    // The skeletons of one family (the same joint names and parents: a clip and its mirror
-    // image) animate the same translations: the runtime blends a joint across a transition
-    // in one way for the whole family (the soldier's mirrored right thumb tip, translated
-    // only in the mirror, jumped 0.67 m at every transition to the original).
-    let same_joints = |a: &Skeleton, b: &Skeleton| {
-        a.joint_count() == b.joint_count()
-            && a.joints
-                .iter()
-                .zip(&b.joints)
-                .all(|(x, y)| x.name == y.name && x.parent == y.parent)
-    };
-    for a in 0..skeletons.len() {
-        let family: Vec<usize> = (0..skeletons.len())
-            .filter(|&b| same_joints(&skeletons[a].0.clip.skeleton, &skeletons[b].0.clip.skeleton))
-            .collect();
-        let union: Vec<bool> = (0..skeletons[a].1.len())
-            .map(|j| family.iter().any(|&b| skeletons[b].1[j]))
-            .collect();
-        for &b in &family {
-            skeletons[b].1.clone_from(&union);
-        }
-    }
-    let skeleton_infos: Vec<SkeletonInfo> = skeletons
+    let mut skeleton_infos: Vec<SkeletonInfo> = skeletons
         .iter()
         .map(|(c, translated)| SkeletonInfo {
             joints: c
@@ -850,6 +828,23 @@ fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<S
                 .collect(),
         })
         .collect();
+    // The skeletons of one family (the same joint names and parents: a clip and its mirror
+    // image) animate the same translations: the runtime blends a joint across a transition
+    // in one way for the whole family (the soldier's mirrored right thumb tip, translated
+    // only in the mirror, jumped 0.67 m at every transition to the original).
+    for a in 0..skeleton_infos.len() {
+        let family: Vec<usize> = (0..skeleton_infos.len())
+            .filter(|&b| skeleton_infos[a].same_joints(&skeleton_infos[b]))
+            .collect();
+        for j in 0..skeleton_infos[a].joints.len() {
+            let translated = family
+                .iter()
+                .any(|&b| skeleton_infos[b].joints[j].translated);
+            for &b in &family {
+                skeleton_infos[b].joints[j].translated = translated;
+            }
+        }
+    }
     if !allow_mixed
         && let Some(k) = skeleton_infos
             .iter()

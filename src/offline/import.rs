@@ -229,32 +229,32 @@ pub fn import_clip_among(
         // The first reconstruction guesses the plants from the ankles' heights; where the
         // stride analysis then finds no plant for some foot (a run's high flights), it is
         // made again from the ankles' lowest frames only.
-        let a = crate::offline::strides::analyse(&imported, &Default::default());
+        let analyse = |c: &ImportedClip| crate::offline::strides::analyse(c, &Default::default());
+        // The rig and root motion of the clip's new root motion.
+        let rebuild = |c: &mut ImportedClip| {
+            c.rig = build_rig(&c.clip, &c.model, &chains);
+            c.root_motion =
+                extract_root_motion(&c.model, &c.rig, c.clip.frame_time, &options.root_motion);
+        };
+        let mut a = analyse(&imported);
         if a.plants.iter().any(Vec::is_empty) {
             let (mut clip, mut model) = (clip, model);
             imported.in_place = Some(reconstruct_root_motion_low(&mut clip, &mut model, &chains));
-            imported.rig = build_rig(&clip, &model, &chains);
-            imported.root_motion =
-                extract_root_motion(&model, &imported.rig, clip.frame_time, &options.root_motion);
-            imported.clip = clip;
-            imported.model = model;
+            (imported.clip, imported.model) = (clip, model);
+            rebuild(&mut imported);
+            a = analyse(&imported);
         }
         // The stride analysis finds the plants on the footbases, and the root motion is
         // corrected to keep those still (a few passes: the plants it finds move with the
         // motion).
-        for _ in 0..REFINE_PASSES {
-            let a = crate::offline::strides::analyse(&imported, &Default::default());
-            let footbase: Vec<Vec<glam::Vec3>> =
-                a.footbase.into_iter().map(|t| t.position).collect();
+        for pass in 0..REFINE_PASSES {
+            if pass > 0 {
+                a = analyse(&imported);
+            }
+            let footbase: Vec<Vec<glam::Vec3>> = a.footbase.drain(..).map(|t| t.position).collect();
             let worst = refine_root_motion(&mut imported.clip, &a.plants, &footbase);
             imported.model = imported.clip.model_poses();
-            imported.rig = build_rig(&imported.clip, &imported.model, &chains);
-            imported.root_motion = extract_root_motion(
-                &imported.model,
-                &imported.rig,
-                imported.clip.frame_time,
-                &options.root_motion,
-            );
+            rebuild(&mut imported);
             if worst < 1e-4 {
                 break;
             }

@@ -276,7 +276,6 @@ pub struct SkinnedSource {
     /// The file as read.
     bytes: Vec<u8>,
     doc: serde_json::Value,
-    bin: Vec<u8>,
     file: crate::offline::gltf::GltfAnimations,
     /// Metres per unit of the file (as `footfall` imports it).
     scale_to_metres: f32,
@@ -293,7 +292,13 @@ impl SkinnedSource {
                 path.display()
             )));
         }
-        let scale_to_metres = crate::offline::import_file(path, &Default::default())?
+        // The unit a bake of it guesses (before, and whatever, it makes of clips that walk on
+        // the spot: not reconstructed here).
+        let options = crate::offline::ImportOptions {
+            reconstruct_in_place: false,
+            ..Default::default()
+        };
+        let scale_to_metres = crate::offline::import_file(path, &options)?
             .first()
             .map_or(1.0, |c| c.scale_to_metres);
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
@@ -302,9 +307,8 @@ impl SkinnedSource {
         let doc = serde_json::from_slice(&glb.json).map_err(|e| bad(format!("JSON chunk: {e}")))?;
         Ok(SkinnedSource {
             path: path.to_path_buf(),
-            bytes: bytes.clone(),
+            bytes,
             doc,
-            bin: glb.bin.map(|b| b.into_owned()).unwrap_or_default(),
             file,
             scale_to_metres,
         })
@@ -318,23 +322,39 @@ impl SkinnedSource {
     /// Checks that the file has every joint of the database skeleton `info` (by name), so
     /// that a run on it can be skinned with the file's meshes.
     pub fn covers(&self, info: &SkeletonInfo) -> Result<()> {
-        match info
+        info.joints
+            .iter()
+            .try_for_each(|j| self.node_of(&j.name).map(drop))
+    }
+
+    /// The file's node of the joint named `name`.
+    fn node_of(&self, name: &str) -> Result<usize> {
+        let file = &self.file;
+        file.skeleton
             .joints
             .iter()
-            .find(|j| !self.file.skeleton.joints.iter().any(|s| s.name == j.name))
-        {
-            Some(j) => Err(Error::Unsupported(format!(
-                "{}: no joint named {:?}: the database's characters are not this file's",
-                self.path.display(),
-                j.name
-            ))),
-            None => Ok(()),
-        }
+            .position(|s| s.name == name)
+            .map(|k| file.nodes[k])
+            .ok_or_else(|| {
+                Error::Unsupported(format!(
+                    "{}: no joint named {name:?}: the database's characters are not this file's",
+                    self.path.display()
+                ))
+            })
     }
 
     /// The source file's bytes, as read.
     pub fn bytes(&self) -> &[u8] {
         &self.bytes
+    }
+
+    /// The file's binary chunk (empty without one).
+    fn bin(&self) -> Vec<u8> {
+        gltf::binary::Glb::from_slice(&self.bytes)
+            .ok()
+            .and_then(|g| g.bin)
+            .map(|b| b.into_owned())
+            .unwrap_or_default()
     }
 
     /// The source file with its animations replaced by `clip` (see [`to_skinned_glb`]).
@@ -346,21 +366,12 @@ impl SkinnedSource {
     /// per frame, its local rotation and translation in the file's units under the file's
     /// own node transforms (the inverse of the import's folding).
     pub fn node_poses(&self, clip: &Clip) -> Result<NodePoses> {
-        let unsupported =
-            |what: String| Error::Unsupported(format!("{}: {what}", self.path.display()));
         let (file, scale_to_metres) = (&self.file, self.scale_to_metres);
         let nodes: Vec<usize> = clip
             .skeleton
             .joints
             .iter()
-            .map(|j| {
-                file.skeleton
-                    .joints
-                    .iter()
-                    .position(|s| s.name == j.name)
-                    .map(|k| file.nodes[k])
-                    .ok_or_else(|| unsupported(format!("no joint named {:?}", j.name)))
-            })
+            .map(|j| self.node_of(&j.name))
             .collect::<Result<_>>()?;
         let (above_scale, above_rot, above_t) = file.above.to_scale_rotation_translation();
         let s = above_scale.x * scale_to_metres;
@@ -426,7 +437,7 @@ fn to_skinned_glb(clip: &Clip, source: &SkinnedSource) -> Result<Vec<u8>> {
     let unsupported =
         |what: String| Error::Unsupported(format!("{}: {what}", source.path.display()));
     let poses = source.node_poses(clip)?;
-    let (mut doc, mut bin) = (source.doc.clone(), source.bin.clone());
+    let (mut doc, mut bin) = (source.doc.clone(), source.bin());
     let frames = clip.frames();
     let mut views = doc["bufferViews"].as_array().cloned().unwrap_or_default();
     let mut accessors = doc["accessors"].as_array().cloned().unwrap_or_default();

@@ -286,7 +286,7 @@ impl JointMeter {
             }
         }
         // Pops: second differences over three frames of one skeleton or of skeletons with
-        // the same joints (a clip and its mirror image: a jump as the character moves
+        // the same hierarchy (a clip and its mirror image: a jump as the character moves
         // between them counts too).
         let [(s0, a), (s1, b)] = &self.before;
         let alike = |o: &Option<usize>| {

@@ -711,12 +711,12 @@ pub(crate) struct ClipSpan {
 }
 
 impl ClipSpan {
-    /// The two global frames around local time `t` and the blend between them.
-    #[inline]
-    /// A looping clip's first frame follows its last: between them (the seam) this returns
-    /// (last frame, first frame, blend), the second frame lower than the first
+    /// The two global frames around local time `t` and the blend between them. A looping
+    /// clip's first frame follows its last: between them (the seam) this returns (last
+    /// frame, first frame, blend), the second frame lower than the first
     /// ([`LocomotionData::root_at`] and the pose carry the first frame on through
     /// [`LocomotionData::next_cycle`]); a one-shot clip holds its last frame.
+    #[inline]
     pub fn frames_at(&self, t: f32) -> (usize, usize, f32) {
         let last = (self.frames - 1) as f32;
         let seam = self.looping && self.frames > 1;
@@ -781,10 +781,13 @@ fn is_under(parents: &[Option<usize>], child: usize, ancestor: usize) -> bool {
     false
 }
 
-/// A controller foot's leg length: the thigh's rest length plus the knee-to-controller
-/// distance in the first frame of skeleton `skeleton`'s first clip (the controller's rest
-/// offset is from the joint it hangs from, and the rest pose need not be posed).
+/// A controller foot's leg length: hip to knee to controller in the first frame of
+/// skeleton `skeleton`'s first clip (the controller's rest offset is from the joint it
+/// hangs from, so the rest offsets do not say how far it is from the knee).
 fn controller_shins(db: &Database, skeleton: usize, rig: &mut SkeletonRig) {
+    if !rig.controllers.iter().any(|&c| c) {
+        return;
+    }
     let Some(clip) = db
         .clips()
         .iter()
@@ -794,23 +797,23 @@ fn controller_shins(db: &Database, skeleton: usize, rig: &mut SkeletonRig) {
     };
     let n = rig.parents.len();
     let (mut rot, mut pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+    if db.pose(clip, 0, &mut rot, &mut pos).is_err() {
+        return;
+    }
     let (mut model_rot, mut model_pos) = (vec![Quat::IDENTITY; n], vec![Vec3::ZERO; n]);
+    pose_to_model(
+        &rig.parents,
+        &rig.all,
+        &rot,
+        &pos,
+        &mut model_rot,
+        &mut model_pos,
+    );
     for (leg, &[hip, knee, ankle]) in rig.chains.iter().enumerate() {
-        if !rig.controllers[leg] || db.pose(clip, 0, &mut rot, &mut pos).is_err() {
-            continue;
-        }
-        pose_to_model(
-            &rig.parents,
-            &rig.all,
-            &rot,
-            &pos,
-            &mut model_rot,
-            &mut model_pos,
-        );
-        let thigh = model_pos[hip].distance(model_pos[knee]);
-        let shin = model_pos[knee].distance(model_pos[ankle]);
-        if (thigh + shin).is_finite() && thigh + shin > 0.0 {
-            rig.leg_lengths[leg] = thigh + shin;
+        let length =
+            model_pos[hip].distance(model_pos[knee]) + model_pos[knee].distance(model_pos[ankle]);
+        if rig.controllers[leg] && length.is_finite() && length > 0.0 {
+            rig.leg_lengths[leg] = length;
         }
     }
 }
@@ -839,6 +842,7 @@ fn validate(db: &Database) -> Result<()> {
                 return bad(format!("skeleton {s} joint {j}: offset {:?}", joint.offset));
             }
         }
+        let parents: Vec<Option<usize>> = sk.joints.iter().map(|j| j.parent).collect();
         for (l, leg) in sk.legs.iter().enumerate() {
             let joints = leg
                 .chain
@@ -855,7 +859,6 @@ fn validate(db: &Database) -> Result<()> {
             // turn carries it, so the knee must turn with the hip. The ankle may be under the
             // knee or an IK-controller bone elsewhere (the robot's feet hang from the root):
             // either way it is placed in the world and its local pose follows from there.
-            let parents: Vec<Option<usize>> = sk.joints.iter().map(|j| j.parent).collect();
             let [hip, knee, _] = leg.chain;
             if hip < n && knee < n && !is_under(&parents, knee, hip) {
                 return Err(Error::Unsupported(format!(
