@@ -611,19 +611,35 @@ fn both_characters_walks_and_runs_get_root_motion_that_keeps_planted_feet_still(
                 "{name}: {} m/s",
                 ip.speed
             );
-            if name == "RobotExpressive#Running" {
-                continue;
-            }
             assert!(
                 a.plants.iter().all(|p| !p.is_empty()),
                 "{name}: {:?}",
                 a.plants
             );
+            // A stride (two steps) is up to about two body heights at a run; each full one
+            // is as long as the reconstructed root travels in its time.
             assert!(
-                (0.3..1.6).contains(&(mean_stride / height)),
+                (0.3..2.1).contains(&(mean_stride / height)),
                 "{name}: strides {:?}",
                 a.strides.length
             );
+            use footfall::anim::stride::flags::{PARTIAL_END, PARTIAL_START};
+            for s in 0..a.strides.len() {
+                if a.strides.flags[s] & (PARTIAL_START | PARTIAL_END) == 0 {
+                    let travelled = ip.speed * a.strides.duration[s];
+                    println!(
+                        "  full stride {s}: {:.2} m in {:.2} s, root {:.2} m",
+                        a.strides.length[s], a.strides.duration[s], travelled
+                    );
+                    assert!(
+                        (a.strides.length[s] - travelled).abs() < 0.15 * travelled,
+                        "{name}: stride {s} of {} m in {} s at {} m/s",
+                        a.strides.length[s],
+                        a.strides.duration[s],
+                        ip.speed
+                    );
+                }
+            }
             assert!(
                 slide <= 1e-3,
                 "{name}: planted slide {} mm/frame",

@@ -1,5 +1,6 @@
 //! Foot-plant detection from the footbase: height and horizontal speed with hysteresis,
-//! an optional majority filter, minimum durations and gap filling.
+//! touch-downs shorter than the speed's window, an optional majority filter, minimum
+//! durations and gap filling.
 //!
 //! All thresholds are given for a human leg (0.87 m hip to ankle) and scaled by the leg's
 //! own length; speed thresholds also grow with the body's speed (a fraction of it), so
@@ -140,6 +141,31 @@ pub fn detect_plants(
         };
         contact[f] = state;
     }
+    // Touch-downs away from any contact: the foot's lowest frame, on the floor, not moving
+    // over it. A contact shorter than the speed's window (a run's one key of 24 on the
+    // ground) has a high 3D speed at its frame, from the coming down and lifting off around
+    // it, so the hysteresis misses it.
+    let flat_speed = |a: usize, b: usize| {
+        let d = track.position[b] - track.position[a];
+        Vec3::new(d.x, 0.0, d.z).length() * fps
+    };
+    let clear = window(fps, options.max_gap) + 1;
+    let touches: Vec<usize> = (1..n.saturating_sub(1))
+        .filter(|&f| {
+            let body = body_speed.get(f).copied().unwrap_or(0.0);
+            heights[f] <= heights[f - 1]
+                && heights[f] <= heights[f + 1]
+                && above(f, heights[f]) < h_on
+                && flat_speed(f - 1, f).min(flat_speed(f, f + 1))
+                    < v_on.max(options.relative_speed_on * body)
+                && !contact[f.saturating_sub(clear)..(f + clear + 1).min(n)]
+                    .iter()
+                    .any(|&c| c)
+        })
+        .collect();
+    for f in touches {
+        contact[f] = true;
+    }
     // Majority filter over an odd window, shrunk symmetrically at the clip ends.
     let half = window(fps, options.majority_window) / 2;
     if half > 0 {
@@ -208,4 +234,79 @@ pub fn detect_plants(
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A foot at 24 fps: coming down at 1.2 m/s, on the floor for one key at `touch`,
+    /// lifting off at 6 m/s, moving over the ground at `ground_speed` m/s.
+    fn one_key_touch(touch: usize, ground_speed: f32) -> FootbaseTrack {
+        let n = 24;
+        let position: Vec<Vec3> = (0..n)
+            .map(|f| {
+                let t = (f as f32 - touch as f32) / 24.0;
+                let y = if t < 0.0 { -1.2 * t } else { 6.0 * t };
+                Vec3::new(0.0, y, ground_speed * t)
+            })
+            .collect();
+        FootbaseTrack {
+            heel_height: position.iter().map(|p| p.y).collect(),
+            toe_height: position.iter().map(|p| p.y).collect(),
+            yaw: vec![0.0; n],
+            balance: vec![0.5; n],
+            swing_point: position.clone(),
+            position,
+        }
+    }
+
+    #[test]
+    fn a_touch_down_of_one_key_is_a_plant() {
+        let body = vec![6.0; 24];
+        let plants = detect_plants(
+            &one_key_touch(11, 0.1),
+            &body,
+            24.0,
+            0.87,
+            &Default::default(),
+        );
+        assert_eq!(plants.len(), 1, "{plants:?}");
+        assert_eq!((plants[0].start, plants[0].end), (11, 11));
+    }
+
+    #[test]
+    fn a_swing_brushing_the_floor_is_not_a_plant() {
+        // The foot passes the floor at twice the body's speed.
+        let body = vec![6.0; 24];
+        let plants = detect_plants(
+            &one_key_touch(11, 12.0),
+            &body,
+            24.0,
+            0.87,
+            &Default::default(),
+        );
+        assert!(plants.is_empty(), "{plants:?}");
+    }
+
+    #[test]
+    fn a_touch_down_next_to_a_contact_leaves_the_contact_as_it_was() {
+        // A 60 fps foot coming down fast and resting: its strike stays where the
+        // hysteresis put it.
+        let n = 30;
+        let position: Vec<Vec3> = (0..n)
+            .map(|f| Vec3::new(0.0, if f < 10 { 0.5 - 0.05 * f as f32 } else { 0.0 }, 0.0))
+            .collect();
+        let track = FootbaseTrack {
+            heel_height: position.iter().map(|p| p.y).collect(),
+            toe_height: position.iter().map(|p| p.y).collect(),
+            yaw: vec![0.0; n],
+            balance: vec![0.5; n],
+            swing_point: position.clone(),
+            position,
+        };
+        let plants = detect_plants(&track, &vec![1.0; n], 60.0, 0.87, &Default::default());
+        assert_eq!(plants.len(), 1, "{plants:?}");
+        assert_eq!((plants[0].start, plants[0].end), (11, 29));
+    }
 }
