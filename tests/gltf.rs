@@ -1036,3 +1036,107 @@ fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
         assert_eq!(stalls, 0, "{name}: the root stalls or jumps");
     }
 }
+
+/// A bake takes a glTF file's animations one by one (`FILE.glb#Animation`): the robot's
+/// walk, run and idle only. The run's long flights (0.46 s, one key of 24 on the ground per
+/// foot) are its loop's gait, not a jump: no frame of it is `off_floor`, and on a path at
+/// its own speed (the s_curve scaled to the robot's size, at 6 m/s) it runs, feet on the
+/// ground, and arrives.
+#[test]
+fn the_robot_bakes_its_walk_run_and_idle_and_runs_at_its_own_speed() {
+    let file = corpus("RobotExpressive.glb");
+    let spec = |a: &str| PathBuf::from(format!("{}#{a}", file.display()));
+    let inputs = [spec("Walking"), spec("Running"), spec("Idle")];
+    let collected = footfall::offline::bake::collect_inputs(&inputs).unwrap();
+    assert_eq!(collected.len(), 3);
+    // An animation the file does not have: the error lists those it has.
+    let config = footfall::offline::bake::BakeConfig::default();
+    let Err(err) = footfall::offline::bake::bake_to_bytes(&[spec("Crawling")], &config, &|| {})
+    else {
+        panic!("baked an animation the file does not have");
+    };
+    let err = err.to_string();
+    assert!(
+        err.contains("no animation \"Crawling\"") && err.contains("Running"),
+        "{err}"
+    );
+    // A file that does not exist is not taken for one.
+    let nowhere = PathBuf::from("no/such/robot.glb#Running");
+    let err = footfall::offline::bake::collect_inputs(&[nowhere]).unwrap_err();
+    assert!(err.to_string().contains("no such file"), "{err}");
+    let (bytes, _) = footfall::offline::bake::bake_to_bytes(&collected, &config, &|| {}).unwrap();
+    let db = std::sync::Arc::new(footfall::db::Database::from_bytes(&bytes).unwrap());
+    let names: Vec<&str> = db
+        .clips()
+        .iter()
+        .map(|c| db.schema().clip_names[c.name.get() as usize].as_str())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "RobotExpressive#Idle",
+            "RobotExpressive#Running",
+            "RobotExpressive#Walking"
+        ]
+    );
+    let run = &db.clips()[1];
+    // (The tag is listed only when some frame has it.)
+    let off = db
+        .schema()
+        .tags
+        .iter()
+        .position(|t| t == "off_floor")
+        .map_or(0, |i| 1u64 << i);
+    let (first, frames) = (run.first_frame.get() as usize, run.frames.get() as usize);
+    let off_frames = db.frame_tags()[first..first + frames]
+        .iter()
+        .filter(|&&t| t & off != 0)
+        .count();
+    assert_eq!(off_frames, 0, "the run's frames off the floor");
+
+    let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
+    let mut scenario = footfall::sim::Scenario::read(&scenarios.join("s_curve.json")).unwrap();
+    for c in &mut scenario.characters {
+        c.speed = 6.0;
+        for p in &mut c.path {
+            *p = [p[0] * 2.3, p[1] * 2.3];
+        }
+    }
+    let settings = Default::default();
+    let (rec, _) = footfall::sim::run(
+        &db,
+        &scenario,
+        &settings,
+        1,
+        &footfall::sim::Output {
+            keep: true,
+            joints: true,
+            ..Default::default()
+        },
+        footfall::search::Budget::Unlimited,
+    )
+    .unwrap();
+    let m = footfall::sim::measure(&rec, &scenario, &settings).unwrap();
+    let p = &m.posed;
+    let running = rec
+        .played
+        .iter()
+        .filter(|&&f| (first..first + frames).contains(&(f as usize)))
+        .count() as f32
+        / rec.played.len() as f32;
+    println!(
+        "robot run, s_curve x2.3 at 6 m/s: running {:.0} % of frames, contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, stop {:?} m, {} footsteps, prediction {:.0} mm mean",
+        running * 100.0,
+        p.contact_p99_m * 1e3,
+        p.slide_mean_mm,
+        p.slide_p99_mm,
+        p.penetration * 100.0,
+        m.stop_root_max_m,
+        m.footsteps.0,
+        m.prediction_mean_m * 1e3
+    );
+    assert!(running > 0.6, "running {running}");
+    assert!(rec.arrived.iter().all(|&a| a), "arrived");
+    assert!(p.contact_p99_m < 0.01 && p.slide_mean_mm < 0.3 && p.slide_p99_mm < 2.0);
+    assert!(p.penetration < 0.005 && p.bone_error_max_m < 1e-3);
+}

@@ -67,9 +67,10 @@ enum Command {
         #[arg(long)]
         verify: bool,
     },
-    /// Bake BVH files and folders into a motion-matching database.
+    /// Bake BVH and glTF files and folders into a motion-matching database.
     Bake {
-        /// BVH files or folders (searched recursively).
+        /// BVH or glTF files (one animation of a glTF file as `FILE.glb#Animation`), or
+        /// folders (searched recursively).
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
         /// Output `.ffdb` file.

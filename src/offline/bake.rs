@@ -65,8 +65,9 @@ impl BakeConfig {
     }
 }
 
-/// The BVH files named by `inputs`: files as given, folders searched recursively for
-/// `*.bvh`; sorted, without duplicates.
+/// The clip files named by `inputs`: files as given (a glTF file's animation as
+/// `FILE.glb#Animation`), folders searched recursively for `*.bvh`, `*.glb` and `*.gltf`;
+/// sorted, without duplicates.
 pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
         let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
@@ -86,7 +87,7 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     for i in inputs {
         if i.is_dir() {
             walk(i, &mut out)?;
-        } else if i.is_file() {
+        } else if i.is_file() || crate::offline::import::split_animation(i).1.is_some() {
             out.push(i.clone());
         } else {
             return Err(Error::InvalidArgument(format!(
@@ -160,7 +161,8 @@ fn frame_tag_bits(clip: &ImportedClip, analysis: &ClipAnalysis) -> Vec<u8> {
             marks[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
         }
     };
-    let mut off = off_floor_frames(frames, fps, &analysis.plants);
+    let looping = analysis.looping.is_some();
+    let mut off = off_floor_frames(frames, fps, &analysis.plants, looping);
     for (f, high) in high_step_frames(clip, analysis).into_iter().enumerate() {
         off[f] |= high;
     }
@@ -257,6 +259,7 @@ fn off_floor_frames(
     frames: usize,
     fps: f32,
     plants: &[Vec<crate::offline::strides::Plant>],
+    looping: bool,
 ) -> Vec<bool> {
     let mut off = vec![false; frames];
     let mut planted = vec![false; frames];
@@ -266,8 +269,13 @@ fn off_floor_frames(
             off[f] |= p.position.y > OFF_FLOOR_HEIGHT;
         }
     }
-    // Flights inside the clip (not touching its ends, where the plants are unknown).
+    // Flights inside the clip (not touching its ends, where the plants are unknown). A
+    // loop's flights are its gait's, repeated every cycle (a cartoon run's bounds), not a
+    // jump out of it.
     let longest = (OFF_FLOOR_FLIGHT * fps).ceil() as usize;
+    if looping {
+        return off;
+    }
     for run in runs_in_air(frames, |f| planted[f]) {
         if run.start > 0 && run.end < frames && run.len() > longest {
             off[run].fill(true);
@@ -283,7 +291,9 @@ fn clip_tags(path: &Path, name: &str) -> Result<Vec<String>> {
         .into_iter()
         .filter(|w| w.len() > 1 && !w.chars().all(|c| c.is_ascii_digit()))
         .collect();
-    let sidecar = path.with_extension("tags");
+    let sidecar = crate::offline::import::split_animation(path)
+        .0
+        .with_extension("tags");
     if !path.as_os_str().is_empty() && sidecar.is_file() {
         let text = std::fs::read_to_string(&sidecar).map_err(|e| Error::io(&sidecar, e))?;
         tags.extend(
@@ -319,7 +329,7 @@ fn import_file(path: &Path, config: &BakeConfig) -> Result<Vec<Imported>> {
         ..ImportOptions::default()
     };
     let mut out = Vec::new();
-    for clip in crate::offline::import_file(path, &options)? {
+    for clip in crate::offline::import::import_named(path, &options)? {
         if clip.clip.frames() == 0 {
             return Err(Error::InvalidArgument(format!(
                 "{}: no motion frames: nothing to bake",

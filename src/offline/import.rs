@@ -122,23 +122,16 @@ pub fn import_file(path: &Path, options: &ImportOptions) -> Result<Vec<ImportedC
 /// Imports the clips a command-line argument names: a BVH file, every animation of a glTF
 /// file, or one of them as `FILE.glb#Animation` (the clip's own name).
 pub fn import_named(spec: &Path, options: &ImportOptions) -> Result<Vec<ImportedClip>> {
-    if spec.exists() {
-        return import_file(spec, options);
-    }
-    let text = spec.to_string_lossy();
-    let Some((file, animation)) = text.rsplit_once('#') else {
+    let (file, Some(animation)) = split_animation(spec) else {
         return import_file(spec, options);
     };
-    let file = Path::new(file);
-    if !crate::offline::gltf::is_gltf(file) {
-        return import_file(spec, options);
-    }
+    let file = file.as_path();
     let clips = import_file(file, options)?;
     let names: Vec<String> = clips
         .iter()
         .map(|c| c.clip.name.rsplit('#').next().unwrap_or("").to_string())
         .collect();
-    match names.iter().position(|n| n == animation) {
+    match names.iter().position(|n| *n == animation) {
         Some(i) => Ok(vec![clips.into_iter().nth(i).expect("index in range")]),
         None => Err(crate::Error::InvalidArgument(format!(
             "{}: no animation {animation:?}; it has {}",
@@ -146,6 +139,21 @@ pub fn import_named(spec: &Path, options: &ImportOptions) -> Result<Vec<Imported
             names.join(", ")
         ))),
     }
+}
+
+/// Splits `FILE.glb#Animation` (a glTF file that exists, and the name of one of its
+/// animations) into the file and the name; anything else is the file itself.
+pub fn split_animation(spec: &Path) -> (PathBuf, Option<String>) {
+    if !spec.exists() {
+        let text = spec.to_string_lossy();
+        if let Some((file, animation)) = text.rsplit_once('#') {
+            let file = Path::new(file);
+            if crate::offline::gltf::is_gltf(file) && file.is_file() {
+                return (file.to_path_buf(), Some(animation.to_string()));
+            }
+        }
+    }
+    (spec.to_path_buf(), None)
 }
 
 /// Imports BVH text (no rig file lookup beyond `options.rig_file`).
