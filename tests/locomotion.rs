@@ -150,11 +150,10 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 19.7 when last measured, counting the jumps as a
-/// character moves between a skeleton and its mirror image, against the baseline's 18.1;
-/// without them 17.7, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
-/// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 20.5;
+/// and database (a regression guard: 14.0 when last measured, against the baseline's 18.1;
+/// 19.7 before a swing's cubic ran up to its footsteps, and 18.8, 34 and 79 in earlier
+/// passes; the docs' table sums its rounded figures).
+const POPS_SUMMED_AT_MOST: f64 = 15.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -256,11 +255,11 @@ fn every_scenario_retargeted_against_baseline() {
     println!(
         "pops per second summed over the runs: {pops:.1} against the baseline's {baseline_pops:.1}"
     );
-    // A guard against regressions, not the aim (no more than the baseline's on every run,
-    // not met: see docs/locomotion.md).
-    if pops > POPS_SUMMED_AT_MOST {
+    // Over all runs no more than the baseline's, and a guard against regressions (the aim,
+    // no more than the baseline's on every run, is not met: see docs/locomotion.md).
+    if pops > POPS_SUMMED_AT_MOST.min(baseline_pops) {
         failures.push(format!(
-            "pops summed over the runs {pops:.1}/s (at most {POPS_SUMMED_AT_MOST}; the baseline's {baseline_pops:.1}/s)"
+            "pops summed over the runs {pops:.1}/s (at most {POPS_SUMMED_AT_MOST} and the baseline's {baseline_pops:.1}/s)"
         ));
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));

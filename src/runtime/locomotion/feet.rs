@@ -567,29 +567,37 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     } else {
         lerp_footstep(fb0, fb1, samples.u)
     };
-    // In the air, between clip frames, a cubic through the frames either side: a clip at
-    // 30 fps played at 60 Hz turns its foot's velocity at every clip frame otherwise.
+    // In the air, between clip frames, a cubic through the frames either side (up to the
+    // footsteps it lifts off and lands on): a clip at 30 fps played at 60 Hz turns its
+    // foot's velocity at every clip frame otherwise.
     let (g0, g1, _) = ctx.span.frames_at(ctx.pb.time);
     let swinging =
         |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
+    let stride = samples.stride;
     if !planted
         && samples.u > 1e-4
         && g1 == g0 + 1
         && g0 > ctx.span.first
         && g1 + 1 < ctx.span.first + ctx.span.frames
-        && samples.stride1 == samples.stride
+        && (samples.stride1 == stride || samples.sample1.flags & sflags::PLANTED_PREV != 0)
         && swinging(&samples.sample)
-        && swinging(&samples.sample1)
     {
         let (sm, before) = read_sample(ctx.lib, k, g0 - 1);
         let (sp, after) = read_sample(ctx.lib, k, g1 + 1);
-        if sm == samples.stride && sp == samples.stride && swinging(&before) && swinging(&after) {
-            let (pm, p0, p1, pp) = (
-                at(&before).position,
-                fb0.position,
-                fb1.position,
-                at(&after).position,
-            );
+        // A frame of the stride before is on the footstep this swing left; one of the
+        // stride after, on the footstep it lands on.
+        let pm = if sm == stride {
+            Some(at(&before).position)
+        } else {
+            (before.flags & sflags::PLANTED_NEXT != 0).then_some(foot.prev.position)
+        };
+        let pp = if sp == stride && samples.stride1 == stride {
+            Some(at(&after).position)
+        } else {
+            (after.flags & sflags::PLANTED_PREV != 0).then_some(foot.next.position)
+        };
+        if let (Some(pm), Some(pp)) = (pm, pp) {
+            let (p0, p1) = (fb0.position, fb1.position);
             let u = samples.u;
             let cubic = 0.5
                 * (2.0 * p0
