@@ -574,13 +574,14 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let swinging =
         |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
     let stride = samples.stride;
-    if !planted
+    // (From its last frame on the footstep it lifts off, too.)
+    let lifting = leg.planted_prev && samples.stride1 == stride && swinging(&samples.sample1);
+    if (!planted && swinging(&samples.sample) || lifting)
         && samples.u > 1e-4
         && g1 == g0 + 1
         && g0 > ctx.span.first
         && g1 + 1 < ctx.span.first + ctx.span.frames
         && (samples.stride1 == stride || samples.sample1.flags & sflags::PLANTED_PREV != 0)
-        && swinging(&samples.sample)
     {
         let (sm, before) = read_sample(ctx.lib, k, g0 - 1);
         let (sp, after) = read_sample(ctx.lib, k, g1 + 1);
