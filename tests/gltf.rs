@@ -1049,6 +1049,9 @@ fn the_robot_bakes_its_walk_run_and_idle_and_runs_at_its_own_speed() {
     let inputs = [spec("Walking"), spec("Running"), spec("Idle")];
     let collected = footfall::offline::bake::collect_inputs(&inputs).unwrap();
     assert_eq!(collected.len(), 3);
+    // An animation of a file baked whole is baked once, with it.
+    let both = footfall::offline::bake::collect_inputs(&[file.clone(), spec("Running")]).unwrap();
+    assert_eq!(both, std::slice::from_ref(&file));
     // An animation the file does not have: the error lists those it has.
     let config = footfall::offline::bake::BakeConfig::default();
     let Err(err) = footfall::offline::bake::bake_to_bytes(&[spec("Crawling")], &config, &|| {})

@@ -150,7 +150,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 14.0 when last measured, against the baseline's 18.1;
+/// and database (a regression guard: 13.6 when last measured, against the baseline's 18.2;
 /// 19.7 before a swing's cubic ran up to its footsteps, and 18.8, 34 and 79 in earlier
 /// passes; the docs' table sums its rounded figures).
 const POPS_SUMMED_AT_MOST: f64 = 15.0;

@@ -15,7 +15,7 @@ pub const LOW_BODY: &str = "low_body";
 
 /// The frame tag of frames whose support is not the clip's floor: a foot planted well above
 /// it (standing or stepping on an obstacle, climbing), all feet off the ground for longer
-/// than a stride's flight (a jump; not in a looping clip, whose flights are its gait's),
+/// than a stride's flight (a jump; not in a looping clip, whose flights shorter than half its cycle are its gait's),
 /// or a foot lifted over something (stepping over an
 /// obstacle: the bake's `HIGH_STEP_*`). Ground locomotion forbids it by default
 /// (`Settings::forbid_tags`).

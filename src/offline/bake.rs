@@ -98,6 +98,16 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     }
     out.sort();
     out.dedup();
+    // An animation of a file that is an input as a whole is baked with it, once.
+    let whole: std::collections::HashSet<PathBuf> = out
+        .iter()
+        .filter(|p| crate::offline::import::split_animation(p).1.is_none())
+        .filter_map(|p| std::fs::canonicalize(p).ok())
+        .collect();
+    out.retain(|p| {
+        let (file, animation) = crate::offline::import::split_animation(p);
+        animation.is_none() || std::fs::canonicalize(file).map_or(true, |f| !whole.contains(&f))
+    });
     if out.is_empty() {
         return Err(Error::InvalidArgument(
             "no .bvh, .glb or .gltf files among the inputs".into(),
@@ -161,8 +171,8 @@ fn frame_tag_bits(clip: &ImportedClip, analysis: &ClipAnalysis) -> Vec<u8> {
             marks[f.saturating_sub(margin)..(f + margin + 1).min(frames)].fill(true);
         }
     };
-    let looping = analysis.looping.is_some();
-    let mut off = off_floor_frames(frames, fps, &analysis.plants, looping);
+    let loop_period = analysis.looping.map(|l| l.period);
+    let mut off = off_floor_frames(frames, fps, &analysis.plants, loop_period);
     for (f, high) in high_step_frames(clip, analysis).into_iter().enumerate() {
         off[f] |= high;
     }
@@ -259,7 +269,7 @@ fn off_floor_frames(
     frames: usize,
     fps: f32,
     plants: &[Vec<crate::offline::strides::Plant>],
-    looping: bool,
+    loop_period: Option<usize>,
 ) -> Vec<bool> {
     let mut off = vec![false; frames];
     let mut planted = vec![false; frames];
@@ -270,14 +280,12 @@ fn off_floor_frames(
         }
     }
     // Flights inside the clip (not touching its ends, where the plants are unknown). A
-    // loop's flights are its gait's, repeated every cycle (a cartoon run's bounds), not a
-    // jump out of it.
+    // loop's flights shorter than half its cycle are its gait's, repeated every cycle (a
+    // cartoon run's bounds), not a jump out of it.
     let longest = (OFF_FLOOR_FLIGHT * fps).ceil() as usize;
-    if looping {
-        return off;
-    }
+    let gait = |len: usize| loop_period.is_some_and(|p| 2 * len < p);
     for run in runs_in_air(frames, |f| planted[f]) {
-        if run.start > 0 && run.end < frames && run.len() > longest {
+        if run.start > 0 && run.end < frames && run.len() > longest && !gait(run.len()) {
             off[run].fill(true);
         }
     }

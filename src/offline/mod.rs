@@ -35,15 +35,17 @@ pub fn check_output_path(path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Refuses to write `out` when it is one of `inputs` (the same file, however named) or
-/// cannot take an output ([`check_output_path`]).
+/// Refuses to write `out` when it is one of `inputs` (the same file, however named; a
+/// glTF file named by one of its animations, `FILE.glb#Animation`, too) or cannot take an
+/// output ([`check_output_path`]).
 pub fn refuse_overwriting_input(out: &Path, inputs: &[&Path]) -> Result<()> {
     check_output_path(out)?;
     let Ok(o) = std::fs::canonicalize(out) else {
         return Ok(());
     };
     for i in inputs {
-        if std::fs::canonicalize(i).is_ok_and(|c| c == o) {
+        let (file, _) = import::split_animation(i);
+        if std::fs::canonicalize(file).is_ok_and(|c| c == o) {
             return Err(Error::InvalidArgument(format!(
                 "{} is an input: it would be overwritten (choose another output)",
                 out.display()
@@ -128,6 +130,14 @@ mod tests {
             .to_string();
         assert!(e.contains("is an input"), "{e}");
         assert!(refuse_overwriting_input(&dir.join("other.bin"), &[&out]).is_ok());
+        // Nor a glTF file named by one of its animations.
+        let glb = dir.join("robot.glb");
+        std::fs::write(&glb, b"glTF").unwrap();
+        let spec = dir.join("robot.glb#Running");
+        let e = refuse_overwriting_input(&glb, &[&spec])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("is an input"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

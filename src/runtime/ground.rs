@@ -24,6 +24,12 @@ pub trait Ground: Sync {
         self.raycast_down(x, z, y + 50.0)
             .or_else(|| self.raycast_down(x, z, f32::MAX))
     }
+
+    /// The height of [`Ground::ground_under`] (a ground may answer it without working out
+    /// the normal).
+    fn height_under(&self, x: f32, z: f32, y: f32) -> Option<f32> {
+        self.ground_under(x, z, y).map(|h| h.height)
+    }
 }
 
 /// A horizontal plane.
@@ -100,29 +106,62 @@ impl Heightfield {
         self.heights[j.min(self.nz - 1) * self.nx + i.min(self.nx - 1)]
     }
 
+    /// The grid coordinates of (`x`, `z`), clamped to the grid.
+    #[inline]
+    fn grid(&self, x: f32, z: f32) -> (f32, f32) {
+        (
+            ((x - self.origin.0) / self.cell).clamp(0.0, (self.nx - 1) as f32),
+            ((z - self.origin.1) / self.cell).clamp(0.0, (self.nz - 1) as f32),
+        )
+    }
+
+    /// The cell around grid coordinates (`gx`, `gz`): the fractions across it and its four
+    /// corner heights.
+    #[inline]
+    fn cell_at(&self, gx: f32, gz: f32) -> (f32, f32, [f32; 4]) {
+        let (i, j) = (
+            (gx.floor() as usize).min(self.nx - 2),
+            (gz.floor() as usize).min(self.nz - 2),
+        );
+        let corners = [
+            self.h(i, j),
+            self.h(i + 1, j),
+            self.h(i, j + 1),
+            self.h(i + 1, j + 1),
+        ];
+        (gx - i as f32, gz - j as f32, corners)
+    }
+
+    /// Bilinear height across a cell.
+    #[inline]
+    fn bilinear(u: f32, v: f32, [h00, h10, h01, h11]: [f32; 4]) -> f32 {
+        (h00 * (1.0 - u) + h10 * u) * (1.0 - v) + (h01 * (1.0 - u) + h11 * u) * v
+    }
+
+    /// Height at (`x`, `z`) (the height of [`Heightfield::sample`], without its normal).
+    pub fn height(&self, x: f32, z: f32) -> f32 {
+        let (gx, gz) = self.grid(x, z);
+        match self.interpolation {
+            Interpolation::Nearest => self.h(gx.round() as usize, gz.round() as usize),
+            Interpolation::Bilinear => {
+                let (u, v, corners) = self.cell_at(gx, gz);
+                Self::bilinear(u, v, corners)
+            }
+        }
+    }
+
     /// Height and normal at (`x`, `z`).
     pub fn sample(&self, x: f32, z: f32) -> Hit {
-        let gx = ((x - self.origin.0) / self.cell).clamp(0.0, (self.nx - 1) as f32);
-        let gz = ((z - self.origin.1) / self.cell).clamp(0.0, (self.nz - 1) as f32);
+        let (gx, gz) = self.grid(x, z);
         match self.interpolation {
             Interpolation::Nearest => Hit {
                 height: self.h(gx.round() as usize, gz.round() as usize),
                 normal: Vec3::Y,
             },
             Interpolation::Bilinear => {
-                let (i, j) = (
-                    (gx.floor() as usize).min(self.nx - 2),
-                    (gz.floor() as usize).min(self.nz - 2),
-                );
-                let (u, v) = (gx - i as f32, gz - j as f32);
-                let (h00, h10, h01, h11) = (
-                    self.h(i, j),
-                    self.h(i + 1, j),
-                    self.h(i, j + 1),
-                    self.h(i + 1, j + 1),
-                );
-                let height =
-                    (h00 * (1.0 - u) + h10 * u) * (1.0 - v) + (h01 * (1.0 - u) + h11 * u) * v;
+                let (u, v, corners) = self.cell_at(gx, gz);
+                let [h00, h10, h01, h11] = corners;
+                let height = Self::bilinear(u, v, corners);
                 let dhdx = ((h10 - h00) * (1.0 - v) + (h11 - h01) * v) / self.cell;
                 let dhdz = ((h01 - h00) * (1.0 - u) + (h11 - h10) * u) / self.cell;
                 Hit {
@@ -142,11 +181,58 @@ impl Ground for Heightfield {
         let hit = self.sample(x, z);
         (from >= hit.height).then_some(hit)
     }
+
+    fn height_under(&self, x: f32, z: f32, _y: f32) -> Option<f32> {
+        // Every height is finite: the second cast of `ground_under`, from the top, always
+        // meets the ground.
+        (x.is_finite() && z.is_finite()).then(|| self.height(x, z))
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_heights_only_query_answers_the_height_of_a_full_one() {
+        let hf = Heightfield::from_fn(
+            (-3.0, -2.0),
+            0.37,
+            19,
+            23,
+            Interpolation::Bilinear,
+            |x, z| (0.7 * x).sin() * (0.3 * z).cos() + 0.1 * x,
+        );
+        let near =
+            Heightfield::from_fn((0.0, 0.0), 1.0, 4, 4, Interpolation::Nearest, |x, z| x + z);
+        let flat = FlatGround { height: 0.25 };
+        let grounds: [&dyn Ground; 3] = [&hf, &near, &flat];
+        let mut state = 0x2545_f491_u32;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        for g in grounds {
+            for _ in 0..2000 {
+                let (x, z, y) = (
+                    12.0 * next() - 6.0,
+                    14.0 * next() - 7.0,
+                    200.0 * next() - 100.0,
+                );
+                let full = g.ground_under(x, z, y).map(|h| h.height);
+                assert_eq!(g.height_under(x, z, y), full, "at {x} {z} {y}");
+            }
+            for (x, z) in [(f32::NAN, 0.0), (0.0, f32::INFINITY)] {
+                assert_eq!(g.height_under(x, z, 0.0), None);
+            }
+            assert_eq!(
+                g.height_under(0.5, 0.5, f32::NAN),
+                g.ground_under(0.5, 0.5, f32::NAN).map(|h| h.height)
+            );
+        }
+    }
 
     #[test]
     fn flat_slopes_and_steps() {

@@ -163,8 +163,10 @@ pub fn detect_plants(
                     .any(|&c| c)
         })
         .collect();
+    let mut touched = vec![false; n];
     for f in touches {
         contact[f] = true;
+        touched[f] = true;
     }
     // Majority filter over an odd window, shrunk symmetrically at the clip ends.
     let half = window(fps, options.majority_window) / 2;
@@ -198,7 +200,10 @@ pub fn detect_plants(
         }
     }
     let min_len = window(fps, options.min_duration).max(1);
-    merged.retain(|&(a, b)| b - a + 1 >= min_len || a == 0 || b == n - 1);
+    // (A touch-down is as short as the foot was on the ground: one frame at any rate.)
+    merged.retain(|&(a, b)| {
+        b - a + 1 >= min_len || a == 0 || b == n - 1 || touched[a..=b].contains(&true)
+    });
 
     merged
         .into_iter()
@@ -240,17 +245,9 @@ pub fn detect_plants(
 mod tests {
     use super::*;
 
-    /// A foot at 24 fps: coming down at 1.2 m/s, on the floor for one key at `touch`,
-    /// lifting off at 6 m/s, moving over the ground at `ground_speed` m/s.
-    fn one_key_touch(touch: usize, ground_speed: f32) -> FootbaseTrack {
-        let n = 24;
-        let position: Vec<Vec3> = (0..n)
-            .map(|f| {
-                let t = (f as f32 - touch as f32) / 24.0;
-                let y = if t < 0.0 { -1.2 * t } else { 6.0 * t };
-                Vec3::new(0.0, y, ground_speed * t)
-            })
-            .collect();
+    /// A footbase track through `position` (heel and toe at the footbase's height).
+    fn track(position: Vec<Vec3>) -> FootbaseTrack {
+        let n = position.len();
         FootbaseTrack {
             heel_height: position.iter().map(|p| p.y).collect(),
             toe_height: position.iter().map(|p| p.y).collect(),
@@ -259,6 +256,41 @@ mod tests {
             swing_point: position.clone(),
             position,
         }
+    }
+
+    /// A foot at `fps`: coming down at 1.2 m/s, on the floor for one key at `touch`,
+    /// lifting off at 6 m/s, moving over the ground at `ground_speed` m/s.
+    fn one_key_touch_at(fps: f32, touch: usize, ground_speed: f32) -> FootbaseTrack {
+        let n = fps as usize;
+        track(
+            (0..n)
+                .map(|f| {
+                    let t = (f as f32 - touch as f32) / fps;
+                    let y = if t < 0.0 { -1.2 * t } else { 6.0 * t };
+                    Vec3::new(0.0, y, ground_speed * t)
+                })
+                .collect(),
+        )
+    }
+
+    fn one_key_touch(touch: usize, ground_speed: f32) -> FootbaseTrack {
+        one_key_touch_at(24.0, touch, ground_speed)
+    }
+
+    #[test]
+    fn a_touch_down_of_one_frame_is_a_plant_at_60_fps_too() {
+        // (Shorter than the shortest plant kept, two frames at 60 fps.) At 60 fps the
+        // coming down and lifting off are 2 cm and 10 cm a frame.
+        let body = vec![6.0; 60];
+        let plants = detect_plants(
+            &one_key_touch_at(60.0, 30, 0.1),
+            &body,
+            60.0,
+            0.87,
+            &Default::default(),
+        );
+        assert_eq!(plants.len(), 1, "{plants:?}");
+        assert_eq!((plants[0].start, plants[0].end), (30, 30));
     }
 
     #[test]
@@ -294,17 +326,11 @@ mod tests {
         // A 60 fps foot coming down fast and resting: its strike stays where the
         // hysteresis put it.
         let n = 30;
-        let position: Vec<Vec3> = (0..n)
-            .map(|f| Vec3::new(0.0, if f < 10 { 0.5 - 0.05 * f as f32 } else { 0.0 }, 0.0))
-            .collect();
-        let track = FootbaseTrack {
-            heel_height: position.iter().map(|p| p.y).collect(),
-            toe_height: position.iter().map(|p| p.y).collect(),
-            yaw: vec![0.0; n],
-            balance: vec![0.5; n],
-            swing_point: position.clone(),
-            position,
-        };
+        let track = track(
+            (0..n)
+                .map(|f| Vec3::new(0.0, if f < 10 { 0.5 - 0.05 * f as f32 } else { 0.0 }, 0.0))
+                .collect(),
+        );
         let plants = detect_plants(&track, &vec![1.0; n], 60.0, 0.87, &Default::default());
         assert_eq!(plants.len(), 1, "{plants:?}");
         assert_eq!((plants[0].start, plants[0].end), (11, 29));

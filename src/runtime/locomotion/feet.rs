@@ -125,7 +125,7 @@ impl FrameCtx<'_> {
     /// The ground height under `p` (cast from above it), if there is ground.
     #[inline]
     pub(super) fn ground_under(&self, p: Vec3) -> Option<f32> {
-        self.ground.ground_under(p.x, p.z, p.y).map(|h| h.height)
+        self.ground.height_under(p.x, p.z, p.y)
     }
 }
 
@@ -574,6 +574,8 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let swinging =
         |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
     let stride = samples.stride;
+    // The target's velocity along the clip (per second of clip time).
+    let mut clip_velocity = (fb1.position - fb0.position) * ctx.span.fps;
     // (From its last frame on the footstep it lifts off, too.)
     let lifting = leg.planted_prev && samples.stride1 == stride && swinging(&samples.sample1);
     if (!planted && swinging(&samples.sample) || lifting)
@@ -605,8 +607,13 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
                     + (p1 - pm) * u
                     + (2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp) * (u * u)
                     + (3.0 * p0 - pm - 3.0 * p1 + pp) * (u * u * u));
-            if cubic.is_finite() {
+            let slope = 0.5
+                * ((p1 - pm)
+                    + 2.0 * (2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp) * u
+                    + 3.0 * (3.0 * p0 - pm - 3.0 * p1 + pp) * (u * u));
+            if cubic.is_finite() && slope.is_finite() {
                 target.position = cubic;
+                clip_velocity = slope * ctx.span.fps;
             }
         }
     }
@@ -618,7 +625,6 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         let here = foot.out.footbase.position + foot.step;
         foot.blend.offset = here - target.position;
         // Its velocity too: the foot goes on at the speed it had, not the new clip's.
-        let clip_velocity = (fb1.position - fb0.position) * ctx.span.fps;
         let velocity = foot.step / ctx.dt - clip_velocity;
         foot.blend.velocity = if velocity.is_finite() && ctx.dt > 0.0 {
             velocity
