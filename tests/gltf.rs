@@ -19,6 +19,30 @@ fn corpus(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// `scenario` run on `db` with every character's world joints kept, and its figures.
+fn run_with_joints(
+    db: &std::sync::Arc<footfall::db::Database>,
+    scenario: &footfall::sim::Scenario,
+) -> (footfall::sim::Recording, footfall::sim::Summary) {
+    let settings = Default::default();
+    let output = footfall::sim::Output {
+        keep: true,
+        joints: true,
+        ..Default::default()
+    };
+    let (rec, _) = footfall::sim::run(
+        db,
+        scenario,
+        &settings,
+        1,
+        &output,
+        footfall::search::Budget::Unlimited,
+    )
+    .unwrap();
+    let summary = footfall::sim::measure(&rec, scenario, &settings).unwrap();
+    (rec, summary)
+}
+
 #[test]
 fn the_soldier_imports_with_its_legs_units_and_four_animations() {
     let path = corpus("Soldier.glb");
@@ -186,21 +210,7 @@ fn the_robots_controller_feet_are_found_and_driven() {
     );
     let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
     let scenario = footfall::sim::Scenario::read(&scenarios.join("s_curve.json")).unwrap();
-    let settings = Default::default();
-    let (rec, _) = footfall::sim::run(
-        &db,
-        &scenario,
-        &settings,
-        1,
-        &footfall::sim::Output {
-            keep: true,
-            joints: true,
-            ..Default::default()
-        },
-        footfall::search::Budget::Unlimited,
-    )
-    .unwrap();
-    let m = footfall::sim::measure(&rec, &scenario, &settings).unwrap();
+    let (rec, m) = run_with_joints(&db, &scenario);
     let p = &m.posed;
     println!(
         "robot s_curve: contact p99 {:.1} mm, slide {:.2}/{:.2} mm/frame, penetration {:.2} %, bones {:.2} mm",
@@ -921,7 +931,7 @@ fn the_viewer_draws_a_gltf_character_skinned() {
 #[test]
 fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
     use footfall::offline::bake::{BakeConfig, bake_to_bytes};
-    use footfall::sim::{self, Scenario};
+    use footfall::sim::Scenario;
     let config = BakeConfig {
         mirror: true,
         ..Default::default()
@@ -939,21 +949,7 @@ fn a_glb_characters_clips_walk_the_paths_with_feet_on_the_ground() {
     let scenarios = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/scenarios");
     for name in ["straight", "s_curve", "zigzag"] {
         let scenario = Scenario::read(&scenarios.join(format!("{name}.json"))).unwrap();
-        let settings = Default::default();
-        let (rec, _) = sim::run(
-            &db,
-            &scenario,
-            &settings,
-            1,
-            &sim::Output {
-                keep: true,
-                joints: true,
-                ..sim::Output::default()
-            },
-            footfall::search::Budget::Unlimited,
-        )
-        .unwrap();
-        let m = sim::measure(&rec, &scenario, &settings).unwrap();
+        let (rec, m) = run_with_joints(&db, &scenario);
         let p = &m.posed;
         // No joint jumps: the largest second difference of any joint (the clips' own 24 fps
         // keys, played at 60 Hz, reach 8 cm at the toes).
@@ -1105,21 +1101,7 @@ fn the_robot_bakes_its_walk_run_and_idle_and_runs_at_its_own_speed() {
             *p = [p[0] * 2.3, p[1] * 2.3];
         }
     }
-    let settings = Default::default();
-    let (rec, _) = footfall::sim::run(
-        &db,
-        &scenario,
-        &settings,
-        1,
-        &footfall::sim::Output {
-            keep: true,
-            joints: true,
-            ..Default::default()
-        },
-        footfall::search::Budget::Unlimited,
-    )
-    .unwrap();
-    let m = footfall::sim::measure(&rec, &scenario, &settings).unwrap();
+    let (rec, m) = run_with_joints(&db, &scenario);
     let p = &m.posed;
     let running = rec
         .played

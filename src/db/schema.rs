@@ -15,10 +15,9 @@ pub const LOW_BODY: &str = "low_body";
 
 /// The frame tag of frames whose support is not the clip's floor: a foot planted well above
 /// it (standing or stepping on an obstacle, climbing), all feet off the ground for longer
-/// than a stride's flight (a jump; not in a looping clip, whose flights shorter than half its cycle are its gait's),
-/// or a foot lifted over something (stepping over an
-/// obstacle: the bake's `HIGH_STEP_*`). Ground locomotion forbids it by default
-/// (`Settings::forbid_tags`).
+/// than a stride's flight (a jump; in a looping clip, flights shorter than half its cycle
+/// are its gait's), or a foot lifted over something (stepping over an obstacle: the bake's
+/// `HIGH_STEP_*`). Ground locomotion forbids it by default (`Settings::forbid_tags`).
 pub const OFF_FLOOR: &str = "off_floor";
 
 /// A group of feature dimensions normalised together and weighted as one.

@@ -99,15 +99,23 @@ pub fn collect_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
     out.sort();
     out.dedup();
     // An animation of a file that is an input as a whole is baked with it, once.
-    let whole: std::collections::HashSet<PathBuf> = out
+    let split: Vec<_> = out
         .iter()
-        .filter(|p| crate::offline::import::split_animation(p).1.is_none())
-        .filter_map(|p| std::fs::canonicalize(p).ok())
+        .map(|p| crate::offline::import::split_animation(p))
         .collect();
-    out.retain(|p| {
-        let (file, animation) = crate::offline::import::split_animation(p);
-        animation.is_none() || std::fs::canonicalize(file).map_or(true, |f| !whole.contains(&f))
-    });
+    let whole: std::collections::HashSet<PathBuf> = split
+        .iter()
+        .filter(|(_, animation)| animation.is_none())
+        .filter_map(|(file, _)| std::fs::canonicalize(file).ok())
+        .collect();
+    let out: Vec<PathBuf> = out
+        .into_iter()
+        .zip(&split)
+        .filter(|(_, (file, animation))| {
+            animation.is_none() || std::fs::canonicalize(file).map_or(true, |f| !whole.contains(&f))
+        })
+        .map(|(p, _)| p)
+        .collect();
     if out.is_empty() {
         return Err(Error::InvalidArgument(
             "no .bvh, .glb or .gltf files among the inputs".into(),

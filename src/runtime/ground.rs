@@ -207,19 +207,13 @@ mod tests {
             Heightfield::from_fn((0.0, 0.0), 1.0, 4, 4, Interpolation::Nearest, |x, z| x + z);
         let flat = FlatGround { height: 0.25 };
         let grounds: [&dyn Ground; 3] = [&hf, &near, &flat];
-        let mut state = 0x2545_f491_u32;
-        let mut next = || {
-            state ^= state << 13;
-            state ^= state >> 17;
-            state ^= state << 5;
-            state as f32 / u32::MAX as f32
-        };
+        let mut rng = crate::search::sample::XorShift::new(7);
         for g in grounds {
             for _ in 0..2000 {
                 let (x, z, y) = (
-                    12.0 * next() - 6.0,
-                    14.0 * next() - 7.0,
-                    200.0 * next() - 100.0,
+                    12.0 * rng.unit() - 6.0,
+                    14.0 * rng.unit() - 7.0,
+                    200.0 * rng.unit() - 100.0,
                 );
                 let full = g.ground_under(x, z, y).map(|h| h.height);
                 assert_eq!(g.height_under(x, z, y), full, "at {x} {z} {y}");

@@ -150,23 +150,21 @@ pub fn detect_plants(
         Vec3::new(d.x, 0.0, d.z).length() * fps
     };
     let clear = window(fps, options.max_gap) + 1;
-    let touches: Vec<usize> = (1..n.saturating_sub(1))
-        .filter(|&f| {
+    let touched: Vec<bool> = (0..n)
+        .map(|f| {
             let body = body_speed.get(f).copied().unwrap_or(0.0);
-            heights[f] <= heights[f - 1]
+            f > 0
+                && f + 1 < n
+                && heights[f] <= heights[f - 1]
                 && heights[f] <= heights[f + 1]
                 && above(f, heights[f]) < h_on
                 && flat_speed(f - 1, f).min(flat_speed(f, f + 1))
                     < v_on.max(options.relative_speed_on * body)
-                && !contact[f.saturating_sub(clear)..(f + clear + 1).min(n)]
-                    .iter()
-                    .any(|&c| c)
+                && !contact[f.saturating_sub(clear)..(f + clear + 1).min(n)].contains(&true)
         })
         .collect();
-    let mut touched = vec![false; n];
-    for f in touches {
-        contact[f] = true;
-        touched[f] = true;
+    for (c, &t) in contact.iter_mut().zip(&touched) {
+        *c |= t;
     }
     // Majority filter over an odd window, shrunk symmetrically at the clip ends.
     let half = window(fps, options.majority_window) / 2;
@@ -277,32 +275,24 @@ mod tests {
         one_key_touch_at(24.0, touch, ground_speed)
     }
 
+    /// The plants of a human leg's `track` at `fps`, the body moving at `body` m/s.
+    fn plants(track: &FootbaseTrack, fps: f32, body: f32) -> Vec<Plant> {
+        let body = vec![body; track.frames()];
+        detect_plants(track, &body, fps, 0.87, &Default::default())
+    }
+
     #[test]
     fn a_touch_down_of_one_frame_is_a_plant_at_60_fps_too() {
         // (Shorter than the shortest plant kept, two frames at 60 fps.) At 60 fps the
         // coming down and lifting off are 2 cm and 10 cm a frame.
-        let body = vec![6.0; 60];
-        let plants = detect_plants(
-            &one_key_touch_at(60.0, 30, 0.1),
-            &body,
-            60.0,
-            0.87,
-            &Default::default(),
-        );
+        let plants = plants(&one_key_touch_at(60.0, 30, 0.1), 60.0, 6.0);
         assert_eq!(plants.len(), 1, "{plants:?}");
         assert_eq!((plants[0].start, plants[0].end), (30, 30));
     }
 
     #[test]
     fn a_touch_down_of_one_key_is_a_plant() {
-        let body = vec![6.0; 24];
-        let plants = detect_plants(
-            &one_key_touch(11, 0.1),
-            &body,
-            24.0,
-            0.87,
-            &Default::default(),
-        );
+        let plants = plants(&one_key_touch(11, 0.1), 24.0, 6.0);
         assert_eq!(plants.len(), 1, "{plants:?}");
         assert_eq!((plants[0].start, plants[0].end), (11, 11));
     }
@@ -310,14 +300,7 @@ mod tests {
     #[test]
     fn a_swing_brushing_the_floor_is_not_a_plant() {
         // The foot passes the floor at twice the body's speed.
-        let body = vec![6.0; 24];
-        let plants = detect_plants(
-            &one_key_touch(11, 12.0),
-            &body,
-            24.0,
-            0.87,
-            &Default::default(),
-        );
+        let plants = plants(&one_key_touch(11, 12.0), 24.0, 6.0);
         assert!(plants.is_empty(), "{plants:?}");
     }
 
@@ -331,7 +314,7 @@ mod tests {
                 .map(|f| Vec3::new(0.0, if f < 10 { 0.5 - 0.05 * f as f32 } else { 0.0 }, 0.0))
                 .collect(),
         );
-        let plants = detect_plants(&track, &vec![1.0; n], 60.0, 0.87, &Default::default());
+        let plants = plants(&track, 60.0, 1.0);
         assert_eq!(plants.len(), 1, "{plants:?}");
         assert_eq!((plants[0].start, plants[0].end), (11, 29));
     }

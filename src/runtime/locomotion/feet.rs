@@ -578,7 +578,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let mut clip_velocity = (fb1.position - fb0.position) * ctx.span.fps;
     // (From its last frame on the footstep it lifts off, too.)
     let lifting = leg.planted_prev && samples.stride1 == stride && swinging(&samples.sample1);
-    if (!planted && swinging(&samples.sample) || lifting)
+    if (!planted || lifting)
         && samples.u > 1e-4
         && g1 == g0 + 1
         && g0 > ctx.span.first
@@ -594,7 +594,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         } else {
             (before.flags & sflags::PLANTED_NEXT != 0).then_some(foot.prev.position)
         };
-        let pp = if sp == stride && samples.stride1 == stride {
+        let pp = if sp == stride {
             Some(at(&after).position)
         } else {
             (after.flags & sflags::PLANTED_PREV != 0).then_some(foot.next.position)
@@ -602,15 +602,12 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         if let (Some(pm), Some(pp)) = (pm, pp) {
             let (p0, p1) = (fb0.position, fb1.position);
             let u = samples.u;
-            let cubic = 0.5
-                * (2.0 * p0
-                    + (p1 - pm) * u
-                    + (2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp) * (u * u)
-                    + (3.0 * p0 - pm - 3.0 * p1 + pp) * (u * u * u));
-            let slope = 0.5
-                * ((p1 - pm)
-                    + 2.0 * (2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp) * u
-                    + 3.0 * (3.0 * p0 - pm - 3.0 * p1 + pp) * (u * u));
+            // Catmull-Rom: 0.5 (2 p0 + a u + b u² + c u³), and its slope in u.
+            let a = p1 - pm;
+            let b = 2.0 * pm - 5.0 * p0 + 4.0 * p1 - pp;
+            let c = 3.0 * p0 - pm - 3.0 * p1 + pp;
+            let cubic = 0.5 * (2.0 * p0 + a * u + b * (u * u) + c * (u * u * u));
+            let slope = 0.5 * (a + 2.0 * b * u + 3.0 * c * (u * u));
             if cubic.is_finite() && slope.is_finite() {
                 target.position = cubic;
                 clip_velocity = slope * ctx.span.fps;
