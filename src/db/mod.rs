@@ -787,8 +787,8 @@ impl Database {
             [..c.pose_length.get() as usize];
         let rot = &data[frame * joints * 8..(frame + 1) * joints * 8];
         for (j, r) in rot.chunks_exact(8).enumerate() {
-            let v = [0, 2, 4, 6].map(|k| i16::from_le_bytes([r[k], r[k + 1]]));
-            rotations[j] = format::dequantise(v);
+            let at = |k: usize| i16::from_le_bytes([r[k], r[k + 1]]);
+            rotations[j] = format::dequantise([at(0), at(2), at(4), at(6)]);
             translations[j] = glam::Vec3::from(skel.joints[j].offset);
         }
         let count = skel.translated_joints().count();

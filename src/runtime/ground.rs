@@ -119,16 +119,15 @@ impl Heightfield {
     /// corner heights.
     #[inline]
     fn cell_at(&self, gx: f32, gz: f32) -> (f32, f32, [f32; 4]) {
+        // Grid coordinates are clamped to be non-negative, so truncation is their floor
+        // (and NaN becomes 0 either way).
         let (i, j) = (
-            (gx.floor() as usize).min(self.nx - 2),
-            (gz.floor() as usize).min(self.nz - 2),
+            (gx as usize).min(self.nx - 2),
+            (gz as usize).min(self.nz - 2),
         );
-        let corners = [
-            self.h(i, j),
-            self.h(i + 1, j),
-            self.h(i, j + 1),
-            self.h(i + 1, j + 1),
-        ];
+        let nx = self.nx;
+        let cell = &self.heights[j * nx + i..][..nx + 2];
+        let corners = [cell[0], cell[1], cell[nx], cell[nx + 1]];
         (gx - i as f32, gz - j as f32, corners)
     }
 
