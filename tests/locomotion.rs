@@ -150,10 +150,11 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 13.6 when last measured, against the baseline's 18.2;
-/// 19.7 before a swing's cubic ran up to its footsteps, and 18.8, 34 and 79 in earlier
-/// passes; the docs' table sums its rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 15.0;
+/// and database (a regression guard: 12.8 when last measured, against the baseline's 18.2;
+/// 13.6 before a swing's yaw and position were anchored to its footsteps, 19.7 before its
+/// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
+/// rounded figures).
+const POPS_SUMMED_AT_MOST: f64 = 14.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -740,5 +741,91 @@ fn ground_far_above_is_walked_on() {
         if f.planted {
             assert!((lowest - 100.0).abs() < 0.01, "planted foot at {lowest}");
         }
+    }
+}
+
+/// A foot leaves its footstep turning and moving as the clip's foot does: the clips' feet
+/// pivot on the ground before they lift off (and after they strike), which a foot planted
+/// exactly on its footstep does not, and the swing rebuilt from the clip used to start
+/// turned by the whole pivot — the foot snapped round by up to 0.17 rad in two frames
+/// (LAFAN1 walking backwards, the dog, Bandai strafing). Measured on the footbase after IK:
+/// the second difference of its yaw and of its horizontal position over the first frames
+/// of every swing, against the clip's own footbase (the baseline) on the same scenario.
+#[test]
+fn a_foot_leaves_its_footstep_as_the_clip_does() {
+    fn lift_off_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> (Vec<f32>, Vec<f32>) {
+        let settings = Settings {
+            mode,
+            ..Settings::default()
+        };
+        let lib = LocomotionData::new(db.clone()).unwrap();
+        let goals = sc.goals().unwrap();
+        let mut crowd = Crowd::new(lib, settings, 1, goals.len()).unwrap();
+        for g in goals {
+            crowd.spawn(g).unwrap();
+        }
+        let ground = sc.build_ground();
+        // Per character and foot, every frame's footbase and whether it is planted.
+        let mut tracks: Vec<Vec<(footfall::anim::stride::Footstep, bool)>> = Vec::new();
+        for _ in 0..sc.frames() {
+            crowd.update(sc.dt, ground.as_ref(), Budget::Unlimited);
+            let mut k = 0;
+            for &id in crowd.ids() {
+                for f in crowd.feet(id).unwrap() {
+                    if tracks.len() <= k {
+                        tracks.push(Vec::new());
+                    }
+                    tracks[k].push((f.footbase, f.planted));
+                    k += 1;
+                }
+            }
+        }
+        let wrap = footfall::anim::rotation::wrap_angle;
+        let (mut yaw, mut position) = (Vec::new(), Vec::new());
+        for t in &tracks {
+            let mut air = 0;
+            for f in 1..t.len().saturating_sub(1) {
+                air = if t[f].1 { 0 } else { air + 1 };
+                if !(1..=3).contains(&air) {
+                    continue;
+                }
+                let (a, b, c) = (t[f - 1].0, t[f].0, t[f + 1].0);
+                yaw.push(wrap(wrap(c.yaw - b.yaw) - wrap(b.yaw - a.yaw)).abs());
+                let d = c.position - 2.0 * b.position + a.position;
+                position.push(Vec3::new(d.x, 0.0, d.z).length());
+            }
+        }
+        (yaw, position)
+    }
+    fn p95(mut v: Vec<f32>) -> f32 {
+        v.sort_by(f32::total_cmp);
+        v[(v.len() - 1) * 95 / 100]
+    }
+    for (label, db, name) in [
+        ("lafan1", lafan1(), "backwards_curve"),
+        ("bandai", human(), "strafe_target"),
+        ("dog", dog(), "dog_curvy"),
+    ] {
+        let sc = scenario(name);
+        let (yaw, position) = lift_off_jerks(db, &sc, Mode::Retargeted);
+        let (base_yaw, base_position) = lift_off_jerks(db, &sc, Mode::Baseline);
+        assert!(
+            yaw.len() > 50,
+            "{label} {name}: {} lift-off frames",
+            yaw.len()
+        );
+        let (y, by) = (p95(yaw), p95(base_yaw));
+        let (p, bp) = (p95(position) * 1e3, p95(base_position) * 1e3);
+        println!(
+            "{label} {name}: lift-off yaw second difference p95 {y:.4} rad (clip {by:.4}), position {p:.2} mm (clip {bp:.2})"
+        );
+        assert!(
+            y <= (2.5 * by).max(0.02),
+            "{label} {name}: the foot turns off its footstep with a p95 yaw jerk of {y:.4} rad, the clip's {by:.4}"
+        );
+        assert!(
+            p <= 1.5 * bp + 2.0,
+            "{label} {name}: the foot moves off its footstep with a p95 jerk of {p:.2} mm, the clip's {bp:.2}"
+        );
     }
 }

@@ -476,6 +476,68 @@ fn swing_left(ctx: &FrameCtx, rec: &crate::db::format::StrideRecord) -> f32 {
     (rec.events[2].get() - now) / ctx.span.fps
 }
 
+/// A clip's foot turns and shifts on the ground before it lifts off and after it strikes
+/// (a heel or toe pivot; a footstep is where the foot rests on average), which a foot
+/// planted exactly on its footstep does not: a swing rebuilt from the clip's stride would
+/// start and end that far off its footsteps, a jump. The gaps are those of the clip's
+/// planted frames next to the swing (its last frame on the footstep it leaves and its first
+/// on the one it lands on) rebuilt between the foot's footsteps; faded across the swing,
+/// they make the foot leave its footstep and reach the next one as the clip's does.
+struct SwingAnchors {
+    /// The planted frames either side of the swing (global).
+    off: f32,
+    strike: f32,
+    /// The footsteps less the rebuilt frames there (horizontal position, yaw).
+    lift: Footstep,
+    land: Footstep,
+}
+
+impl SwingAnchors {
+    /// The correction at global frame `g` of the swing.
+    fn at(&self, g: f32) -> Footstep {
+        let x = ((g - self.off) / (self.strike - self.off)).clamp(0.0, 1.0);
+        let c = lerp_footstep(self.lift, self.land, x * x * (3.0 - 2.0 * x));
+        if c.position.is_finite() && c.yaw.is_finite() {
+            c
+        } else {
+            Footstep::default()
+        }
+    }
+}
+
+/// The anchors of the swing of stride `stride` of leg `leg` (none when a planted frame next
+/// to it lies outside the playing clip).
+fn swing_anchors(ctx: &FrameCtx, leg: usize, stride: usize, foot: &Foot) -> Option<SwingAnchors> {
+    let rec = ctx.lib.stride(stride);
+    let [_, off, strike, _] = rec.events.map(|e| e.get());
+    let (off, strike) = (off.floor(), strike.ceil());
+    let span = &ctx.span;
+    let inside = |g: f32| g >= span.first as f32 && g < (span.first + span.frames) as f32;
+    if !(strike > off && inside(off) && inside(strike)) {
+        return None;
+    }
+    // (A planted frame may belong to the stride before or after, on the same footstep: its
+    // offset from it is taken in this stride's frame.)
+    let gap = |g: f32, to: &Footstep, progression: f32| -> Option<Footstep> {
+        let (_, mut s) = read_sample(ctx.lib, leg, g as usize);
+        if s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0 {
+            return None;
+        }
+        s.progression = progression;
+        let d = to.position - rebuild_footbase(&foot.prev, &foot.next, &s).position;
+        Some(Footstep {
+            position: Vec3::new(d.x, 0.0, d.z),
+            yaw: -s.rotation_offset,
+        })
+    };
+    Some(SwingAnchors {
+        off,
+        strike,
+        lift: gap(off, &foot.prev, 0.0)?,
+        land: gap(strike, &foot.next, 1.0)?,
+    })
+}
+
 /// Stride retargeting: the footbase between the previous footstep and the next, rebuilt
 /// from the clip's trajectory samples (step height scaled with the stride-length ratio);
 /// a planted foot is exactly its footstep. Sets the foot's target, planted state and
@@ -527,7 +589,16 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.blend.velocity.x = 0.0;
         foot.blend.velocity.z = 0.0;
     }
-    let at = |s: &TrajectorySample| -> Footstep {
+    let (g0, g1, _) = ctx.span.frames_at(ctx.pb.time);
+    let on = sflags::PLANTED_PREV | sflags::PLANTED_NEXT;
+    let anchors = (samples.sample.flags & samples.sample1.flags & on == 0)
+        .then(|| swing_anchors(ctx, k, samples.stride, foot))
+        .flatten();
+    // A frame's footbase (`g`: its global frame, counted on past a looping clip's seam): a
+    // planted one is its footstep; a swinging one is rebuilt between the footsteps (step
+    // height scaled with the stride-length ratio), anchored to them at the swing's ends,
+    // never below the ground.
+    let at = |s: &TrajectorySample, g: usize| -> Footstep {
         if s.flags & sflags::PLANTED_PREV != 0 {
             return foot.prev;
         }
@@ -547,6 +618,11 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             s.offset.y *= 1.0 + (ratio - 1.0) * gain;
         }
         let mut fb = rebuild_footbase(&foot.prev, &foot.next, &s);
+        if let Some(a) = &anchors {
+            let c = a.at(g as f32);
+            fb.position += c.position;
+            fb.yaw += c.yaw;
+        }
         if let Some(g) = ctx.ground_under(fb.position) {
             fb.position.y = fb.position.y.max(g);
         }
@@ -554,9 +630,12 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     };
     // The footbase at both neighbouring frames, blended: the next frame's sample is in the
     // same stride, or starts the next one on the footstep this one lands on.
-    let fb0 = at(&samples.sample);
+    let fb0 = at(&samples.sample, g0);
     let fb1 = if samples.one_stride() {
-        at(&samples.sample1)
+        at(
+            &samples.sample1,
+            if g1 < g0 { g1 + ctx.span.frames } else { g1 },
+        )
     } else if samples.sample1.flags & sflags::PLANTED_PREV != 0 {
         foot.next
     } else {
@@ -570,7 +649,6 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // In the air, between clip frames, a cubic through the frames either side (up to the
     // footsteps it lifts off and lands on): a clip at 30 fps played at 60 Hz turns its
     // foot's velocity at every clip frame otherwise.
-    let (g0, g1, _) = ctx.span.frames_at(ctx.pb.time);
     let swinging =
         |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
     let stride = samples.stride;
@@ -590,12 +668,12 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         // A frame of the stride before is on the footstep this swing left; one of the
         // stride after, on the footstep it lands on.
         let pm = if sm == stride {
-            Some(at(&before).position)
+            Some(at(&before, g0 - 1).position)
         } else {
             (before.flags & sflags::PLANTED_NEXT != 0).then_some(foot.prev.position)
         };
         let pp = if sp == stride {
-            Some(at(&after).position)
+            Some(at(&after, g1 + 1).position)
         } else {
             (after.flags & sflags::PLANTED_PREV != 0).then_some(foot.next.position)
         };
