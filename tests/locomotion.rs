@@ -750,7 +750,8 @@ fn ground_far_above_is_walked_on() {
 /// turned by the whole pivot — the foot snapped round by up to 0.17 rad in two frames
 /// (LAFAN1 walking backwards, the dog, Bandai strafing). Measured on the footbase after IK:
 /// the second difference of its yaw and of its horizontal position over the first frames
-/// of every swing, against the clip's own footbase (the baseline) on the same scenario.
+/// of every swing (95th percentiles within 0.03 rad, 0.08 to 0.17 before, and 20 mm), the
+/// clip's own footbase (the baseline) on the same scenario printed beside it.
 #[test]
 fn a_foot_leaves_its_footstep_as_the_clip_does() {
     fn lift_off_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> (Vec<f32>, Vec<f32>) {
@@ -819,12 +820,13 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
         println!(
             "{label} {name}: lift-off yaw second difference p95 {y:.4} rad (clip {by:.4}), position {p:.2} mm (clip {bp:.2})"
         );
+        // (Against a fixed bound: the baseline picks its own clips, whose pivots vary.)
         assert!(
-            y <= (2.5 * by).max(0.02),
+            y <= 0.03,
             "{label} {name}: the foot turns off its footstep with a p95 yaw jerk of {y:.4} rad, the clip's {by:.4}"
         );
         assert!(
-            p <= 1.5 * bp + 2.0,
+            p <= 20.0,
             "{label} {name}: the foot moves off its footstep with a p95 jerk of {p:.2} mm, the clip's {bp:.2}"
         );
     }

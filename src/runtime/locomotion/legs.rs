@@ -336,24 +336,11 @@ pub(super) fn solve_leg(
     // side it last clearly bent to takes over, wholly once the knee is straight or bent
     // slightly backwards (a capture's hyperextended knee at the strike). Only a clear bend
     // moves that side, so the noise never feeds back into it.
-    let thigh = (k - h).length();
+    let threshold = KNEE_PLANE_BEND * (k - h).length();
+    let axis = (goal.position - h).normalize_or(-Vec3::Y);
     let animated = knee_bend(h, k, a);
-    let last = ctx.facing * foot.knee_side;
-    let len = animated.length();
-    let dir = if len > 0.0 {
-        animated / len
-    } else {
-        Vec3::ZERO
-    };
-    // (A bend against the remembered side counts only once it is large: a knee that
-    // really bends the other way, after a straight stretch, takes over again.)
-    let threshold = KNEE_PLANE_BEND * thigh;
-    let clear = if last != Vec3::ZERO && dir.dot(last) < 0.0 && len < 2.0 * threshold {
-        0.0
-    } else {
-        (len / threshold).min(1.0)
-    };
-    let bend = dir * clear + last * (1.0 - clear);
+    let (bend, clear) = knee_plane(animated, ctx.facing * foot.knee_side, threshold, axis);
+    let dir = animated.normalize_or_zero();
     if clear >= 1.0 && dir.is_finite() {
         foot.knee_side = ctx.facing.inverse() * dir;
     }
@@ -373,7 +360,101 @@ pub(super) fn solve_leg(
     }
 }
 
+/// The side the knee bends to (the knee plane's normal within it, a unit vector) and how
+/// clearly the animated knee says so (`clear`, 0 to 1, 1 once it bends by `threshold`):
+/// the animated knee's side (`animated`, its offset from the hip-ankle line) while clearly
+/// bent, turning toward the side it last clearly bent to (`last`) as it straightens. A
+/// bend against `last` counts only as it grows large, from one to two thresholds: a knee
+/// that really bends the other way, after a straight stretch, takes over again. Both
+/// weights change continuously, so the side never flips in a frame.
+fn knee_plane(animated: Vec3, last: Vec3, threshold: f32, axis: Vec3) -> (Vec3, f32) {
+    let len = animated.length();
+    let dir = if len > 0.0 {
+        animated / len
+    } else {
+        Vec3::ZERO
+    };
+    let opposed = if last == Vec3::ZERO {
+        0.0
+    } else {
+        (-dir.dot(last)).clamp(0.0, 1.0)
+    };
+    let large = ((len - threshold) / threshold).clamp(0.0, 1.0);
+    let clear = (len / threshold).min(1.0) * (1.0 - opposed * (1.0 - large));
+    let clear = if clear.is_finite() { clear } else { 0.0 };
+    (turn_side(last, dir, clear, axis), clear)
+}
+
+/// The knee's side `from` turned toward `to` by the fraction `x` of the angle between them
+/// about `axis` (the hip-target line), so the side sweeps round the leg instead of passing
+/// through nothing when the two are opposite. A zero `from` gives `to`, a zero `to` `from`.
+fn turn_side(from: Vec3, to: Vec3, x: f32, axis: Vec3) -> Vec3 {
+    let flat = |v: Vec3| (v - axis * v.dot(axis)).normalize_or_zero();
+    let (f, t) = (flat(from), flat(to));
+    if f == Vec3::ZERO {
+        return to;
+    }
+    if t == Vec3::ZERO {
+        return from;
+    }
+    let angle = axis.dot(f.cross(t)).atan2(f.dot(t));
+    let turned = Quat::from_axis_angle(axis, angle * x.clamp(0.0, 1.0)) * f;
+    if turned.is_finite() { turned } else { from }
+}
+
 /// The heel and toe sole points of leg `leg` in the posed skeleton (world).
 pub(super) fn sole_points(ctx: &FrameCtx, pose: &PoseBuffers, leg: usize) -> [Vec3; 2] {
     ctx.rig.soles[leg].map(|(j, offset)| pose.world[j] + pose.world_rot[j] * offset)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// As the animated knee's side sweeps from the remembered side round to (almost) the
+    /// opposite one, either way, at any bend, the knee plane turns by little per step: it
+    /// never flips. (The remembered side used to drop out at once when the animated one
+    /// crossed the perpendicular: the knee jumped 11 cm sideways in a frame.) Only at the
+    /// exact opposite is the way round undecided, for bends between one and two thresholds.
+    #[test]
+    fn the_knee_plane_turns_continuously() {
+        let axis = -Vec3::Y;
+        let last = Vec3::Z;
+        let threshold = 0.04;
+        let lens = [0.2, 0.5, 0.9, 1.2, 1.5, 1.9, 2.5, 4.0].map(|x| x * threshold);
+        for (len, way) in lens.into_iter().flat_map(|l| [(l, 1.0), (l, -1.0)]) {
+            let mut before: Option<Vec3> = None;
+            for step in 0..360 {
+                let a = way * std::f32::consts::PI * step as f32 / 360.0;
+                let animated = Quat::from_axis_angle(axis, a) * Vec3::Z * len;
+                let (bend, clear) = knee_plane(animated, last, threshold, axis);
+                assert!((0.0..=1.0).contains(&clear) && bend.is_finite());
+                assert!((bend.length() - 1.0).abs() < 1e-4 && bend.dot(axis).abs() < 1e-4);
+                if let Some(b) = before {
+                    let turn = b.angle_between(bend);
+                    assert!(
+                        turn < 0.05,
+                        "len {len}, at {a} rad: the plane turns {turn} rad in a step"
+                    );
+                }
+                before = Some(bend);
+            }
+        }
+    }
+
+    /// A small bend against the remembered side is noise: the plane stays; a large one
+    /// takes over; a clear bend along any side is that side.
+    #[test]
+    fn the_knee_plane_keeps_its_side_against_noise() {
+        let (axis, last, t) = (-Vec3::Y, Vec3::Z, 0.04);
+        let (b, c) = knee_plane(-Vec3::Z * 0.5 * t, last, t, axis);
+        assert!(b.distance(last) < 1e-5 && c == 0.0);
+        let (b, c) = knee_plane(-Vec3::Z * 3.0 * t, last, t, axis);
+        assert!(b.distance(-Vec3::Z) < 1e-4 && c == 1.0);
+        let (b, c) = knee_plane(Vec3::X * 2.0 * t, last, t, axis);
+        assert!(b.distance(Vec3::X) < 1e-4 && c == 1.0);
+        // With nothing remembered, the animated side, however small.
+        let (b, _) = knee_plane(Vec3::X * 0.1 * t, Vec3::ZERO, t, axis);
+        assert!(b.normalize().distance(Vec3::X) < 1e-4);
+    }
 }

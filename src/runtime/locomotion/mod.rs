@@ -363,3 +363,49 @@ impl Default for Settings {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A field out of its range is an error that names it; the defaults pass.
+    #[test]
+    fn settings_are_checked_field_by_field() {
+        assert!(Settings::default().validate().is_ok());
+        let bad: [(&str, Settings); 4] = [
+            (
+                "prediction_follow_speed",
+                Settings {
+                    prediction_follow_speed: -0.1,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "blend_halflife",
+                Settings {
+                    blend_halflife: f32::NAN,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "stop_radius",
+                Settings {
+                    stop_radius: -1.0,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "min_speed_scale",
+                Settings {
+                    min_speed_scale: 2.0,
+                    max_speed_scale: 1.0,
+                    ..Settings::default()
+                },
+            ),
+        ];
+        for (field, s) in bad {
+            let e = s.validate().expect_err(field).to_string();
+            assert!(e.contains(field), "{field}: {e}");
+        }
+    }
+}
