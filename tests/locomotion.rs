@@ -150,11 +150,11 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 12.8 when last measured, against the baseline's 18.2;
+/// and database (a regression guard: 12.3 when last measured, against the baseline's 16.6;
 /// 13.6 before a swing's yaw and position were anchored to its footsteps, 19.7 before its
 /// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
 /// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 14.0;
+const POPS_SUMMED_AT_MOST: f64 = 13.5;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -164,9 +164,9 @@ const POPS_SUMMED_AT_MOST: f64 = 14.0;
 /// foot-frames), landings are on the ground under them (p99 within 1 cm), transitions
 /// stay rare (at most 1/s on steady paths, 1.5/s on any), every character told to stop
 /// arrives (within 2 cm, every foot planted on the ground), footstep prediction is within
-/// 3 cm on average, and pops summed over the runs stay within [`POPS_SUMMED_AT_MOST`].
-/// Pops against the baseline and the prediction's 95th percentile are printed, met or not
-/// (see docs/locomotion.md).
+/// 3 cm on average and 8 cm at the 95th percentile, and pops summed over the runs stay
+/// within [`POPS_SUMMED_AT_MOST`]. Pops against the baseline are printed, met or not (see
+/// docs/locomotion.md).
 #[test]
 fn every_scenario_retargeted_against_baseline() {
     let mut failures = Vec::new();
@@ -237,6 +237,10 @@ fn every_scenario_retargeted_against_baseline() {
             check(
                 r.prediction_mean_m <= 0.03,
                 format!("prediction mean {} m", r.prediction_mean_m),
+            );
+            check(
+                r.prediction_p95_m <= 0.08,
+                format!("prediction p95 {} m", r.prediction_p95_m),
             );
             let most = if STEADY.contains(name) { 1.0 } else { 1.5 };
             check(

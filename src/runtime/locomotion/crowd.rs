@@ -852,6 +852,7 @@ impl Crowd {
                         pb.frame = best.frame;
                         pb.ended = false;
                         body.transitioned = !body.fresh;
+                        body.first_pick = body.fresh;
                         stats.transitions += usize::from(!body.fresh);
                         ss.transitions += u32::from(!body.fresh);
                         ss.dwell = 0.0;

@@ -137,8 +137,13 @@ pub(super) fn advance(
     let remaining = goal.path.remaining(body.s);
     let (h0, h1, hu) = span.frames_at(t);
     let clip_speed = interp(lib.db.speed(), h0, h1, hu);
-    if !body.clip_speed.value.is_finite() {
-        body.clip_speed.value = clip_speed;
+    // (After the first pick the speed control starts where it wants to be.)
+    let first = std::mem::take(&mut body.first_pick);
+    if !body.clip_speed.value.is_finite() || first {
+        body.clip_speed = Spring {
+            value: clip_speed,
+            velocity: 0.0,
+        };
     }
     body.clip_speed
         .update(clip_speed, settings.scale_halflife * 2.0, dt);
@@ -169,14 +174,24 @@ pub(super) fn advance(
         let turn = (wrap_angle(b - a).abs() / std::f32::consts::PI).min(1.0);
         k_goal *= 1.0 - settings.corner_slowdown * turn;
     }
+    if first {
+        body.scale = Spring {
+            value: k_goal,
+            velocity: 0.0,
+        };
+    }
     body.scale.update(k_goal, settings.scale_halflife, dt);
     // The scale changes only when a foot plants (or by much): a foot in the air then lands
-    // where it was predicted to at lift-off.
+    // where it was predicted to at lift-off. Braking for a goal with no stopping clip to
+    // take it there, it follows at once (the last steps shorten as the body slows).
+    let braking = want < goal.speed && goal.stop_at_end && !lib.has_stops;
     let planted_bits = |f: usize| (lib.db.frame_flags()[f] >> frame_flags::PLANTED_SHIFT) & 0xff;
     let all_planted = planted_bits(pb.frame as usize) == (1u32 << lib.legs) - 1;
     let new_plant = planted_bits(pb.frame as usize) & !planted_bits(g0) != 0;
     if new_plant
         || body.fresh
+        || first
+        || braking
         || !body.held_scale.is_finite()
         || (body.scale.value - body.held_scale).abs() > 0.25
     {

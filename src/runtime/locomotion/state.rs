@@ -40,6 +40,9 @@ pub(super) struct Body {
     pub(super) clip_speed: Spring<f32>,
     /// The root-motion scale used this frame.
     pub(super) scale_now: f32,
+    /// The first clip was picked: the speed control starts at the scale it asks for
+    /// (not at 1, which a first step would otherwise leave in mid-stride).
+    pub(super) first_pick: bool,
     /// How far the pelvis is lowered so every IK target stays in reach.
     pub(super) drop: Spring<f32>,
     /// Stopped at the end of its path (holds its pose).
