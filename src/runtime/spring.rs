@@ -140,11 +140,18 @@ impl<T: Settle + PartialEq> Spring<T> {
     /// stays exactly at rest.
     #[inline]
     pub fn decay(&mut self, d: &Decay) {
+        self.decay_to_rest(d, SETTLED_VALUE.sqrt(), SETTLED_VELOCITY.sqrt());
+    }
+
+    /// [`Spring::decay`], at rest once the value is within `value` and the velocity within
+    /// `velocity` (per second) of zero.
+    #[inline]
+    pub fn decay_to_rest(&mut self, d: &Decay, value: f32, velocity: f32) {
         if d.dt == 0.0 || (self.value == T::ZERO && self.velocity == T::ZERO) {
             return;
         }
         (self.value, self.velocity) = step(self.value, self.velocity, T::ZERO, d.y, d.e, d.dt);
-        if self.value.below(SETTLED_VALUE) && self.velocity.below(SETTLED_VELOCITY) {
+        if self.value.below(value * value) && self.velocity.below(velocity * velocity) {
             self.value = T::ZERO;
             self.velocity = T::ZERO;
         }
@@ -309,5 +316,34 @@ mod tests {
         assert_eq!(v.value, Vec3::Y);
         assert_eq!(i, Inertializer::default());
         assert_eq!(o, Spring::default());
+    }
+
+    /// A decay with a coarser rest reaches exactly zero sooner, from within its bounds and
+    /// never before (a value or velocity above them keeps it going).
+    #[test]
+    fn a_coarser_rest_is_reached_sooner() {
+        let decay = Decay::new(0.08, 1.0 / 60.0);
+        let start = Spring {
+            value: Vec3::new(0.2, -0.1, 0.05),
+            velocity: Vec3::new(1.0, 0.0, 0.0),
+        };
+        let frames = |value: f32, velocity: f32| {
+            let mut s = start;
+            for n in 1..10_000 {
+                let before = s;
+                s.decay_to_rest(&decay, value, velocity);
+                if s == Spring::default() {
+                    // The step that came to rest stepped into the bounds.
+                    let mut probe = before;
+                    probe.decay(&decay);
+                    assert!(probe.value.length() < value && probe.velocity.length() < velocity);
+                    return n;
+                }
+            }
+            panic!("never at rest");
+        };
+        let (fine, coarse) = (frames(1e-7, 1e-6), frames(1e-4, 1e-3));
+        assert!(coarse < fine, "{coarse} frames against {fine}");
+        assert!(coarse * 3 < fine * 2, "{coarse} frames against {fine}");
     }
 }

@@ -10,6 +10,15 @@ use crate::anim::fk::pose_to_model;
 use crate::anim::rotation::yaw_quat;
 use crate::runtime::spring::{Decay, Spring};
 
+/// A transition's pose offset is at rest (exactly zero) once within this of it: 0.1 mm of
+/// translation, 0.1 mrad of rotation (0.1 mm a metre from the joint), too little to see. A
+/// character stops blending when every offset is at rest; decaying to a tenth of a
+/// micrometre (the springs' own rest) had kept 61 % of a crowd's characters blending, each
+/// at three times the cost of a pose that is not.
+const OFFSET_AT_REST: f32 = 1e-4;
+/// ... and barely moving: 1 mm/s, 1 mrad/s.
+const OFFSET_VELOCITY_AT_REST: f32 = 1e-3;
+
 /// The rotation taking `to` to `from`, as a scaled axis-angle vector (the shortest way).
 #[inline]
 fn rotation_offset(from: Quat, to: Quat) -> Vec3 {
@@ -220,8 +229,8 @@ pub(super) fn sample_pose(
     for &j in order {
         let (r, p) = (&mut pose.rot_offsets[j], &mut pose.pos_offsets[j]);
         if !(transitioned && same_family) {
-            r.decay(decay);
-            p.decay(decay);
+            r.decay_to_rest(decay, OFFSET_AT_REST, OFFSET_VELOCITY_AT_REST);
+            p.decay_to_rest(decay, OFFSET_AT_REST, OFFSET_VELOCITY_AT_REST);
         }
         active |= r.value != Vec3::ZERO || p.value != Vec3::ZERO;
         let offset = |q: Quat| {
