@@ -238,6 +238,8 @@ fn every_scenario_retargeted_against_baseline() {
                 r.prediction_mean_m <= 0.03,
                 format!("prediction mean {} m", r.prediction_mean_m),
             );
+            let predicted: usize = r.characters.iter().map(|c| c.predicted).sum();
+            check(predicted > 4, format!("{predicted} predicted landings"));
             check(
                 r.prediction_p95_m <= 0.08,
                 format!("prediction p95 {} m", r.prediction_p95_m),
@@ -753,12 +755,14 @@ fn ground_far_above_is_walked_on() {
 /// exactly on its footstep does not, and the swing rebuilt from the clip used to start
 /// turned by the whole pivot — the foot snapped round by up to 0.17 rad in two frames
 /// (LAFAN1 walking backwards, the dog, Bandai strafing). Measured on the footbase after IK:
-/// the second difference of its yaw and of its horizontal position over the first frames
-/// of every swing (95th percentiles within 0.03 rad, 0.08 to 0.17 before, and 20 mm), the
+/// the second difference of its yaw and of its horizontal position over the first three
+/// frames of every swing between two plants (95th percentiles within 0.03 rad, 0.08 to
+/// 0.17 before, and 20 mm) and over its last three (within 0.04 rad: 0.031 on LAFAN1
+/// backwards, the clip's own 0.008 — the landing is not yet as smooth as the clip's), the
 /// clip's own footbase (the baseline) on the same scenario printed beside it.
 #[test]
 fn a_foot_leaves_its_footstep_as_the_clip_does() {
-    fn lift_off_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> (Vec<f32>, Vec<f32>) {
+    fn swing_end_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> [(Vec<f32>, Vec<f32>); 2] {
         let settings = Settings {
             mode,
             ..Settings::default()
@@ -786,21 +790,36 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
             }
         }
         let wrap = footfall::anim::rotation::wrap_angle;
-        let (mut yaw, mut position) = (Vec::new(), Vec::new());
+        // Per end of a swing (lift-off, landing), the jerks of its three frames there.
+        let mut ends = [(Vec::new(), Vec::new()), (Vec::new(), Vec::new())];
         for t in &tracks {
-            let mut air = 0;
-            for f in 1..t.len().saturating_sub(1) {
-                air = if t[f].1 { 0 } else { air + 1 };
-                if !(1..=3).contains(&air) {
+            // Swings between two planted frames (not one the foot was placed in at spawn).
+            let mut f = 1;
+            while f + 1 < t.len() {
+                if !t[f - 1].1 || t[f].1 {
+                    f += 1;
                     continue;
                 }
-                let (a, b, c) = (t[f - 1].0, t[f].0, t[f + 1].0);
-                yaw.push(wrap(wrap(c.yaw - b.yaw) - wrap(b.yaw - a.yaw)).abs());
-                let d = c.position - 2.0 * b.position + a.position;
-                position.push(Vec3::new(d.x, 0.0, d.z).length());
+                let start = f;
+                while f < t.len() && !t[f].1 {
+                    f += 1;
+                }
+                if f == t.len() || f - start < 6 {
+                    continue;
+                }
+                for (end, frames) in [(0, start..start + 3), (1, f - 3..f)] {
+                    for g in frames {
+                        let (a, b, c) = (t[g - 1].0, t[g].0, t[g + 1].0);
+                        ends[end]
+                            .0
+                            .push(wrap(wrap(c.yaw - b.yaw) - wrap(b.yaw - a.yaw)).abs());
+                        let d = c.position - 2.0 * b.position + a.position;
+                        ends[end].1.push(Vec3::new(d.x, 0.0, d.z).length());
+                    }
+                }
             }
         }
-        (yaw, position)
+        ends
     }
     fn p95(mut v: Vec<f32>) -> f32 {
         v.sort_by(f32::total_cmp);
@@ -812,26 +831,28 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
         ("dog", dog(), "dog_curvy"),
     ] {
         let sc = scenario(name);
-        let (yaw, position) = lift_off_jerks(db, &sc, Mode::Retargeted);
-        let (base_yaw, base_position) = lift_off_jerks(db, &sc, Mode::Baseline);
-        assert!(
-            yaw.len() > 50,
-            "{label} {name}: {} lift-off frames",
-            yaw.len()
-        );
-        let (y, by) = (p95(yaw), p95(base_yaw));
-        let (p, bp) = (p95(position) * 1e3, p95(base_position) * 1e3);
-        println!(
-            "{label} {name}: lift-off yaw second difference p95 {y:.4} rad (clip {by:.4}), position {p:.2} mm (clip {bp:.2})"
-        );
-        // (Against a fixed bound: the baseline picks its own clips, whose pivots vary.)
-        assert!(
-            y <= 0.03,
-            "{label} {name}: the foot turns off its footstep with a p95 yaw jerk of {y:.4} rad, the clip's {by:.4}"
-        );
-        assert!(
-            p <= 20.0,
-            "{label} {name}: the foot moves off its footstep with a p95 jerk of {p:.2} mm, the clip's {bp:.2}"
-        );
+        let ours = swing_end_jerks(db, &sc, Mode::Retargeted);
+        let clip = swing_end_jerks(db, &sc, Mode::Baseline);
+        for (end, ((yaw, position), (base_yaw, base_position))) in ["lift-off", "landing"]
+            .iter()
+            .zip(ours.into_iter().zip(clip))
+        {
+            assert!(yaw.len() > 50, "{label} {name}: {} {end} frames", yaw.len());
+            let (y, by) = (p95(yaw), p95(base_yaw));
+            let (p, bp) = (p95(position) * 1e3, p95(base_position) * 1e3);
+            println!(
+                "{label} {name}: {end} yaw second difference p95 {y:.4} rad (clip {by:.4}), position {p:.2} mm (clip {bp:.2})"
+            );
+            // (Against fixed bounds: the baseline picks its own clips, whose pivots vary.)
+            let most = if *end == "landing" { 0.04 } else { 0.03 };
+            assert!(
+                y <= most,
+                "{label} {name}: the foot turns at its {end} with a p95 yaw jerk of {y:.4} rad, the clip's {by:.4}"
+            );
+            assert!(
+                p <= 20.0,
+                "{label} {name}: the foot moves at its {end} with a p95 jerk of {p:.2} mm, the clip's {bp:.2}"
+            );
+        }
     }
 }

@@ -331,6 +331,7 @@ impl Crowd {
             scale_now: 1.0,
             held_scale: 1.0,
             fresh: true,
+            unpicked: true,
             ..Body::default()
         });
         self.goals.push(goal);
@@ -477,6 +478,7 @@ impl Crowd {
         };
         b.height.value = f32::NAN;
         b.fresh = true;
+        b.unpicked = true;
         b.arrived = false;
         b.at_goal = 0.0;
         let legs = self.lib.legs();
@@ -832,6 +834,8 @@ impl Crowd {
                             as f64;
                     let pb = &mut self.playback[c];
                     let body = &mut self.bodies[c];
+                    // (Its first pick, even if its first search was deferred.)
+                    body.first_pick = std::mem::take(&mut body.unpicked);
                     let far = best.frame.abs_diff(pb.frame) > 1;
                     // Continuing wins ties.
                     let keep = ss.continue_cost <= best.cost;
@@ -852,7 +856,6 @@ impl Crowd {
                         pb.frame = best.frame;
                         pb.ended = false;
                         body.transitioned = !body.fresh;
-                        body.first_pick = body.fresh;
                         stats.transitions += usize::from(!body.fresh);
                         ss.transitions += u32::from(!body.fresh);
                         ss.dwell = 0.0;

@@ -339,7 +339,9 @@ pub(super) fn solve_leg(
     let threshold = KNEE_PLANE_BEND * (k - h).length();
     let axis = (goal.position - h).normalize_or(-Vec3::Y);
     let animated = knee_bend(h, k, a);
-    let (bend, clear) = knee_plane(animated, ctx.facing * foot.knee_side, threshold, axis);
+    let last = ctx.facing * foot.knee_side;
+    let (bend, clear, turn) = knee_plane(animated, last, threshold, axis, foot.knee_turn);
+    foot.knee_turn = turn;
     let dir = animated.normalize_or_zero();
     if clear >= 1.0 && dir.is_finite() {
         foot.knee_side = ctx.facing.inverse() * dir;
@@ -366,8 +368,16 @@ pub(super) fn solve_leg(
 /// bent, turning toward the side it last clearly bent to (`last`) as it straightens. A
 /// bend against `last` counts only as it grows large, from one to two thresholds: a knee
 /// that really bends the other way, after a straight stretch, takes over again. Both
-/// weights change continuously, so the side never flips in a frame.
-fn knee_plane(animated: Vec3, last: Vec3, threshold: f32, axis: Vec3) -> (Vec3, f32) {
+/// weights change continuously, and the way round is kept near the opposite side
+/// (`previous`, the angle returned last frame), so the side never flips in a frame.
+/// Returns the side, `clear` and the angle for the next frame.
+fn knee_plane(
+    animated: Vec3,
+    last: Vec3,
+    threshold: f32,
+    axis: Vec3,
+    previous: f32,
+) -> (Vec3, f32, f32) {
     let len = animated.length();
     let dir = if len > 0.0 {
         animated / len
@@ -382,24 +392,44 @@ fn knee_plane(animated: Vec3, last: Vec3, threshold: f32, axis: Vec3) -> (Vec3, 
     let large = ((len - threshold) / threshold).clamp(0.0, 1.0);
     let clear = (len / threshold).min(1.0) * (1.0 - opposed * (1.0 - large));
     let clear = if clear.is_finite() { clear } else { 0.0 };
-    (turn_side(last, dir, clear, axis), clear)
+    let (side, angle) = turn_side(last, dir, clear, axis, previous);
+    (side, clear, angle)
 }
 
 /// The knee's side `from` turned toward `to` by the fraction `x` of the angle between them
 /// about `axis` (the hip-target line), so the side sweeps round the leg instead of passing
 /// through nothing when the two are opposite. A zero `from` gives `to`, a zero `to` `from`.
-fn turn_side(from: Vec3, to: Vec3, x: f32, axis: Vec3) -> Vec3 {
+/// Near the opposite side the way round is kept from `previous` (the angle turned last
+/// frame), so the side does not swap from one way to the other as `to` passes behind
+/// `from`. Returns the side and the angle between `from` and `to` taken that way.
+fn turn_side(from: Vec3, to: Vec3, x: f32, axis: Vec3, previous: f32) -> (Vec3, f32) {
+    use std::f32::consts::{PI, TAU};
     let flat = |v: Vec3| (v - axis * v.dot(axis)).normalize_or_zero();
     let (f, t) = (flat(from), flat(to));
     if f == Vec3::ZERO {
-        return to;
+        return (to, 0.0);
     }
     if t == Vec3::ZERO {
-        return from;
+        return (from, 0.0);
     }
-    let angle = axis.dot(f.cross(t)).atan2(f.dot(t));
+    let mut angle = axis.dot(f.cross(t)).atan2(f.dot(t));
+    if previous.abs() > 0.5 * PI && previous.is_finite() {
+        // Past the opposite side, on the way it was going (at most three quarters round).
+        if angle - previous > PI {
+            angle -= TAU;
+        } else if previous - angle > PI {
+            angle += TAU;
+        }
+        if angle.abs() > 1.5 * PI {
+            angle -= TAU * angle.signum();
+        }
+    }
     let turned = Quat::from_axis_angle(axis, angle * x.clamp(0.0, 1.0)) * f;
-    if turned.is_finite() { turned } else { from }
+    if turned.is_finite() {
+        (turned, angle)
+    } else {
+        (from, 0.0)
+    }
 }
 
 /// The heel and toe sole points of leg `leg` in the posed skeleton (world).
@@ -411,11 +441,10 @@ pub(super) fn sole_points(ctx: &FrameCtx, pose: &PoseBuffers, leg: usize) -> [Ve
 mod tests {
     use super::*;
 
-    /// As the animated knee's side sweeps from the remembered side round to (almost) the
-    /// opposite one, either way, at any bend, the knee plane turns by little per step: it
+    /// As the animated knee's side sweeps from the remembered side round past the opposite
+    /// one and on, either way, at any bend, the knee plane turns by little per step: it
     /// never flips. (The remembered side used to drop out at once when the animated one
-    /// crossed the perpendicular: the knee jumped 11 cm sideways in a frame.) Only at the
-    /// exact opposite is the way round undecided, for bends between one and two thresholds.
+    /// crossed the perpendicular: the knee jumped 11 cm sideways in a frame.)
     #[test]
     fn the_knee_plane_turns_continuously() {
         let axis = -Vec3::Y;
@@ -423,11 +452,12 @@ mod tests {
         let threshold = 0.04;
         let lens = [0.2, 0.5, 0.9, 1.2, 1.5, 1.9, 2.5, 4.0].map(|x| x * threshold);
         for (len, way) in lens.into_iter().flat_map(|l| [(l, 1.0), (l, -1.0)]) {
-            let mut before: Option<Vec3> = None;
-            for step in 0..360 {
+            let (mut before, mut turn): (Option<Vec3>, f32) = (None, 0.0);
+            for step in 0..=480 {
                 let a = way * std::f32::consts::PI * step as f32 / 360.0;
                 let animated = Quat::from_axis_angle(axis, a) * Vec3::Z * len;
-                let (bend, clear) = knee_plane(animated, last, threshold, axis);
+                let (bend, clear, angle) = knee_plane(animated, last, threshold, axis, turn);
+                turn = angle;
                 assert!((0.0..=1.0).contains(&clear) && bend.is_finite());
                 assert!((bend.length() - 1.0).abs() < 1e-4 && bend.dot(axis).abs() < 1e-4);
                 if let Some(b) = before {
@@ -447,14 +477,36 @@ mod tests {
     #[test]
     fn the_knee_plane_keeps_its_side_against_noise() {
         let (axis, last, t) = (-Vec3::Y, Vec3::Z, 0.04);
-        let (b, c) = knee_plane(-Vec3::Z * 0.5 * t, last, t, axis);
+        let (b, c, _) = knee_plane(-Vec3::Z * 0.5 * t, last, t, axis, 0.0);
         assert!(b.distance(last) < 1e-5 && c == 0.0);
-        let (b, c) = knee_plane(-Vec3::Z * 3.0 * t, last, t, axis);
+        let (b, c, _) = knee_plane(-Vec3::Z * 3.0 * t, last, t, axis, 0.0);
         assert!(b.distance(-Vec3::Z) < 1e-4 && c == 1.0);
-        let (b, c) = knee_plane(Vec3::X * 2.0 * t, last, t, axis);
+        let (b, c, _) = knee_plane(Vec3::X * 2.0 * t, last, t, axis, 0.0);
         assert!(b.distance(Vec3::X) < 1e-4 && c == 1.0);
         // With nothing remembered, the animated side, however small.
-        let (b, _) = knee_plane(Vec3::X * 0.1 * t, Vec3::ZERO, t, axis);
+        let (b, _, _) = knee_plane(Vec3::X * 0.1 * t, Vec3::ZERO, t, axis, 0.0);
         assert!(b.normalize().distance(Vec3::X) < 1e-4);
+    }
+
+    /// A bend of one to two thresholds almost exactly against the remembered side, whose
+    /// sideways part is noise (a hyperextended knee), does not swap the way round from one
+    /// frame to the next: the plane stays on the side it turned to.
+    #[test]
+    fn the_knee_plane_keeps_its_way_round_behind_the_remembered_side() {
+        let (axis, last, t) = (-Vec3::Y, Vec3::Z, 0.04);
+        let mut turn = 0.0;
+        let mut before: Option<Vec3> = None;
+        for frame in 0..40 {
+            // Sideways noise of ±1 mm on a 6 cm bend backwards.
+            let noise = if frame % 2 == 0 { 0.001 } else { -0.001 };
+            let animated = Vec3::new(noise, 0.0, -1.5 * t);
+            let (bend, clear, angle) = knee_plane(animated, last, t, axis, turn);
+            turn = angle;
+            assert!(clear > 0.0 && clear < 1.0, "{clear}");
+            if let Some(b) = before {
+                assert!(b.angle_between(bend) < 0.1, "frame {frame}: {b} -> {bend}");
+            }
+            before = Some(bend);
+        }
     }
 }

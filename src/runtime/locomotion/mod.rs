@@ -405,7 +405,7 @@ mod tests {
         ];
         for (field, s) in bad {
             let e = s.validate().expect_err(field).to_string();
-            assert!(e.contains(field), "{field}: {e}");
+            assert!(e.contains(&format!("settings.{field} ")), "{field}: {e}");
         }
     }
 }

@@ -43,6 +43,9 @@ pub(super) struct Body {
     /// The first clip was picked: the speed control starts at the scale it asks for
     /// (not at 1, which a first step would otherwise leave in mid-stride).
     pub(super) first_pick: bool,
+    /// Spawned or teleported and no search has found a clip for it yet (its first search
+    /// may be deferred or find nothing: it is then no longer `fresh`).
+    pub(super) unpicked: bool,
     /// How far the pelvis is lowered so every IK target stays in reach.
     pub(super) drop: Spring<f32>,
     /// Stopped at the end of its path (holds its pose).
@@ -150,6 +153,9 @@ pub(super) struct Foot {
     /// The side the knee last clearly bent to (character space, unit; zero before the
     /// first clear bend).
     pub(super) knee_side: Vec3,
+    /// The angle from `knee_side` to the animated knee's side last frame (the way round
+    /// it was taken).
+    pub(super) knee_turn: f32,
     /// How far a swinging foot is lifted to clear ground it is about to meet (a step's
     /// edge, a bump), metres, eased toward what its sole points will need.
     pub(super) clearance: Spring<f32>,
