@@ -757,12 +757,17 @@ fn ground_far_above_is_walked_on() {
 /// (LAFAN1 walking backwards, the dog, Bandai strafing). Measured on the footbase after IK:
 /// the second difference of its yaw and of its horizontal position over the first three
 /// frames of every swing between two plants (95th percentiles within 0.03 rad, 0.08 to
-/// 0.17 before, and 20 mm) and over its last three (within 0.04 rad: 0.031 on LAFAN1
-/// backwards, the clip's own 0.008 — the landing is not yet as smooth as the clip's), the
-/// clip's own footbase (the baseline) on the same scenario printed beside it.
+/// 0.17 before, and 20 mm) and over its last three (the same bounds: 0.024 rad on LAFAN1
+/// backwards, the clip's own 0.008), the clip's own footbase (the baseline) on the same
+/// scenario printed beside it; and no frame in the air turns the foot by more than 0.3 rad
+/// more than the one before (a transition in a swing or in a corrective step had turned the
+/// footbase by the difference between the clips' feet, up to 1 rad, in a frame).
 #[test]
 fn a_foot_leaves_its_footstep_as_the_clip_does() {
-    fn swing_end_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> [(Vec<f32>, Vec<f32>); 2] {
+    /// Per swing end (lift-off, landing) its yaw and position jerks; the largest yaw jerk
+    /// in the air.
+    type Jerks = ([(Vec<f32>, Vec<f32>); 2], f32);
+    fn swing_jerks(db: &Shared, sc: &Scenario, mode: Mode) -> Jerks {
         let settings = Settings {
             mode,
             ..Settings::default()
@@ -792,7 +797,15 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
         let wrap = footfall::anim::rotation::wrap_angle;
         // Per end of a swing (lift-off, landing), the jerks of its three frames there.
         let mut ends = [(Vec::new(), Vec::new()), (Vec::new(), Vec::new())];
+        // And the largest over every frame in the air.
+        let mut most = 0.0f32;
         for t in &tracks {
+            for g in 1..t.len().saturating_sub(1) {
+                if !t[g].1 {
+                    let (a, b, c) = (t[g - 1].0, t[g].0, t[g + 1].0);
+                    most = most.max(wrap(wrap(c.yaw - b.yaw) - wrap(b.yaw - a.yaw)).abs());
+                }
+            }
             // Swings between two planted frames (not one the foot was placed in at spawn).
             let mut f = 1;
             while f + 1 < t.len() {
@@ -819,7 +832,7 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
                 }
             }
         }
-        ends
+        (ends, most)
     }
     fn p95(mut v: Vec<f32>) -> f32 {
         v.sort_by(f32::total_cmp);
@@ -831,8 +844,15 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
         ("dog", dog(), "dog_curvy"),
     ] {
         let sc = scenario(name);
-        let ours = swing_end_jerks(db, &sc, Mode::Retargeted);
-        let clip = swing_end_jerks(db, &sc, Mode::Baseline);
+        let (ours, most) = swing_jerks(db, &sc, Mode::Retargeted);
+        let (clip, clip_most) = swing_jerks(db, &sc, Mode::Baseline);
+        println!(
+            "{label} {name}: largest yaw second difference in the air {most:.3} rad (clip {clip_most:.3})"
+        );
+        assert!(
+            most <= 0.3,
+            "{label} {name}: the foot turns by {most:.3} rad more than the frame before in the air"
+        );
         for (end, ((yaw, position), (base_yaw, base_position))) in ["lift-off", "landing"]
             .iter()
             .zip(ours.into_iter().zip(clip))
@@ -844,9 +864,8 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
                 "{label} {name}: {end} yaw second difference p95 {y:.4} rad (clip {by:.4}), position {p:.2} mm (clip {bp:.2})"
             );
             // (Against fixed bounds: the baseline picks its own clips, whose pivots vary.)
-            let most = if *end == "landing" { 0.04 } else { 0.03 };
             assert!(
-                y <= most,
+                y <= 0.03,
                 "{label} {name}: the foot turns at its {end} with a p95 yaw jerk of {y:.4} rad, the clip's {by:.4}"
             );
             assert!(

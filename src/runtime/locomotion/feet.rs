@@ -563,10 +563,24 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         // Landed: what the swing had left of its offset decays by its half-life now.
         foot.blend.offset *= foot.blend_scale;
         foot.blend.velocity *= foot.blend_scale;
+        foot.blend.rotation *= foot.blend_scale;
+        foot.blend.angular_velocity *= foot.blend_scale;
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;
     }
     let offset = foot.blend.offset;
+    let turn = foot.blend.rotation.y;
+    if planted && turn != 0.0 {
+        // (Its turn too: the footstep turns under the foot.)
+        let fs = if leg.planted_prev {
+            &mut foot.prev
+        } else {
+            &mut foot.next
+        };
+        fs.yaw += turn;
+        foot.blend.rotation = Vec3::ZERO;
+        foot.blend.angular_velocity = Vec3::ZERO;
+    }
     if planted && (offset.x != 0.0 || offset.z != 0.0) {
         // A swing still blending out of a transition lands where the foot is, not where
         // the blend was taking it: the footstep moves under the foot.
@@ -699,6 +713,10 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.restrided = false;
         let here = foot.out.footbase.position + foot.step;
         foot.blend.offset = here - target.position;
+        // And turned as it was (the new clip's swing may turn the foot otherwise).
+        let turn = wrap_angle(foot.out.footbase.yaw - target.yaw);
+        foot.blend.rotation = Vec3::new(0.0, if turn.is_finite() { turn } else { 0.0 }, 0.0);
+        foot.blend.angular_velocity = Vec3::ZERO;
         // Its velocity too: the foot goes on at the speed it had, not the new clip's.
         let velocity = foot.step / ctx.dt - clip_velocity;
         foot.blend.velocity = if velocity.is_finite() && ctx.dt > 0.0 {
@@ -722,6 +740,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             foot.blend_scale = if scale.is_finite() { scale } else { 1.0 };
         }
         target.position += foot.blend.offset * foot.blend_scale;
+        target.yaw += foot.blend.rotation.y * foot.blend_scale;
     }
     // Planted when both neighbouring frames rest on the same footstep (then the target is
     // exactly the locked footstep).
@@ -749,17 +768,42 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             from: foot.out.footbase,
             to,
             elapsed: 0.0,
+            aim: foot.out.footbase,
+            shift: Footstep::default(),
+            shift_from: 0.0,
         });
+    }
+    if let Some(c) = foot.correction.as_mut()
+        && ctx.transitioned
+        && c.to.is_none()
+    {
+        // The clip changed under a corrective step aimed at its foot: the aim moves from
+        // where it was going to the new clip's foot over the rest of the step (it had
+        // jumped there, by the difference between the clips' feet, up to a radian).
+        let d = c.aim.position - leg.anim.position;
+        c.shift = Footstep {
+            position: Vec3::new(d.x, 0.0, d.z),
+            yaw: wrap_angle(c.aim.yaw - leg.anim.yaw),
+        };
+        c.shift_from = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
     }
     if let Some(c) = foot.correction.as_mut() {
         // A corrective step (the foot is planted in the clip): to where the clip puts
         // the foot under the body, on the ground, in an arc.
         c.elapsed += ctx.dt;
         let u = (c.elapsed / CORRECTION_TIME).clamp(0.0, 1.0);
-        let mut to = c.to.unwrap_or(leg.anim);
+        let mut to = c.to.unwrap_or_else(|| {
+            let left = ((1.0 - u) / (1.0 - c.shift_from)).clamp(0.0, 1.0);
+            let left = if left.is_finite() { left } else { 0.0 };
+            Footstep {
+                position: leg.anim.position + c.shift.position * left,
+                yaw: leg.anim.yaw + c.shift.yaw * left,
+            }
+        });
         if let Some(g) = ctx.ground_under(to.position) {
             to.position.y = g;
         }
+        c.aim = to;
         let e = u * u * (3.0 - 2.0 * u);
         let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
         target = lerp_footstep(c.from, to, e);

@@ -192,6 +192,13 @@ pub(super) struct Correction {
     /// a footstep, there (a foot set down at arrival, under where it was).
     pub(super) to: Option<Footstep>,
     pub(super) elapsed: f32,
+    /// Where it was stepping last frame (on the ground).
+    pub(super) aim: Footstep,
+    /// After a transition during the step: how far the new clip's foot is from where the
+    /// step was going (horizontal position, yaw), faded out over the rest of the step...
+    pub(super) shift: Footstep,
+    /// ... from this fraction of it on.
+    pub(super) shift_from: f32,
 }
 
 /// How long a corrective step takes, seconds.
