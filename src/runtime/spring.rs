@@ -140,18 +140,24 @@ impl<T: Settle + PartialEq> Spring<T> {
     /// stays exactly at rest.
     #[inline]
     pub fn decay(&mut self, d: &Decay) {
-        self.decay_to_rest(d, SETTLED_VALUE.sqrt(), SETTLED_VELOCITY.sqrt());
+        self.decay_below(d, SETTLED_VALUE, SETTLED_VELOCITY);
     }
 
     /// [`Spring::decay`], at rest once the value is within `value` and the velocity within
     /// `velocity` (per second) of zero.
     #[inline]
     pub fn decay_to_rest(&mut self, d: &Decay, value: f32, velocity: f32) {
+        self.decay_below(d, value * value, velocity * velocity);
+    }
+
+    /// One decay step, at rest below the squared bounds `value2` and `velocity2`.
+    #[inline]
+    fn decay_below(&mut self, d: &Decay, value2: f32, velocity2: f32) {
         if d.dt == 0.0 || (self.value == T::ZERO && self.velocity == T::ZERO) {
             return;
         }
         (self.value, self.velocity) = step(self.value, self.velocity, T::ZERO, d.y, d.e, d.dt);
-        if self.value.below(value * value) && self.velocity.below(velocity * velocity) {
+        if self.value.below(value2) && self.velocity.below(velocity2) {
             self.value = T::ZERO;
             self.velocity = T::ZERO;
         }

@@ -663,8 +663,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // In the air, between clip frames, a cubic through the frames either side (up to the
     // footsteps it lifts off and lands on): a clip at 30 fps played at 60 Hz turns its
     // foot's velocity at every clip frame otherwise.
-    let swinging =
-        |s: &TrajectorySample| s.flags & (sflags::PLANTED_PREV | sflags::PLANTED_NEXT) == 0;
+    let swinging = |s: &TrajectorySample| s.flags & on == 0;
     let stride = samples.stride;
     // The target's velocity along the clip (per second of clip time).
     let mut clip_velocity = (fb1.position - fb0.position) * ctx.span.fps;
