@@ -632,6 +632,18 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             s.offset.y *= 1.0 + (ratio - 1.0) * gain;
         }
         let mut fb = rebuild_footbase(&foot.prev, &foot.next, &s);
+        // Up a step the foot rises early in its swing, down one it comes down late, so it
+        // passes over the step's edge instead of being pushed up at it.
+        let rise = foot.next.position.y - foot.prev.position.y;
+        if rise.is_finite() && rise != 0.0 {
+            let p = s.progression.clamp(0.0, 1.0);
+            let shaped = if rise > 0.0 {
+                1.0 - (1.0 - p).powi(3)
+            } else {
+                p * p * p
+            };
+            fb.position.y += rise * (shaped - p);
+        }
         if let Some(a) = &anchors {
             let c = a.at(g as f32);
             fb.position += c.position;

@@ -202,12 +202,27 @@ pub(super) fn ankle_goal(
         // A swinging foot about to meet higher ground (a step's edge, a bump) lifts ahead
         // of it, eased, instead of being pushed up in the frame a sole point crosses it:
         // the sole points moved on by their last horizontal step a few frames ahead.
+        // Never past the footstep it lands on: the foot stops there (a riser beyond its
+        // landing is not in its way).
         let mut need = 0.0f32;
         let step = Vec3::new(foot.step.x, 0.0, foot.step.z);
+        let left = Vec3::new(
+            foot.next.position.x - target.position.x,
+            0.0,
+            foot.next.position.z - target.position.z,
+        )
+        .length();
         let now = soles.map(|(j, o)| point(position, j, o));
         for k in CLEARANCE_LOOKAHEAD {
+            let ahead = step * k as f32;
+            let length = ahead.length();
+            let ahead = if length > left {
+                ahead * (left / length)
+            } else {
+                ahead
+            };
             for p in now {
-                need = need.max(-clearance(p + step * k as f32));
+                need = need.max(-clearance(p + ahead));
             }
         }
         if !need.is_finite() {
