@@ -150,11 +150,12 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 12.3 when last measured, against the baseline's 16.6;
-/// 13.6 before a swing's yaw and position were anchored to its footsteps, 19.7 before its
+/// and database (a regression guard: 9.9 when last measured, against the baseline's 16.6;
+/// 12.4 before swings rose early up steps and landings were moved onto one tread, 13.6
+/// before a swing's yaw and position were anchored to its footsteps, 19.7 before its
 /// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
 /// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 13.5;
+const POPS_SUMMED_AT_MOST: f64 = 11.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -871,6 +872,68 @@ fn a_foot_leaves_its_footstep_as_the_clip_does() {
             assert!(
                 p <= 20.0,
                 "{label} {name}: the foot moves at its {end} with a p95 jerk of {p:.2} mm, the clip's {bp:.2}"
+            );
+        }
+    }
+}
+
+/// Up and down steps (vertical risers, and risers ramped over 1 cm), on both human
+/// databases: every planted foot stands on one tread (its heel and toe over ground of one
+/// height: a landing astride a step's edge is moved along the foot onto a tread), and the
+/// posed skeleton pops no more than the clips played as they are (the baseline's 0 here;
+/// feet had been pushed up at an edge in the frame a sole point crossed it, 0.3–0.8 pops
+/// per second, and tilted to a ramped riser's face).
+#[test]
+fn steps_are_climbed_tread_by_tread() {
+    for (label, db) in [("bandai", human()), ("lafan1", lafan1())] {
+        for name in ["steps", "steps_then_slope"] {
+            let sc = scenario(name);
+            let settings = Settings::default();
+            let lib = LocomotionData::new(db.clone()).unwrap();
+            let goals = sc.goals().unwrap();
+            let mut crowd = Crowd::new(lib, settings.clone(), 1, goals.len()).unwrap();
+            for g in goals {
+                crowd.spawn(g).unwrap();
+            }
+            let ground = sc.build_ground();
+            let height = |p: Vec3| ground.height_under(p.x, p.z, p.y).unwrap();
+            let (mut planted, mut astride) = (0, 0);
+            for _ in 0..sc.frames() {
+                crowd.update(sc.dt, ground.as_ref(), Budget::Unlimited);
+                for &id in crowd.ids() {
+                    for f in crowd.feet(id).unwrap() {
+                        // On the steps, not on the slope after them (whose height varies
+                        // along a foot).
+                        let [heel, toe] = f.soles;
+                        if f.planted && heel.z.max(toe.z) < 5.0 {
+                            planted += 1;
+                            if (height(heel) - height(toe)).abs() > 0.01 {
+                                astride += 1;
+                            }
+                        }
+                    }
+                }
+            }
+            println!("{label} {name}: {astride} of {planted} planted foot-frames astride an edge");
+            assert!(
+                planted > 200,
+                "{label} {name}: {planted} planted foot-frames"
+            );
+            assert_eq!(astride, 0, "{label} {name}: feet astride a step's edge");
+            let r = run(db, &sc, &settings);
+            let b = run(
+                db,
+                &sc,
+                &Settings {
+                    mode: Mode::Baseline,
+                    ..Settings::default()
+                },
+            );
+            assert!(
+                r.posed.pops_per_second <= b.posed.pops_per_second,
+                "{label} {name}: {:.2} pops per second, the baseline's {:.2}",
+                r.posed.pops_per_second,
+                b.posed.pops_per_second
             );
         }
     }

@@ -76,7 +76,7 @@ pub(super) fn update_character(
         let frame = read_leg(&ctx, body, pose, leg);
         if retargeted {
             foot_state(&ctx, body, &frame, foot);
-            predict(&ctx, body, &frame, foot);
+            predict(&ctx, body, leg, &frame, foot);
             retarget(&ctx, leg, &frame, foot);
         } else {
             foot.out.target = frame.anim;

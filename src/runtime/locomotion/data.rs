@@ -31,6 +31,9 @@ pub(crate) struct SkeletonRig {
     /// Per leg: hip to knee plus knee to ankle (their rest offsets; a controller foot's,
     /// measured on a posed frame), metres.
     pub leg_lengths: Vec<f32>,
+    /// Per leg: the foot's length from its footbase (the heel side) to the toe along the
+    /// footbase's yaw, metres (0 for a paw).
+    pub foot_lengths: Vec<f32>,
     /// Per leg: the ankle is an IK-controller bone, not under the knee (it is then placed,
     /// not carried by the knee).
     pub controllers: Vec<bool>,
@@ -292,9 +295,11 @@ impl LocomotionData {
                             .then_some((r, children))
                     })
                     .collect();
+                let foot_lengths = s.legs.iter().map(|l| l.foot_length).collect();
                 SkeletonRig {
                     reference_roots,
                     leg_lengths,
+                    foot_lengths,
                     controllers,
                     family: 0,
                     align_from: Vec::new(),

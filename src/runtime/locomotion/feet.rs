@@ -372,7 +372,7 @@ const CORRECTION_CLEARANCE: f32 = 0.06;
 /// Footstep prediction: where the foot of a swing (or a stance about to end) lands — the
 /// remaining root-motion distance to the stride's end, scaled, along the path, the
 /// stride's end offset, and the ground under it; then lift-off and landing.
-pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Foot) {
+pub(super) fn predict(ctx: &FrameCtx, body: &Body, index: usize, leg: &LegFrame, foot: &mut Foot) {
     let (settings, dt) = (ctx.settings, ctx.dt);
     let rec = ctx.lib.stride(leg.samples.stride);
     if !leg.planted_next || !foot.landed {
@@ -390,6 +390,7 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
             yaw: yaw + end.yaw,
         };
         if next.position.is_finite() && next.yaw.is_finite() {
+            fit_to_tread(ctx, index, foot.height.value, &mut next);
             if foot.lifted && !leg.planted_prev {
                 // In the air the goal moves at a bounded speed: a path change moves the
                 // landing gradually, never in a jump; after a transition the foot keeps
@@ -464,6 +465,82 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Fo
             interrupted: foot.interrupted,
             corrective: false,
         });
+    }
+}
+
+/// A height change under a foot beyond what an even slope gives is a step's edge, metres.
+const TREAD_EDGE: f32 = 0.02;
+
+/// How far from a step's edge a landing moved off it is put, in foot lengths.
+const TREAD_MARGIN: f32 = 0.2;
+
+/// How far a landing moved back from a riser up keeps its toe from it, in foot lengths: a
+/// foot that lifts off with its toe at a riser scrapes up it.
+const RISER_MARGIN: f32 = 0.5;
+
+/// The farthest a landing is moved to stand on one tread, in foot lengths.
+const MAX_TREAD_SHIFT: f32 = 1.0;
+
+/// How much nearer, in foot lengths, the tread a landing is already on counts (so a
+/// landing moving with the body does not swap treads back and forth).
+const TREAD_STAY: f32 = 0.15;
+
+/// Moves a landing whose foot would straddle a step's edge (heel on one tread, toe on
+/// another) along the foot until the whole foot is on one tread, the nearer way (the tread
+/// at `height`, where the landing was, counted [`TREAD_STAY`] nearer), at most
+/// [`MAX_TREAD_SHIFT`]. A foot on even ground or a slope, and a paw, are left where they
+/// are.
+fn fit_to_tread(ctx: &FrameCtx, leg: usize, height: f32, next: &mut Footstep) {
+    let length = ctx.rig.foot_lengths[leg];
+    if length < 0.05 || !height.is_finite() {
+        return;
+    }
+    let dir = Vec3::new(next.yaw.sin(), 0.0, next.yaw.cos());
+    let from = next.position.y.max(height);
+    let at = |t: f32| {
+        let p = next.position + dir * (t * length);
+        ctx.ground.height_under(p.x, p.z, from)
+    };
+    let (Some(heel), Some(mid), Some(toe)) = (at(0.0), at(0.5), at(1.0)) else {
+        return;
+    };
+    let rise = toe - heel;
+    if rise.abs() < TREAD_EDGE || (mid - 0.5 * (heel + toe)).abs() < 0.25 * rise.abs() {
+        return;
+    }
+    // The edge, between the last point at the heel's height and the first at the toe's.
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    for _ in 0..5 {
+        let t = 0.5 * (lo + hi);
+        match at(t) {
+            Some(h) if (h - heel).abs() < (h - toe).abs() => lo = t,
+            Some(_) => hi = t,
+            None => return,
+        }
+    }
+    let edge = 0.5 * (lo + hi);
+    let back = -(1.0 - edge
+        + if rise > 0.0 {
+            RISER_MARGIN
+        } else {
+            TREAD_MARGIN
+        });
+    let forward = edge + TREAD_MARGIN;
+    let stay = |shift: f32, tread: f32| {
+        shift.abs()
+            - if (height - tread).abs() < TREAD_EDGE {
+                TREAD_STAY
+            } else {
+                0.0
+            }
+    };
+    let shift = if stay(back, heel) <= stay(forward, toe) {
+        back
+    } else {
+        forward
+    };
+    if shift.abs() <= MAX_TREAD_SHIFT {
+        next.position += dir * (shift * length);
     }
 }
 

@@ -15,6 +15,10 @@ use crate::runtime::spring::Spring;
 /// The most a foot is tilted to the ground under it, radians.
 const MAX_TILT: f32 = 0.5;
 
+/// Ground whose normal is further than this from the vertical (its cosine; 50°) is too
+/// steep to stand on: a foot over it does not tilt to it.
+const STEEP_GROUND_COS: f32 = 0.64;
+
 /// The part of a leg's length over which IK eases into full extension (soft IK).
 const SOFT_REACH: f32 = 0.06;
 
@@ -124,6 +128,15 @@ pub(super) fn ankle_goal(
         .ground
         .ground_under(target.position.x, target.position.z, target.position.y)
         .map_or(Vec3::Y, |h| h.normal);
+    // A face too steep to stand on is a step's riser (or a wall), not ground a foot tilts
+    // to: the foot keeps the tilt it has.
+    let n = if n.y >= STEEP_GROUND_COS {
+        n
+    } else if foot.tilt.value.is_finite() && foot.tilt.value != Vec3::ZERO {
+        foot.tilt.value
+    } else {
+        Vec3::Y
+    };
     if !foot.tilt.value.is_finite() || foot.tilt.value == Vec3::ZERO {
         foot.tilt = Spring {
             value: n,
