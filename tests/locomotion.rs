@@ -150,12 +150,13 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 9.9 when last measured, against the baseline's 16.6;
+/// and database (a regression guard: 9.0 when last measured, against the baseline's 16.6;
+/// 9.9 before a re-based footstep stopped taking in its sole lock's shift twice,
 /// 12.4 before swings rose early up steps and landings were moved onto one tread, 13.6
 /// before a swing's yaw and position were anchored to its footsteps, 19.7 before its
 /// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
 /// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 11.0;
+const POPS_SUMMED_AT_MOST: f64 = 10.0;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -937,4 +938,70 @@ fn steps_are_climbed_tread_by_tread() {
             );
         }
     }
+}
+
+/// A transition leaves a planted (or just lifted) foot where it stands: the sole point it
+/// pivots on (the one that moves less) moves less than 12 mm horizontally in the frame the
+/// clip changes. A footstep re-based to where the foot stood had taken in the shift that
+/// held its sole point still, and the shift was added again: the whole foot moved 20 mm on
+/// Bandai s_curve. (Up to 10.7 mm remain where the new clip turns the foot on the ground.)
+#[test]
+fn a_transition_leaves_a_planted_foot_where_it_stands() {
+    let mut checked = 0;
+    for (label, db, name) in [
+        ("bandai", human(), "s_curve"),
+        ("bandai", human(), "corners_135"),
+        ("lafan1", lafan1(), "turn_180"),
+        ("lafan1", lafan1(), "slalom"),
+    ] {
+        let sc = scenario(name);
+        let (rec, _) = sim::run(
+            db,
+            &sc,
+            &Settings::default(),
+            1,
+            &sim::Output {
+                keep: true,
+                ..sim::Output::default()
+            },
+            Budget::Unlimited,
+        )
+        .expect("run");
+        let (chars, legs) = (rec.names.len(), rec.legs);
+        let at = |frame: usize, c: usize, leg: usize| (frame * chars + c) * legs + leg;
+        let mut most = 0.0f32;
+        for (c, frames) in rec.transition_frames.iter().enumerate() {
+            // (The frame recorded and the one after it: the clip it starts plays from the
+            // next update on.)
+            for f in frames.iter().flat_map(|&f| [f, f + 1]) {
+                for leg in 0..legs {
+                    // Planted in one of the three frames before (a foot that has just
+                    // lifted off is still held by its sole lock's shift, decaying).
+                    if f < 3
+                        || f >= rec.feet.len() / (chars * legs)
+                        || (1..=3).all(|k| rec.feet[at(f - k, c, leg)][4] == 0.0)
+                    {
+                        continue;
+                    }
+                    let (before, now) = (rec.soles[at(f - 1, c, leg)], rec.soles[at(f, c, leg)]);
+                    let moved = |i: usize| {
+                        let d = now[i] - before[i];
+                        Vec3::new(d.x, 0.0, d.z).length()
+                    };
+                    most = most.max(moved(0).min(moved(1)));
+                    checked += 1;
+                }
+            }
+        }
+        println!(
+            "{label} {name}: a planted foot's pivot moves at most {:.1} mm at a transition",
+            most * 1e3
+        );
+        assert!(
+            most < 0.012,
+            "{label} {name}: a planted foot moves {:.1} mm at a transition",
+            most * 1e3
+        );
+    }
+    assert!(checked > 20, "{checked} planted feet at transitions");
 }

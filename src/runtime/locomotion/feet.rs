@@ -315,6 +315,9 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
             }
             foot.blend.offset = Vec3::new(0.0, p.y - g, 0.0);
             foot.blend.velocity = Vec3::ZERO;
+            // Where it is includes the shift that held its sole point still: that is in
+            // the footstep now (kept as well, a new sole lock would shift the foot again).
+            foot.lock_shift = Spring::default();
         }
         foot.stride = stride;
         foot.interrupted |= foot.lifted && !leg.planted_prev;
