@@ -237,7 +237,7 @@ fn simulate_writes_the_documented_outputs() {
     let (h, steps) = header("footsteps.csv");
     assert_eq!(
         h,
-        "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
+        "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z,posed_x,posed_y,posed_z"
     );
     assert!(steps > 8, "{steps} footsteps");
     let (h, rows) = header("joints.csv");
@@ -254,6 +254,7 @@ fn simulate_writes_the_documented_outputs() {
         "pops_per_second",
         "transitions_per_second",
         "landing_height_p99_m",
+        "landing_reach_p95_m",
         "prediction_mean_m",
         "path_rms_m",
         "stop_root_max_m",

@@ -41,6 +41,26 @@ pub use scenario::Scenario;
 /// Height below which a foot counts for skating, metres.
 pub const SKATE_HEIGHT: f32 = 0.033;
 
+/// A footstep a character landed.
+#[derive(Debug, Clone, Copy)]
+pub struct LandedStep {
+    /// The character's index.
+    pub character: usize,
+    /// The foot (leg index).
+    pub foot: usize,
+    /// The frame it landed in.
+    pub frame: usize,
+    /// The footstep it landed on.
+    pub landed: Vec3,
+    /// Where the posed foot was in that frame (its footbase after IK): the footstep unless
+    /// the leg fell short of it.
+    pub posed: Vec3,
+    /// Where it was predicted to land at lift-off (NaN: no prediction).
+    pub predicted: Vec3,
+    /// A transition interrupted its swing.
+    pub interrupted: bool,
+}
+
 /// What a run produced. The per-frame vectors (`root`, `feet`, `targets`, `played`,
 /// `soles`, `joints`, and `searches` when recorded) are filled only when [`Output::keep`]
 /// asks for them (the viewer draws them); the figures are metered as the run goes
@@ -61,9 +81,8 @@ pub struct Recording {
     pub feet: Vec<[f32; 6]>,
     /// Per frame, character and foot: IK target x, y, z and predicted next footstep x, y, z.
     pub targets: Vec<[f32; 6]>,
-    /// Footsteps: character, foot, frame, landed x y z, predicted x y z (NaN: none), and
-    /// whether a transition interrupted the swing.
-    pub footsteps: Vec<(usize, usize, usize, Vec3, Vec3, bool)>,
+    /// Every footstep landed, in the order they landed.
+    pub footsteps: Vec<LandedStep>,
     /// Per frame and character: the database frame played.
     pub played: Vec<u32>,
     /// Clip names, indexed by the database's clip index, and each clip's first frame.
@@ -276,7 +295,7 @@ impl CsvFiles {
         let e = files.io("footsteps.csv");
         writeln!(
             files.footsteps,
-            "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z"
+            "character,foot,frame,x,y,z,predicted_x,predicted_y,predicted_z,posed_x,posed_y,posed_z"
         )
         .map_err(e)?;
         if let Some(w) = files.joints.as_mut() {
@@ -561,14 +580,19 @@ pub fn run(
             if e.interrupted && e.predicted.is_none() {
                 rec.cut_swings[c] += 1;
             }
-            let step = (
-                c,
-                e.foot as usize,
+            let posed = crowd
+                .feet(e.character)
+                .and_then(|mut f| f.nth(e.foot as usize))
+                .map_or(e.landed, |f| f.footbase.position);
+            let step = LandedStep {
+                character: c,
+                foot: e.foot as usize,
                 frame,
-                e.landed,
-                e.predicted.unwrap_or(Vec3::NAN),
-                e.interrupted,
-            );
+                landed: e.landed,
+                posed,
+                predicted: e.predicted.unwrap_or(Vec3::NAN),
+                interrupted: e.interrupted,
+            };
             if let Some(w) = files.as_mut() {
                 write_footstep(w, &rec.names, &step)?;
             }
@@ -722,11 +746,8 @@ pub fn write_search_row(
 }
 
 /// One landed footstep's row in `footsteps.csv`.
-fn write_footstep(
-    w: &mut CsvFiles,
-    names: &[String],
-    (c, k, f, l, p, _): &(usize, usize, usize, Vec3, Vec3, bool),
-) -> Result<()> {
+fn write_footstep(w: &mut CsvFiles, names: &[String], step: &LandedStep) -> Result<()> {
+    let (l, p, q) = (step.landed, step.predicted, step.posed);
     let opt = |v: f32| {
         if v.is_finite() {
             format!("{v:.5}")
@@ -736,14 +757,19 @@ fn write_footstep(
     };
     writeln!(
         w.footsteps,
-        "{},{k},{f},{:.5},{:.5},{:.5},{},{},{}",
-        names[*c],
+        "{},{},{},{:.5},{:.5},{:.5},{},{},{},{:.5},{:.5},{:.5}",
+        names[step.character],
+        step.foot,
+        step.frame,
         l.x,
         l.y,
         l.z,
         opt(p.x),
         opt(p.y),
-        opt(p.z)
+        opt(p.z),
+        q.x,
+        q.y,
+        q.z
     )
     .map_err(w.io("footsteps.csv"))
 }
@@ -773,6 +799,11 @@ pub struct CharacterMetrics {
     pub transition_interval_median_s: f64,
     /// Largest distance of a landed footstep from the ground under it, metres.
     pub landing_height_max_m: f64,
+    /// How far the posed foot was from the footstep it landed on (a leg that fell short
+    /// of it): 95th percentile, metres.
+    pub landing_reach_p95_m: f64,
+    /// Its largest, metres.
+    pub landing_reach_max_m: f64,
     /// Footsteps landed.
     pub footsteps: usize,
     /// Footsteps with a prediction at lift-off.
@@ -845,7 +876,12 @@ pub struct Summary {
     pub landing_height_p99_m: f64,
     /// Its largest, metres.
     pub landing_height_max_m: f64,
-    /// Over every footstep: 95th percentile prediction error, metres.
+    /// How far the posed foot was from the footstep it landed on: 95th percentile, metres.
+    pub landing_reach_p95_m: f64,
+    /// Its largest, metres.
+    pub landing_reach_max_m: f64,
+    /// Over every footstep: 95th percentile prediction error (the posed foot where it
+    /// landed against the prediction at lift-off), metres.
     pub prediction_p95_m: f64,
     /// Over every footstep: mean prediction error, metres.
     pub prediction_mean_m: f64,
@@ -891,6 +927,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
     let (mut skate_planted_sum, mut skate_planted_count) = (0.0f64, 0usize);
     let (mut path_sq, mut path_count, mut path_max) = (0.0f64, 0usize, 0.0f64);
     let mut all_pred: Vec<f64> = Vec::new();
+    let mut all_reach: Vec<f64> = Vec::new();
     let mut all_clean: Vec<f64> = Vec::new();
     let ground = scenario.build_ground();
     let mut all_posed = posed::PosedSamples::default();
@@ -940,27 +977,36 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         } else {
             posed::quantile(&mut gaps, 0.5)
         };
-        for e in rec.footsteps.iter().filter(|e| e.0 == c) {
+        let mut reach = Vec::new();
+        for e in rec.footsteps.iter().filter(|e| e.character == c) {
             let h = ground
-                .ground_under(e.3.x, e.3.z, e.3.y)
-                .map_or(0.0, |g| (e.3.y - g.height).abs() as f64);
+                .ground_under(e.landed.x, e.landed.z, e.landed.y)
+                .map_or(0.0, |g| (e.landed.y - g.height).abs() as f64);
             m.landing_height_max_m = m.landing_height_max_m.max(h);
             landing.push(h);
+            reach.push((e.posed - e.landed).length() as f64);
         }
+        if !reach.is_empty() {
+            m.landing_reach_max_m = reach.iter().copied().fold(0.0, f64::max);
+            all_reach.extend(&reach);
+            m.landing_reach_p95_m = posed::quantile(&mut reach, 0.95);
+        }
+        // Against where the posed foot came down (a leg that falls short of its footstep
+        // has not landed on it).
         let mut errs: Vec<f64> = rec
             .footsteps
             .iter()
-            .filter(|e| e.0 == c)
+            .filter(|e| e.character == c)
             .inspect(|_| m.footsteps += 1)
-            .filter(|e| e.4.is_finite())
-            .map(|e| (e.3 - e.4).length() as f64)
+            .filter(|e| e.predicted.is_finite())
+            .map(|e| (e.posed - e.predicted).length() as f64)
             .collect();
         m.predicted = errs.len();
         let clean: Vec<f64> = rec
             .footsteps
             .iter()
-            .filter(|e| e.0 == c && e.4.is_finite() && !e.5)
-            .map(|e| (e.3 - e.4).length() as f64)
+            .filter(|e| e.character == c && e.predicted.is_finite() && !e.interrupted)
+            .map(|e| (e.posed - e.predicted).length() as f64)
             .collect();
         m.uninterrupted = clean.len();
         if !clean.is_empty() {
@@ -1051,6 +1097,8 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
         },
         landing_height_max_m: landing.iter().copied().fold(0.0, f64::max),
         landing_height_p99_m: posed::quantile(&mut landing, 0.99),
+        landing_reach_max_m: all_reach.iter().copied().fold(0.0, f64::max),
+        landing_reach_p95_m: posed::quantile(&mut all_reach, 0.95),
         prediction_mean_m: posed::mean(&all_pred),
         prediction_max_m: all_pred.iter().copied().fold(0.0, f64::max),
         prediction_p95_m: posed::quantile(&mut all_pred, 0.95),
@@ -1094,7 +1142,7 @@ pub fn measure(rec: &Recording, scenario: &Scenario, settings: &Settings) -> Res
 /// and the README print them.
 pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
     let both = |f: &dyn Fn(&Summary) -> f64| (f(a), f(b));
-    let rows: [(&'static str, (f64, f64)); 15] = [
+    let rows: [(&'static str, (f64, f64)); 16] = [
         ("contact p99, mm", both(&|s| s.posed.contact_p99_m * 1e3)),
         (
             "contact over 1 cm, %",
@@ -1133,6 +1181,10 @@ pub fn posed_rows(a: &Summary, b: &Summary) -> Vec<(&'static str, f64, f64)> {
         (
             "landing height p99, mm",
             both(&|s| s.landing_height_p99_m * 1e3),
+        ),
+        (
+            "landing reach p95, mm",
+            both(&|s| s.landing_reach_p95_m * 1e3),
         ),
         ("prediction p95, mm", both(&|s| s.prediction_p95_m * 1e3)),
         (

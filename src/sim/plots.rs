@@ -202,7 +202,7 @@ pub fn footsteps_svg(path: &FsPath, rec: &Recording, title: &str) -> Result<()> 
 
 fn footsteps_text(rec: &Recording, title: &str) -> String {
     let mut pts: Vec<(f32, f32)> = rec.paths.iter().flatten().map(|p| (p.x, p.z)).collect();
-    pts.extend(rec.footsteps.iter().map(|s| (s.3.x, s.3.z)));
+    pts.extend(rec.footsteps.iter().map(|s| (s.landed.x, s.landed.z)));
     let map = Map::new(pts.into_iter(), 0.5, 900.0, false);
     let mut s = String::new();
     map.begin(&mut s, &format!("{title}: footsteps from above"));
@@ -218,7 +218,7 @@ fn footsteps_text(rec: &Recording, title: &str) -> String {
         );
     }
     let mut legs = 0;
-    for (_, foot, _, landed, _, _) in &rec.footsteps {
+    for &super::LandedStep { foot, landed, .. } in &rec.footsteps {
         legs = legs.max(foot + 1);
         let col = FOOT_COLOURS[foot % FOOT_COLOURS.len()];
         let _ = writeln!(
@@ -228,7 +228,13 @@ fn footsteps_text(rec: &Recording, title: &str) -> String {
             map.pz(landed.z)
         );
     }
-    for (_, foot, _, landed, predicted, _) in &rec.footsteps {
+    for &super::LandedStep {
+        foot,
+        landed,
+        predicted,
+        ..
+    } in &rec.footsteps
+    {
         if !predicted.is_finite() {
             continue;
         }

@@ -243,7 +243,7 @@ fn metrics_json(summary: Option<&Summary>) -> Value {
         &'static str,
         fn(&super::CharacterMetrics) -> Option<f64>,
     );
-    let rows: [Row; 17] = [
+    let rows: [Row; 18] = [
         ("contact p99", "mm", |m| Some(m.posed.contact_p99_m * 1e3)),
         ("contact over 1 cm", "% planted foot-frames", |m| {
             Some(m.posed.contact_over_1cm * 100.0)
@@ -269,6 +269,9 @@ fn metrics_json(summary: Option<&Summary>) -> Value {
         }),
         ("corrective steps", "count", |m| {
             Some(m.corrective_steps as f64)
+        }),
+        ("landing reach p95", "mm", |m| {
+            Some(m.landing_reach_p95_m * 1e3)
         }),
         ("prediction p95", "mm", |m| Some(m.prediction_p95_m * 1e3)),
         ("prediction mean", "mm", |m| Some(m.prediction_mean_m * 1e3)),
