@@ -169,9 +169,9 @@ const POPS_SUMMED_AT_MOST: f64 = 10.0;
 /// stay rare (at most 1/s on steady paths, 1.5/s on any), every character told to stop
 /// arrives (within 2 cm, every foot planted on the ground), footstep prediction (the posed
 /// foot where it came down against the prediction at lift-off) is within 3 cm on average
-/// and 8 cm at the 95th percentile (10 cm on LAFAN1 zigzag, where the aim is not met), a
-/// posed foot lands within 10 cm of its footstep at the 95th percentile (a leg falling
-/// short), and pops summed over the runs stay
+/// and 8 cm at the 95th percentile (17 and 12 cm on LAFAN1 zigzag and backwards_curve,
+/// where the aim is not met), a posed foot lands within 7 cm of its footstep at the 95th
+/// percentile (a leg falling short), and pops summed over the runs stay
 /// within [`POPS_SUMMED_AT_MOST`]. Pops against the baseline are printed, met or not (see
 /// docs/locomotion.md).
 #[test]
@@ -247,15 +247,19 @@ fn every_scenario_retargeted_against_baseline() {
             );
             let predicted: usize = r.characters.iter().map(|c| c.predicted).sum();
             check(predicted > 4, format!("{predicted} predicted landings"));
-            // (Where the posed foot came down: LAFAN1 zigzag's is over the aim, the one run
-            // that is, by legs that fall short of landings kept through transitions.)
-            let p95_at_most = if at == "lafan1/zigzag" { 0.1 } else { 0.08 };
+            // (Where the posed foot came down: over the aim on two LAFAN1 runs, where
+            // landings kept through transitions are brought within the leg's reach.)
+            let p95_at_most = match at.as_str() {
+                "lafan1/zigzag" => 0.17,
+                "lafan1/backwards_curve" => 0.12,
+                _ => 0.08,
+            };
             check(
                 r.prediction_p95_m <= p95_at_most,
                 format!("prediction p95 {} m", r.prediction_p95_m),
             );
             check(
-                r.landing_reach_p95_m <= 0.1,
+                r.landing_reach_p95_m <= 0.07,
                 format!("landing reach p95 {} m", r.landing_reach_p95_m),
             );
             let most = if STEADY.contains(name) { 1.0 } else { 1.5 };
@@ -1016,4 +1020,34 @@ fn a_transition_leaves_a_planted_foot_where_it_stands() {
         );
     }
     assert!(checked > 20, "{checked} planted feet at transitions");
+}
+
+/// A landing kept through a transition that the leg falls short of in the air is brought
+/// within its reach (`Settings::unreached_landing_follow_speed`): on LAFAN1 zigzag the posed
+/// foot lands within 15 cm of its footstep (it had hung up to 26 cm short of it, and
+/// stepped again at once), and without it, more than 20 cm.
+#[test]
+fn a_leg_short_of_a_kept_landing_brings_it_in_reach() {
+    let sc = scenario("zigzag");
+    let on = run(lafan1(), &sc, &Settings::default());
+    let off = run(
+        lafan1(),
+        &sc,
+        &Settings {
+            unreached_landing_follow_speed: 0.0,
+            ..Settings::default()
+        },
+    );
+    println!(
+        "landing reach p95 / max: {:.1} / {:.1} mm, kept where they were {:.1} / {:.1} mm; pops {:.2} against {:.2} per second",
+        on.landing_reach_p95_m * 1e3,
+        on.landing_reach_max_m * 1e3,
+        off.landing_reach_p95_m * 1e3,
+        off.landing_reach_max_m * 1e3,
+        on.posed.pops_per_second,
+        off.posed.pops_per_second
+    );
+    assert!(on.landing_reach_max_m < 0.15, "{}", on.landing_reach_max_m);
+    assert!(off.landing_reach_max_m > 0.2, "{}", off.landing_reach_max_m);
+    assert!(on.landing_reach_p95_m < off.landing_reach_p95_m);
 }

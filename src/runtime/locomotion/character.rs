@@ -110,6 +110,11 @@ pub(super) fn update_character(
         };
         let short = pose.world[rig.chains[leg][2]] - goals[leg].position;
         foot.shortfall = if retargeted { short.length() } else { 0.0 };
+        foot.short = if retargeted && short.is_finite() {
+            short
+        } else {
+            glam::Vec3::ZERO
+        };
         let step = footbase.position - foot.out.footbase.position;
         foot.step = if step.is_finite() && step.length_squared() < 1.0 {
             step

@@ -166,10 +166,7 @@ pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usi
         // the footstep it left, or, in the last third of its swing, on the one it was
         // landing on (arrival waits for a landing or every foot planted, so the other feet
         // have just left theirs).
-        let late = leg < 8
-            && ctx.lib.db.frame_flags()[ctx.pb.frame as usize]
-                & (1 << (frame_flags::LATE_SWING_SHIFT + leg as u32))
-                != 0;
+        let late = in_late_swing(ctx, leg);
         for s in [&mut samples.sample, &mut samples.sample1] {
             if s.flags & on == 0 {
                 s.flags |= if late {
@@ -403,8 +400,18 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, index: usize, leg: &LegFrame,
                 } else {
                     settings.prediction_follow_speed
                 };
-                let step = speed * dt;
-                let d = next.position - foot.next.position;
+                // A landing kept through a transition that the leg falls short of in the
+                // last third of the swing comes toward the body by the shortfall, at a
+                // bounded speed (no further: it stays as near its prediction as the leg
+                // allows).
+                let unreached = foot.interrupted
+                    && in_late_swing(ctx, index)
+                    && foot.shortfall > SWING_SHORTFALL;
+                let (d, step) = if unreached {
+                    (foot.short, settings.unreached_landing_follow_speed * dt)
+                } else {
+                    (next.position - foot.next.position, speed * dt)
+                };
                 let h = Vec3::new(d.x, 0.0, d.z);
                 let h = if h.length() > step {
                     h.normalize() * step
@@ -470,6 +477,17 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, index: usize, leg: &LegFrame,
         });
     }
 }
+
+/// The playing frame has leg `leg` in the last third of its swing.
+fn in_late_swing(ctx: &FrameCtx, leg: usize) -> bool {
+    leg < 8
+        && ctx.lib.db.frame_flags()[ctx.pb.frame as usize]
+            & (1 << (frame_flags::LATE_SWING_SHIFT + leg as u32))
+            != 0
+}
+
+/// A swinging foot whose ankle falls this far short of its goal is out of reach, metres.
+const SWING_SHORTFALL: f32 = 0.02;
 
 /// A height change under a foot beyond what an even slope gives is a step's edge, metres.
 const TREAD_EDGE: f32 = 0.02;

@@ -211,6 +211,13 @@ pub struct Settings {
     /// the new clip's prediction takes over), at the price of a leg that sometimes cannot
     /// quite reach a planted foot the body has moved away from.
     pub prediction_follow_speed_after_transition: f32,
+    /// How fast such a kept landing comes toward the body once the leg falls short of it
+    /// in the air (its ankle 2 cm or more from its goal in the last third of the swing),
+    /// m/s, by no more than the leg falls short: 1 (the default) lands the foot where the
+    /// leg reaches (on LAFAN1 zigzag a foot had landed up to 26 cm short of its footstep and
+    /// stepped again at once), at the price of landings further from their prediction at
+    /// lift-off; 0 keeps them where they were.
+    pub unreached_landing_follow_speed: f32,
     /// Frames a deferred request may wait before it is forced.
     pub max_wait: u32,
     /// Bound searches by the cost of continuing the playing clip (`Query::max_cost`) where
@@ -279,6 +286,10 @@ impl Settings {
             (
                 "prediction_follow_speed_after_transition",
                 self.prediction_follow_speed_after_transition,
+            ),
+            (
+                "unreached_landing_follow_speed",
+                self.unreached_landing_follow_speed,
             ),
         ] {
             if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
@@ -351,6 +362,7 @@ impl Default for Settings {
             step_height_decrease: 0.5,
             prediction_follow_speed: 0.5,
             prediction_follow_speed_after_transition: 0.0,
+            unreached_landing_follow_speed: 1.0,
             max_wait: 4,
             bound_searches: true,
             joints: true,
@@ -372,11 +384,18 @@ mod tests {
     #[test]
     fn settings_are_checked_field_by_field() {
         assert!(Settings::default().validate().is_ok());
-        let bad: [(&str, Settings); 4] = [
+        let bad: [(&str, Settings); 5] = [
             (
                 "prediction_follow_speed",
                 Settings {
                     prediction_follow_speed: -0.1,
+                    ..Settings::default()
+                },
+            ),
+            (
+                "unreached_landing_follow_speed",
+                Settings {
+                    unreached_landing_follow_speed: f32::INFINITY,
                     ..Settings::default()
                 },
             ),

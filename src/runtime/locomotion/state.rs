@@ -131,6 +131,8 @@ pub(super) struct Foot {
     pub(super) event: Option<Landing>,
     /// How far the ankle fell short of its goal last frame (IK), metres.
     pub(super) shortfall: f32,
+    /// The same, from the goal to where the ankle got (world).
+    pub(super) short: Vec3,
     /// A corrective step under way.
     pub(super) correction: Option<Correction>,
     /// The clip's stride changed this frame with the foot in the air.
