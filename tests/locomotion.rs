@@ -152,13 +152,15 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.1;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 9.0 when last measured, against the baseline's 16.6;
-/// 9.9 before a re-based footstep stopped taking in its sole lock's shift twice,
+/// and database (a regression guard: 6.7 when last measured, against the baseline's 16.6;
+/// 7.6 before a swinging foot's transition offset started within 40 m/s², 9.0 before
+/// landings the leg falls short of came toward it, 9.9 before a re-based footstep stopped
+/// taking in its sole lock's shift twice,
 /// 12.4 before swings rose early up steps and landings were moved onto one tread, 13.6
 /// before a swing's yaw and position were anchored to its footsteps, 19.7 before its
 /// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
 /// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 10.0;
+const POPS_SUMMED_AT_MOST: f64 = 7.5;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid

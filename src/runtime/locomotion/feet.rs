@@ -263,6 +263,7 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.blend = Inertializer::default();
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;
+        foot.blend_halflife = 0.0;
         foot.initialised = true;
         foot.out.footbase = fb;
         foot.step = Vec3::ZERO;
@@ -478,6 +479,36 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, index: usize, leg: &LegFrame,
     }
 }
 
+/// The largest acceleration a swinging foot's transition offset starts with, m/s² (a pop
+/// is 108 m/s², 3 cm in a frame's second difference at 60 Hz).
+const MAX_SWING_BLEND_ACCELERATION: f32 = 40.0;
+
+/// The longest half-life a swinging foot's transition offset is given, seconds.
+const MAX_SWING_BLEND_HALFLIFE: f32 = 0.25;
+
+/// The half-life for a swinging foot's transition offset: `halflife`, lengthened (up to
+/// [`MAX_SWING_BLEND_HALFLIFE`]) so the offset starts with an acceleration within
+/// [`MAX_SWING_BLEND_ACCELERATION`] (a critically damped offset `x` moving at `v` starts at
+/// `λ² x + 2 λ v`, `λ = 2 ln 2 / half-life`): a foot swinging on at 5 m/s against the new
+/// clip's swing had turned round within three frames.
+fn swing_blend_halflife(halflife: f32, blend: &Inertializer) -> f32 {
+    let (x, v) = (blend.offset.length(), blend.velocity.length());
+    let a = MAX_SWING_BLEND_ACCELERATION;
+    let lambda = if x > 1e-6 {
+        (-v + (v * v + x * a).sqrt()) / x
+    } else if v > 1e-6 {
+        a / (2.0 * v)
+    } else {
+        return halflife;
+    };
+    let needed = 2.0 * std::f32::consts::LN_2 / lambda;
+    if needed.is_finite() {
+        halflife.max(needed.min(MAX_SWING_BLEND_HALFLIFE))
+    } else {
+        halflife
+    }
+}
+
 /// The playing frame has leg `leg` in the last third of its swing.
 fn in_late_swing(ctx: &FrameCtx, leg: usize) -> bool {
     leg < 8
@@ -644,7 +675,12 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     let settings = ctx.settings;
     let samples = &leg.samples;
     let rec = ctx.lib.stride(samples.stride);
-    foot.blend.update(settings.blend_halflife, ctx.dt);
+    let halflife = if foot.blend_halflife > 0.0 {
+        foot.blend_halflife
+    } else {
+        settings.blend_halflife
+    };
+    foot.blend.update(halflife, ctx.dt);
     let planted = leg.planted();
     if foot.correction.is_some() && !planted {
         // The clip lifts the foot during a corrective step: its swing takes over from
@@ -665,6 +701,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.blend.angular_velocity *= foot.blend_scale;
         foot.blend_window = 0.0;
         foot.blend_scale = 1.0;
+        foot.blend_halflife = 0.0;
     }
     let offset = foot.blend.offset;
     let turn = foot.blend.rotation.y;
@@ -837,6 +874,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         foot.blend_window = left;
         foot.blend_elapsed = -ctx.dt;
         foot.blend_scale = 1.0;
+        foot.blend_halflife = swing_blend_halflife(settings.blend_halflife, &foot.blend);
     }
     if planted {
         target.position.y += foot.blend.offset.y;
@@ -942,4 +980,68 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     foot.out.planted = on_footstep;
     foot.out.next = foot.next;
     foot.out.next_normal = foot.normal.value.normalize_or(Vec3::Y);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The initial acceleration of a critically damped offset with this half-life.
+    fn start_acceleration(halflife: f32, b: &Inertializer) -> f32 {
+        let l = crate::runtime::spring::damping(halflife);
+        l * l * b.offset.length() + 2.0 * l * b.velocity.length()
+    }
+
+    /// A swinging foot's transition offset starts within the acceleration bound, by a
+    /// longer half-life where it must (up to the longest), and keeps the set half-life
+    /// where that is gentle enough already; the half-life it gets is checked against the
+    /// spring's own decay over a simulated frame.
+    #[test]
+    fn a_swing_blend_starts_gently() {
+        let base = 0.08;
+        for (x, v) in [
+            (0.0, 0.0),
+            (0.01, 0.05),
+            (0.2, 0.0),
+            (0.05, 2.0),
+            (0.2, 4.8),
+            (0.0, 3.0),
+        ] {
+            let b = Inertializer {
+                offset: Vec3::new(x, 0.0, 0.0),
+                velocity: Vec3::new(v, 0.0, 0.0),
+                ..Inertializer::default()
+            };
+            let h = swing_blend_halflife(base, &b);
+            assert!(
+                (base..=MAX_SWING_BLEND_HALFLIFE).contains(&h),
+                "{x} {v}: {h}"
+            );
+            let a = start_acceleration(h, &b);
+            if h < MAX_SWING_BLEND_HALFLIFE {
+                assert!(
+                    a <= MAX_SWING_BLEND_ACCELERATION * 1.001,
+                    "{x} {v}: {a} m/s² at {h} s"
+                );
+            }
+            if start_acceleration(base, &b) <= MAX_SWING_BLEND_ACCELERATION {
+                assert_eq!(h, base, "{x} {v}: a gentle offset keeps the half-life");
+            }
+            // The spring's first frames move the offset by about a dt² / 2.
+            let dt = 1.0 / 600.0;
+            let mut s = b;
+            s.update(h, dt);
+            let moved = (s.offset - b.offset - b.velocity * dt).length();
+            assert!(
+                moved <= 0.5 * a.max(1e-3) * dt * dt * 1.1 + 1e-7,
+                "{x} {v}: {moved}"
+            );
+        }
+        // A foot swinging on at 5 m/s against the new clip's swing needs a longer one.
+        let fast = Inertializer {
+            velocity: Vec3::new(5.0, 0.0, 0.0),
+            ..Inertializer::default()
+        };
+        assert!(swing_blend_halflife(base, &fast) > 0.2);
+    }
 }

@@ -164,6 +164,8 @@ pub(super) struct Foot {
     /// Seconds of swing that were left when [`Self::blend`] last started (0: it decays by
     /// its half-life alone).
     pub(super) blend_window: f32,
+    /// The half-life the swing's transition offset decays by (0: `Settings::blend_halflife`).
+    pub(super) blend_halflife: f32,
     /// Seconds since [`Self::blend`] last started.
     pub(super) blend_elapsed: f32,
     /// The share of [`Self::blend`] applied this frame: it runs out with the swing.
