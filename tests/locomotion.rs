@@ -146,7 +146,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     )
 }
 
-/// The largest second difference any joint may make over three frames, metres (89 mm at
+/// The largest second difference any joint may make over three frames, metres (86 mm at
 /// worst when last measured, the baseline's 63 mm; 164 mm before arriving feet were set
 /// down with a step and a landing's yaw turned at a bounded rate).
 const MAX_JUMP: f64 = 0.1;
