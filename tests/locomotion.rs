@@ -59,22 +59,46 @@ fn scenario(name: &str) -> Scenario {
 }
 
 fn run(db: &Shared, sc: &Scenario, settings: &Settings) -> Summary {
-    let (rec, _) = sim::run(
+    measured(db, sc, settings, &sim::Output::default()).1
+}
+
+/// A run with every frame kept (feet, sole points, transitions) and its figures.
+fn recorded(db: &Shared, sc: &Scenario, settings: &Settings) -> (sim::Recording, Summary) {
+    measured(
         db,
         sc,
         settings,
-        2,
-        &sim::Output::default(),
-        Budget::Unlimited,
+        &sim::Output {
+            keep: true,
+            ..sim::Output::default()
+        },
     )
-    .expect("run");
+}
+
+/// The clips' feet as they are: the same motion matching without retargeting.
+fn baseline() -> Settings {
+    Settings {
+        mode: Mode::Baseline,
+        ..Settings::default()
+    }
+}
+
+/// A run with `output` and its figures (every root and foot checked finite).
+fn measured(
+    db: &Shared,
+    sc: &Scenario,
+    settings: &Settings,
+    output: &sim::Output,
+) -> (sim::Recording, Summary) {
+    let (rec, _) = sim::run(db, sc, settings, 2, output, Budget::Unlimited).expect("run");
     for r in &rec.root {
         assert!(r.iter().all(|v| v.is_finite()), "{}: root {r:?}", sc.name);
     }
     for f in &rec.feet {
         assert!(f.iter().all(|v| v.is_finite()), "{}: foot {f:?}", sc.name);
     }
-    sim::measure(&rec, sc, settings).expect("measure")
+    let summary = sim::measure(&rec, sc, settings).expect("measure");
+    (rec, summary)
 }
 
 /// Every shipped biped scenario.
@@ -189,14 +213,7 @@ fn every_scenario_retargeted_against_baseline() {
         for name in names {
             let sc = scenario(name);
             let r = run(db, &sc, &Settings::default());
-            let b = run(
-                db,
-                &sc,
-                &Settings {
-                    mode: Mode::Baseline,
-                    ..Settings::default()
-                },
-            );
+            let b = run(db, &sc, &baseline());
             println!("{}", row(db_name, name, &r, &b));
             pops += r.posed.pops_per_second;
             baseline_pops += b.posed.pops_per_second;
@@ -907,29 +924,17 @@ fn steps_are_climbed_tread_by_tread() {
     for (label, db) in [("bandai", human()), ("lafan1", lafan1())] {
         for name in ["steps", "steps_then_slope"] {
             let sc = scenario(name);
-            let settings = Settings::default();
-            let lib = LocomotionData::new(db.clone()).unwrap();
-            let goals = sc.goals().unwrap();
-            let mut crowd = Crowd::new(lib, settings.clone(), 1, goals.len()).unwrap();
-            for g in goals {
-                crowd.spawn(g).unwrap();
-            }
+            let (rec, r) = recorded(db, &sc, &Settings::default());
             let ground = sc.build_ground();
             let height = |p: Vec3| ground.height_under(p.x, p.z, p.y).unwrap();
             let (mut planted, mut astride) = (0, 0);
-            for _ in 0..sc.frames() {
-                crowd.update(sc.dt, ground.as_ref(), Budget::Unlimited);
-                for &id in crowd.ids() {
-                    for f in crowd.feet(id).unwrap() {
-                        // On the steps, not on the slope after them (whose height varies
-                        // along a foot).
-                        let [heel, toe] = f.soles;
-                        if f.planted && heel.z.max(toe.z) < 5.0 {
-                            planted += 1;
-                            if (height(heel) - height(toe)).abs() > 0.01 {
-                                astride += 1;
-                            }
-                        }
+            for (foot, [heel, toe]) in rec.feet.iter().zip(&rec.soles) {
+                // On the steps, not on the slope after them (whose height varies along a
+                // foot).
+                if foot[4] != 0.0 && heel.z.max(toe.z) < 5.0 {
+                    planted += 1;
+                    if (height(*heel) - height(*toe)).abs() > 0.01 {
+                        astride += 1;
                     }
                 }
             }
@@ -939,15 +944,7 @@ fn steps_are_climbed_tread_by_tread() {
                 "{label} {name}: {planted} planted foot-frames"
             );
             assert_eq!(astride, 0, "{label} {name}: feet astride a step's edge");
-            let r = run(db, &sc, &settings);
-            let b = run(
-                db,
-                &sc,
-                &Settings {
-                    mode: Mode::Baseline,
-                    ..Settings::default()
-                },
-            );
+            let b = run(db, &sc, &baseline());
             assert!(
                 r.posed.pops_per_second <= b.posed.pops_per_second,
                 "{label} {name}: {:.2} pops per second, the baseline's {:.2}",
@@ -973,18 +970,7 @@ fn a_transition_leaves_a_planted_foot_where_it_stands() {
         ("lafan1", lafan1(), "slalom"),
     ] {
         let sc = scenario(name);
-        let (rec, _) = sim::run(
-            db,
-            &sc,
-            &Settings::default(),
-            1,
-            &sim::Output {
-                keep: true,
-                ..sim::Output::default()
-            },
-            Budget::Unlimited,
-        )
-        .expect("run");
+        let (rec, _) = recorded(db, &sc, &Settings::default());
         let (chars, legs) = (rec.names.len(), rec.legs);
         let at = |frame: usize, c: usize, leg: usize| (frame * chars + c) * legs + leg;
         let mut most = 0.0f32;

@@ -109,7 +109,6 @@ pub(super) fn update_character(
             frames[leg].anim
         };
         let short = pose.world[rig.chains[leg][2]] - goals[leg].position;
-        foot.shortfall = if retargeted { short.length() } else { 0.0 };
         foot.short = if retargeted && short.is_finite() {
             short
         } else {

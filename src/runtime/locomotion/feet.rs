@@ -273,7 +273,7 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.last_yaw_turn = wrap_angle(fb.yaw - leg.anim.yaw);
         foot.lock = None;
         foot.lock_shift = Spring::default();
-        foot.shortfall = 0.0;
+        foot.short = Vec3::ZERO;
         foot.correction = None;
     } else if ctx.transitioned {
         // Re-base on the new clip: the foot stays where it is in the world.
@@ -407,7 +407,7 @@ pub(super) fn predict(ctx: &FrameCtx, body: &Body, index: usize, leg: &LegFrame,
                 // allows).
                 let unreached = foot.interrupted
                     && in_late_swing(ctx, index)
-                    && foot.shortfall > SWING_SHORTFALL;
+                    && foot.short.length() > SWING_SHORTFALL;
                 let (d, step) = if unreached {
                     (foot.short, settings.unreached_landing_follow_speed * dt)
                 } else {
@@ -553,12 +553,17 @@ fn fit_to_tread(ctx: &FrameCtx, leg: usize, height: f32, next: &mut Footstep) {
         let p = next.position + dir * (t * length);
         ctx.ground.height_under(p.x, p.z, from)
     };
-    let (Some(heel), Some(mid), Some(toe)) = (at(0.0), at(0.5), at(1.0)) else {
+    let (Some(heel), Some(toe)) = (at(0.0), at(1.0)) else {
         return;
     };
     let rise = toe - heel;
-    if rise.abs() < TREAD_EDGE || (mid - 0.5 * (heel + toe)).abs() < 0.25 * rise.abs() {
+    // (The middle is cast only where heel and toe differ: on even ground two casts do.)
+    if rise.abs() < TREAD_EDGE {
         return;
+    }
+    match at(0.5) {
+        Some(mid) if (mid - 0.5 * (heel + toe)).abs() >= 0.25 * rise.abs() => {}
+        _ => return,
     }
     // The edge, between the last point at the heel's height and the first at the toe's.
     let (mut lo, mut hi) = (0.0f32, 1.0f32);
@@ -898,7 +903,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         && foot.out.footbase.position.distance(target.position) > SET_DOWN_GAP;
     // A leg that falls short of its planted foot steps to it (only a foot that stood on its
     // footstep last frame as well: one landing this frame may still be above the ground).
-    let stretched = foot.out.planted && foot.shortfall > RELEASE_SHORTFALL;
+    let stretched = foot.out.planted && foot.short.length() > RELEASE_SHORTFALL;
     if foot.correction.is_none() && on_footstep && (set_down || stretched) {
         // (Set down: on the ground under where the foot is, not back to the footstep it
         // left half a stride away.)

@@ -129,9 +129,8 @@ pub(super) struct Foot {
     pub(super) interrupted: bool,
     /// A landing this frame.
     pub(super) event: Option<Landing>,
-    /// How far the ankle fell short of its goal last frame (IK), metres.
-    pub(super) shortfall: f32,
-    /// The same, from the goal to where the ankle got (world).
+    /// How far the ankle fell short of its goal last frame (IK): from the goal to where
+    /// the ankle got (world, metres; zero in the baseline mode).
     pub(super) short: Vec3,
     /// A corrective step under way.
     pub(super) correction: Option<Correction>,
