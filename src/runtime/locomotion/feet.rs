@@ -266,7 +266,9 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.blend_halflife = 0.0;
         foot.initialised = true;
         foot.out.footbase = fb;
+        foot.out.target = fb;
         foot.step = Vec3::ZERO;
+        foot.target_step = Vec3::ZERO;
         foot.ankle_blend = Spring::default();
         foot.last_ankle_offset = ctx.facing.inverse() * leg.ankle_offset;
         foot.yaw_blend = Spring::default();
@@ -697,6 +699,8 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         }
         foot.prev = from;
         foot.restrided = true;
+        // (Where the foot is holds its sole lock's shift: cleared, not added again.)
+        foot.lock_shift = Spring::default();
     }
     if planted && foot.blend_window > 0.0 {
         // Landed: what the swing had left of its offset decays by its half-life now.
@@ -859,17 +863,18 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     }
     if (ctx.transitioned || foot.restrided) && !planted {
         // Swinging through a transition (or into a new stride without landing): blend from
-        // where the foot would be now (it moves on by its last step, so it never stops for
-        // a frame).
+        // where the target would be now (it moves on by its last step, so it never stops
+        // for a frame). The target, not the posed foot: a leg short of its target had the
+        // shortfall handed to the soft IK again, which bent the knee in a frame.
         foot.restrided = false;
-        let here = foot.out.footbase.position + foot.step;
+        let here = foot.out.target.position + foot.target_step;
         foot.blend.offset = here - target.position;
         // And turned as it was (the new clip's swing may turn the foot otherwise).
-        let turn = wrap_angle(foot.out.footbase.yaw - target.yaw);
+        let turn = wrap_angle(foot.out.target.yaw - target.yaw);
         foot.blend.rotation = Vec3::new(0.0, if turn.is_finite() { turn } else { 0.0 }, 0.0);
         foot.blend.angular_velocity = Vec3::ZERO;
         // Its velocity too: the foot goes on at the speed it had, not the new clip's.
-        let velocity = foot.step / ctx.dt - clip_velocity;
+        let velocity = foot.target_step / ctx.dt - clip_velocity;
         foot.blend.velocity = if velocity.is_finite() && ctx.dt > 0.0 {
             velocity
         } else {
@@ -924,6 +929,8 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             shift: Footstep::default(),
             shift_from: 0.0,
         });
+        // (The step starts where the foot is, its sole lock's shift included.)
+        foot.lock_shift = Spring::default();
     }
     if let Some(c) = foot.correction.as_mut()
         && ctx.transitioned
@@ -981,6 +988,12 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             on_footstep = true;
         }
     }
+    let step = target.position - foot.out.target.position;
+    foot.target_step = if step.is_finite() && step.length_squared() < 1.0 {
+        step
+    } else {
+        Vec3::ZERO
+    };
     foot.out.target = target;
     foot.out.planted = on_footstep;
     foot.out.next = foot.next;

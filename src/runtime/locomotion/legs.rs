@@ -198,7 +198,8 @@ pub(super) fn ankle_goal(
         foot.landing_ease += (landing - foot.landing_ease).clamp(-most, most);
         lifting.max(foot.landing_ease)
     };
-    let ground_it = |position: &mut Vec3| -> [f32; 2] {
+    // Lifts the foot out of the ground and eases it onto it by `ease`.
+    let ground_it = |position: &mut Vec3, ease: f32| -> [f32; 2] {
         let c = soles.map(|(j, o)| clearance(point(*position, j, o)));
         let sole = c[0].min(c[1]);
         let lift = if sole < 0.0 { -sole } else { -sole * ease };
@@ -248,14 +249,18 @@ pub(super) fn ankle_goal(
         );
         position.y += foot.clearance.value;
     }
-    let c = ground_it(&mut position);
+    let c = ground_it(&mut position, ease);
     // A planted foot stands still on the sole point it rests on: the lowest one, kept until
     // the other is clearly lower (the foot rolls from heel to toe about the point that is
     // down). Lifted, the correction decays.
     if foot.out.planted {
         let lowest = usize::from(c[1] < c[0]);
         let shift = foot.lock_shift.value;
-        let lock = match foot.lock {
+        // (Another skeleton starts a new lock where the foot is: it puts its sole points
+        // elsewhere about the ankle, and holding the old point still had moved the whole
+        // foot, 4 cm in a frame on the dog.)
+        let kept = foot.lock.filter(|_| !pose.skeleton_changed);
+        let lock = match kept {
             Some(l) if c[l.point] <= c[1 - l.point] + LOCK_SWITCH => l,
             _ => {
                 let (j, o) = soles[lowest];
@@ -287,8 +292,9 @@ pub(super) fn ankle_goal(
     let shift = foot.lock_shift.value;
     if shift != Vec3::ZERO && shift.is_finite() {
         position += shift;
-        // On sloped ground the shifted foot is put back on it.
-        ground_it(&mut position);
+        // On sloped ground the shifted foot is put back on it (a swinging one only out of
+        // it: eased onto it twice, a swing's landing had jumped with the ease).
+        ground_it(&mut position, if foot.out.planted { ease } else { 0.0 });
     }
     AnkleGoal {
         position,

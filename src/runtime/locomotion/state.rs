@@ -125,6 +125,8 @@ pub(super) struct Foot {
     /// How far the footbase moved in the last frame (where it would go on without a
     /// transition).
     pub(super) step: Vec3,
+    /// How far the footbase target moved in the last frame.
+    pub(super) target_step: Vec3,
     /// A transition happened since lift-off.
     pub(super) interrupted: bool,
     /// A landing this frame.
@@ -259,6 +261,8 @@ pub(super) struct PoseBuffers {
     pub(super) joints: usize,
     /// The skeleton (index into the schema) posed last frame.
     pub(super) skeleton: Option<usize>,
+    /// The skeleton posed this frame is another than last frame's.
+    pub(super) skeleton_changed: bool,
     /// Per joint, at a transition between two skeletons of one family: the rotation from
     /// the new skeleton's joint frame to the old one's (scratch).
     pub(super) align: Vec<Quat>,
@@ -298,6 +302,7 @@ impl PoseBuffers {
             world: vec![Vec3::ZERO; joints],
             joints: 0,
             skeleton: None,
+            skeleton_changed: false,
             align: vec![Quat::IDENTITY; joints],
             before_rot: vec![Quat::IDENTITY; joints],
             before_pos: vec![Vec3::ZERO; joints],
