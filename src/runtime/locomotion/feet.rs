@@ -921,16 +921,17 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             ),
             yaw: here.yaw,
         });
+        // The step starts from the target the foot had, not where the leg got it: a leg
+        // short of its footstep had the shortfall handed to the soft IK again, which bent
+        // the knee in a frame (5 cm).
         foot.correction = Some(Correction {
-            from: foot.out.footbase,
+            from: foot.out.target,
             to,
             elapsed: 0.0,
-            aim: foot.out.footbase,
+            aim: foot.out.target,
             shift: Footstep::default(),
             shift_from: 0.0,
         });
-        // (The step starts where the foot is, its sole lock's shift included.)
-        foot.lock_shift = Spring::default();
     }
     if let Some(c) = foot.correction.as_mut()
         && ctx.transitioned
