@@ -278,8 +278,13 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.short = Vec3::ZERO;
         foot.correction = None;
     } else if ctx.transitioned {
-        // Re-base on the new clip: the foot stays where it is in the world.
-        let here = foot.out.footbase;
+        // Re-base on the new clip: the foot stays where it is in the world (its target and
+        // its sole lock's shift; not what the leg fell short by, which the IK would fall
+        // short by again).
+        let here = Footstep {
+            position: foot.out.target.position + foot.lock_shift.value,
+            yaw: foot.out.target.yaw,
+        };
         if planted {
             // The new clip has this foot planted: it rests where it is, on the ground (its
             // height above the ground blends out).
