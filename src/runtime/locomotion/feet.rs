@@ -968,6 +968,13 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         if let Some(g) = ctx.ground_under(to.position) {
             to.position.y = g;
         }
+        // The aim turns at a bounded rate: a transition late in the step had turned the
+        // foot by the clips' difference (38° in two frames).
+        let turn = wrap_angle(to.yaw - c.aim.yaw);
+        let most = MAX_LANDING_TURN_SPEED * ctx.dt;
+        if c.elapsed > 1.5 * ctx.dt && turn.abs() > most && c.aim.yaw.is_finite() {
+            to.yaw = c.aim.yaw + turn.clamp(-most, most);
+        }
         c.aim = to;
         let e = u * u * (3.0 - 2.0 * u);
         let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
