@@ -915,16 +915,21 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
     // footstep last frame as well: one landing this frame may still be above the ground).
     let stretched = foot.out.planted && foot.short.length() > RELEASE_SHORTFALL;
     if foot.correction.is_none() && on_footstep && (set_down || stretched) {
+        // The step goes on at the speed the foot had (a foot set down in its swing had
+        // stopped dead in a frame, a pop of the whole leg).
+        let v = Vec3::new(foot.target_step.x, 0.0, foot.target_step.z) / ctx.dt;
+        let velocity = if v.is_finite() { v } else { Vec3::ZERO };
         // (Set down: on the ground under where the foot is, not back to the footstep it
-        // left half a stride away.)
-        let here = foot.out.footbase;
+        // left half a stride away; a foot still moving comes down a little ahead, where it
+        // comes to rest without turning back.)
+        let here = foot.out.footbase.position + velocity * (CORRECTION_TIME / 3.0);
         let to = set_down.then(|| Footstep {
             position: Vec3::new(
-                here.position.x,
-                ctx.ground_under(here.position).unwrap_or(target.position.y),
-                here.position.z,
+                here.x,
+                ctx.ground_under(here).unwrap_or(target.position.y),
+                here.z,
             ),
-            yaw: here.yaw,
+            yaw: foot.out.footbase.yaw,
         });
         // The step starts from the target the foot had, not where the leg got it: a leg
         // short of its footstep had the shortfall handed to the soft IK again, which bent
@@ -936,6 +941,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             aim: foot.out.target,
             shift: Footstep::default(),
             shift_from: 0.0,
+            velocity,
         });
     }
     if let Some(c) = foot.correction.as_mut()
@@ -979,7 +985,15 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         let e = u * u * (3.0 - 2.0 * u);
         let clearance = CORRECTION_CLEARANCE * ctx.rig.leg_lengths[k];
         target = lerp_footstep(c.from, to, e);
-        target.position.y += clearance * (std::f32::consts::PI * u).sin();
+        // (Hermite: from the speed the step started with to rest.)
+        target.position += c.velocity * (CORRECTION_TIME * u * (1.0 - u) * (1.0 - u));
+        // A foot set down from the air is lifted already: its arc is as much lower.
+        let lifted = if c.to.is_some() {
+            (c.from.position.y - to.position.y).clamp(0.0, clearance)
+        } else {
+            0.0
+        };
+        target.position.y += (clearance - lifted) * (std::f32::consts::PI * u).sin();
         on_footstep = false;
         if u >= 1.0 {
             // Landed: the foot rests there for the rest of its stance.

@@ -204,6 +204,8 @@ pub(super) struct Correction {
     pub(super) shift: Footstep,
     /// ... from this fraction of it on.
     pub(super) shift_from: f32,
+    /// The foot's horizontal velocity as the step started (world, m/s).
+    pub(super) velocity: Vec3,
 }
 
 /// How long a corrective step takes, seconds.
