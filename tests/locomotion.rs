@@ -170,21 +170,23 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
     )
 }
 
-/// The largest second difference any joint may make over three frames, metres (86 mm at
-/// worst when last measured, the baseline's 63 mm; 164 mm before arriving feet were set
-/// down with a step and a landing's yaw turned at a bounded rate).
-const MAX_JUMP: f64 = 0.1;
+/// The largest second difference any joint may make over three frames, metres (47 mm at
+/// worst when last measured, the baseline's 63 mm; 86 mm before corrective steps started
+/// from the foot's target at its speed, 164 mm before arriving feet were set down with a
+/// step and a landing's yaw turned at a bounded rate).
+const MAX_JUMP: f64 = 0.06;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 6.7 when last measured, against the baseline's 16.6;
-/// 7.6 before a swinging foot's transition offset started within 40 m/s², 9.0 before
+/// and database (a regression guard: 4.8 when last measured, against the baseline's 16.6;
+/// 6.7 before swings through transitions and corrective steps went on from the foot's
+/// target (not where the leg got it) at its speed, 7.6 before a swinging foot's transition offset started within 40 m/s², 9.0 before
 /// landings the leg falls short of came toward it, 9.9 before a re-based footstep stopped
 /// taking in its sole lock's shift twice,
 /// 12.4 before swings rose early up steps and landings were moved onto one tread, 13.6
 /// before a swing's yaw and position were anchored to its footsteps, 19.7 before its
 /// cubic ran up to them, and 18.8, 34 and 79 in earlier passes; the docs' table sums its
 /// rounded figures).
-const POPS_SUMMED_AT_MOST: f64 = 7.5;
+const POPS_SUMMED_AT_MOST: f64 = 5.5;
 
 /// Every shipped scenario on single-skeleton databases (Bandai, LAFAN1, the dog), both
 /// modes, measured on the posed skeleton. Asserted on every one: the skeleton stays rigid
@@ -196,7 +198,7 @@ const POPS_SUMMED_AT_MOST: f64 = 7.5;
 /// arrives (within 2 cm, every foot planted on the ground), footstep prediction (the posed
 /// foot where it came down against the prediction at lift-off) is within 3 cm on average
 /// and 8 cm at the 95th percentile (17 and 12 cm on LAFAN1 zigzag and backwards_curve,
-/// where the aim is not met), a posed foot lands within 7 cm of its footstep at the 95th
+/// where the aim is not met), a posed foot lands within 5 cm of its footstep at the 95th
 /// percentile (a leg falling short), and pops summed over the runs stay
 /// within [`POPS_SUMMED_AT_MOST`]. Pops against the baseline are printed, met or not (see
 /// docs/locomotion.md).
@@ -278,7 +280,7 @@ fn every_scenario_retargeted_against_baseline() {
                 format!("prediction p95 {} m", r.prediction_p95_m),
             );
             check(
-                r.landing_reach_p95_m <= 0.07,
+                r.landing_reach_p95_m <= 0.05,
                 format!("landing reach p95 {} m", r.landing_reach_p95_m),
             );
             let most = if STEADY.contains(name) { 1.0 } else { 1.5 };

@@ -256,11 +256,7 @@ pub(super) fn ankle_goal(
     if foot.out.planted {
         let lowest = usize::from(c[1] < c[0]);
         let shift = foot.lock_shift.value;
-        // (Another skeleton starts a new lock where the foot is: it puts its sole points
-        // elsewhere about the ankle, and holding the old point still had moved the whole
-        // foot, 4 cm in a frame on the dog.)
-        let kept = foot.lock.filter(|_| !pose.skeleton_changed);
-        let lock = match kept {
+        let lock = match foot.lock {
             Some(l) if c[l.point] <= c[1 - l.point] + LOCK_SWITCH => l,
             _ => {
                 let (j, o) = soles[lowest];

@@ -99,7 +99,6 @@ pub(super) fn sample_pose(
     let old = pose.skeleton;
     let same_family = old.is_some_and(|o| lib.skeletons[o].family == rig.family);
     pose.skeleton = Some(span.skeleton);
-    pose.skeleton_changed = old.is_some_and(|o| o != span.skeleton);
     if !same_family {
         // Joints are matched by index: another skeleton starts without offsets.
         pose.clear_offsets();

@@ -263,8 +263,6 @@ pub(super) struct PoseBuffers {
     pub(super) joints: usize,
     /// The skeleton (index into the schema) posed last frame.
     pub(super) skeleton: Option<usize>,
-    /// The skeleton posed this frame is another than last frame's.
-    pub(super) skeleton_changed: bool,
     /// Per joint, at a transition between two skeletons of one family: the rotation from
     /// the new skeleton's joint frame to the old one's (scratch).
     pub(super) align: Vec<Quat>,
@@ -304,7 +302,6 @@ impl PoseBuffers {
             world: vec![Vec3::ZERO; joints],
             joints: 0,
             skeleton: None,
-            skeleton_changed: false,
             align: vec![Quat::IDENTITY; joints],
             before_rot: vec![Quat::IDENTITY; joints],
             before_pos: vec![Vec3::ZERO; joints],
