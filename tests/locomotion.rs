@@ -1041,3 +1041,51 @@ fn a_leg_short_of_a_kept_landing_brings_it_in_reach() {
     assert!(off.landing_reach_max_m > 0.2, "{}", off.landing_reach_max_m);
     assert!(on.landing_reach_p95_m < off.landing_reach_p95_m);
 }
+
+/// A foot still swinging when its character arrives is set down at the speed it had: with
+/// the body at rest, no foot's footbase makes a second difference over 20 mm (a
+/// corrective step from rest had stopped a foot moving at 1.7–2.4 m/s dead in a frame:
+/// 43.6 mm on LAFAN1 stop_at_goal; 12.2 mm now).
+#[test]
+fn a_foot_set_down_at_arrival_comes_to_rest_at_its_speed() {
+    for (label, db, name) in [
+        ("lafan1", lafan1(), "stop_at_goal"),
+        ("bandai", human(), "stop_at_goal"),
+        ("dog", dog(), "dog_curvy"),
+    ] {
+        let sc = scenario(name);
+        let (rec, _) = recorded(db, &sc, &Settings::default());
+        let (chars, legs) = (rec.names.len(), rec.legs);
+        let frames = rec.root.len() / chars;
+        let root = |f: usize, c: usize| Vec3::from_slice(&rec.root[f * chars + c][..3]);
+        let foot = |f: usize, c: usize, leg: usize| rec.feet[(f * chars + c) * legs + leg];
+        let (mut most, mut checked) = (0.0f32, 0);
+        for c in 0..chars {
+            for f in 2..frames - 1 {
+                // The body at rest over the three frames.
+                if (f - 1..=f + 1).any(|g| root(g, c).distance(root(g - 1, c)) > 1e-4) {
+                    continue;
+                }
+                for leg in 0..legs {
+                    // A foot being set down (in the air at one of the frames).
+                    if (f - 1..=f + 1).all(|g| foot(g, c, leg)[4] != 0.0) {
+                        continue;
+                    }
+                    let p = |g: usize| Vec3::from_slice(&foot(g, c, leg)[..3]);
+                    most = most.max((p(f + 1) - 2.0 * p(f) + p(f - 1)).length());
+                    checked += 1;
+                }
+            }
+        }
+        println!(
+            "{label} {name}: {checked} foot-frames set down at rest, the largest second difference {:.1} mm",
+            most * 1e3
+        );
+        assert!(checked > 0, "{label} {name}: no foot set down at arrival");
+        assert!(
+            most < 0.02,
+            "{label} {name}: a foot set down at arrival jumps {:.1} mm",
+            most * 1e3
+        );
+    }
+}
