@@ -704,8 +704,6 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         }
         foot.prev = from;
         foot.restrided = true;
-        // (Where the foot is holds its sole lock's shift: cleared, not added again.)
-        foot.lock_shift = Spring::default();
     }
     if planted && foot.blend_window > 0.0 {
         // Landed: what the swing had left of its offset decays by its half-life now.

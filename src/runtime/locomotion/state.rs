@@ -122,10 +122,11 @@ pub(super) struct Foot {
     pub(super) initialised: bool,
     /// What the frame hands out.
     pub(super) out: FootOutput,
-    /// How far the footbase moved in the last frame (where it would go on without a
-    /// transition).
+    /// How far the posed footbase moved in the last frame (where a swinging foot's sole
+    /// points are about to go: the look-ahead for ground in their way).
     pub(super) step: Vec3,
-    /// How far the footbase target moved in the last frame.
+    /// How far the footbase target moved in the last frame (where the target would go on
+    /// without a transition; a corrective step's starting speed).
     pub(super) target_step: Vec3,
     /// A transition happened since lift-off.
     pub(super) interrupted: bool,
