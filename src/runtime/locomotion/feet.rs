@@ -851,6 +851,13 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
         };
         if let (Some(pm), Some(pp)) = (pm, pp) {
             let (p0, p1) = (fb0.position, fb1.position);
+            // Into the footstep it lands on, the foot comes to rest (no slope at the
+            // landing frame: the cubic's slope there is half of `pp - p0`).
+            let pp = if samples.sample1.flags & on != 0 && swinging(&samples.sample) {
+                p0
+            } else {
+                pp
+            };
             let u = samples.u;
             // Catmull-Rom: 0.5 (2 p0 + a u + b u² + c u³), and its slope in u.
             let a = p1 - pm;
