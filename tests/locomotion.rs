@@ -177,7 +177,7 @@ fn row(db: &str, name: &str, r: &Summary, b: &Summary) -> String {
 const MAX_JUMP: f64 = 0.06;
 
 /// The most pops per second the retargeted runs may add up to over every shipped scenario
-/// and database (a regression guard: 4.8 when last measured, against the baseline's 16.6;
+/// and database (a regression guard: 4.7 when last measured, against the baseline's 16.6;
 /// 6.7 before swings through transitions and corrective steps went on from the foot's
 /// target (not where the leg got it) at its speed, 7.6 before a swinging foot's transition offset started within 40 m/s², 9.0 before
 /// landings the leg falls short of came toward it, 9.9 before a re-based footstep stopped
