@@ -101,6 +101,12 @@ fn measured(
     (rec, summary)
 }
 
+/// The index of character `c`'s foot `leg` at `frame` in a recording's per-foot columns
+/// (`feet`, `soles`, `targets`).
+fn foot_index(rec: &sim::Recording, frame: usize, c: usize, leg: usize) -> usize {
+    (frame * rec.names.len() + c) * rec.legs + leg
+}
+
 /// Every shipped biped scenario.
 const BIPED: [&str; 14] = [
     "straight",
@@ -974,7 +980,7 @@ fn a_transition_leaves_a_planted_foot_where_it_stands() {
         let sc = scenario(name);
         let (rec, _) = recorded(db, &sc, &Settings::default());
         let (chars, legs) = (rec.names.len(), rec.legs);
-        let at = |frame: usize, c: usize, leg: usize| (frame * chars + c) * legs + leg;
+        let at = |frame: usize, c: usize, leg: usize| foot_index(&rec, frame, c, leg);
         let mut most = 0.0f32;
         for (c, frames) in rec.transition_frames.iter().enumerate() {
             // (The frame recorded and the one after it: the clip it starts plays from the
@@ -1058,7 +1064,7 @@ fn a_foot_set_down_at_arrival_comes_to_rest_at_its_speed() {
         let (chars, legs) = (rec.names.len(), rec.legs);
         let frames = rec.root.len() / chars;
         let root = |f: usize, c: usize| Vec3::from_slice(&rec.root[f * chars + c][..3]);
-        let foot = |f: usize, c: usize, leg: usize| rec.feet[(f * chars + c) * legs + leg];
+        let foot = |f: usize, c: usize, leg: usize| rec.feet[foot_index(&rec, f, c, leg)];
         let (mut most, mut checked) = (0.0f32, 0);
         for c in 0..chars {
             for f in 2..frames - 1 {

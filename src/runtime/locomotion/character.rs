@@ -3,7 +3,7 @@
 //! then the ankle goals, the pelvis, the pose in the world, IK and the sole points.
 
 use super::data::LocomotionData;
-use super::feet::{FrameCtx, LegFrame, foot_state, predict, read_leg, retarget};
+use super::feet::{FrameCtx, LegFrame, foot_state, frame_step, predict, read_leg, retarget};
 use super::legs::{AnkleGoal, ankle_goal, pelvis_drop, place_pose, sole_points, solve_leg};
 use super::pose::sample_pose;
 use super::state::{Body, Foot, Playback, PoseBuffers};
@@ -114,12 +114,7 @@ pub(super) fn update_character(
         } else {
             glam::Vec3::ZERO
         };
-        let step = footbase.position - foot.out.footbase.position;
-        foot.step = if step.is_finite() && step.length_squared() < 1.0 {
-            step
-        } else {
-            glam::Vec3::ZERO
-        };
+        foot.step = frame_step(foot.out.footbase.position, footbase.position);
         foot.out.footbase = footbase;
         foot.out.soles = sole_points(&ctx, pose, leg);
     }

@@ -197,6 +197,17 @@ pub(super) fn read_leg(ctx: &FrameCtx, body: &Body, pose: &PoseBuffers, leg: usi
     }
 }
 
+/// How far a foot point moved in a frame, from `from` to `to`: zero for a jump of a metre
+/// or more (a teleport or a first frame) or a non-finite one.
+pub(super) fn frame_step(from: Vec3, to: Vec3) -> Vec3 {
+    let step = to - from;
+    if step.is_finite() && step.length_squared() < 1.0 {
+        step
+    } else {
+        Vec3::ZERO
+    }
+}
+
 /// Foot state: places a new foot, re-bases the footsteps on a clip change (the foot stays
 /// where it is in the world) and moves on to the next stride, with landing events.
 pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut Foot) {
@@ -1020,12 +1031,7 @@ pub(super) fn retarget(ctx: &FrameCtx, k: usize, leg: &LegFrame, foot: &mut Foot
             on_footstep = true;
         }
     }
-    let step = target.position - foot.out.target.position;
-    foot.target_step = if step.is_finite() && step.length_squared() < 1.0 {
-        step
-    } else {
-        Vec3::ZERO
-    };
+    foot.target_step = frame_step(foot.out.target.position, target.position);
     foot.out.target = target;
     foot.out.planted = on_footstep;
     foot.out.next = foot.next;
