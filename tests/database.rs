@@ -593,6 +593,71 @@ fn mixed_skeletons_are_refused_and_off_floor_frames_tagged() {
     assert!(walk < 0.01, "walk {walk}");
 }
 
+/// Takes of one skeleton that began in different places (the MANN dog's captures differ
+/// only in the root's offset, which its position channels replace) are one skeleton, with
+/// one set of sole points; the mirror images are another; a bone of another length makes
+/// a skeleton of its own.
+#[test]
+fn takes_differing_only_where_they_began_share_one_skeleton() {
+    let corpus = repo().join("../shared/corpus/mann_dog");
+    let inputs = [
+        corpus.join("D1_007_KAN01_001.bvh"),
+        corpus.join("D1_047z_KAN01_005.bvh"),
+    ];
+    let skeletons = |inputs: &[PathBuf], mirror: bool| {
+        let config = BakeConfig {
+            mirror,
+            allow_mixed_skeletons: true,
+            ..Default::default()
+        };
+        let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).unwrap();
+        let db = Database::from_bytes(&bytes).unwrap();
+        let of: Vec<u32> = db.clips().iter().map(|c| c.skeleton.get()).collect();
+        (db.schema().skeletons.clone(), of)
+    };
+    let (one, of) = skeletons(&inputs, false);
+    assert_eq!((one.len(), of), (1, vec![0, 0]));
+    // The root moves in both takes: its translation is stored frame by frame.
+    assert!(one[0].joints[0].translated);
+    let (two, of) = skeletons(&inputs, true);
+    assert_eq!(two.len(), 2, "originals and mirror images");
+    assert_eq!(of.iter().filter(|&&s| s == of[0]).count(), 2);
+    assert_eq!(
+        one[0]
+            .legs
+            .iter()
+            .map(|l| l.toe_tip.offset)
+            .collect::<Vec<_>>(),
+        two[of[0] as usize]
+            .legs
+            .iter()
+            .map(|l| l.toe_tip.offset)
+            .collect::<Vec<_>>()
+    );
+
+    // A forearm 1 cm longer in one take: two skeletons.
+    let dir = std::env::temp_dir().join(format!("footfall_skel_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(&inputs[1]).unwrap();
+    let at = text.find("JOINT RightForeArm").unwrap();
+    let offset = at + text[at..].find("OFFSET").unwrap();
+    let end = offset + text[offset..].find('\n').unwrap();
+    let numbers: Vec<f32> = text[offset + 6..end]
+        .split_whitespace()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let longer = format!("OFFSET {} {} {}", numbers[0] + 1.0, numbers[1], numbers[2]);
+    let changed = dir.join("longer_forearm.bvh");
+    std::fs::write(
+        &changed,
+        format!("{}{}{}", &text[..offset], longer, &text[end..]),
+    )
+    .unwrap();
+    let (apart, of) = skeletons(&[inputs[0].clone(), changed], false);
+    assert_eq!((apart.len(), of), (2, vec![0, 1]));
+    std::fs::remove_dir_all(dir).ok();
+}
+
 /// No ordinary walk, run or sprint is `off_floor` (the high-step rule must not take a
 /// running foot kicked up behind the body, or a sprint's knee drive, for one stepping over
 /// an obstacle), on four sources: Bandai, GAMES-105, CMU and LAFAN1.

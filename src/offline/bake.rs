@@ -15,7 +15,8 @@ use zerocopy::IntoBytes;
 use zerocopy::little_endian::{F32, I32, U32, U64};
 
 use crate::anim::fk::pose_to_model;
-use crate::anim::{Clip, PoseColumns, Skeleton};
+use crate::anim::rotation::Axis;
+use crate::anim::{Channel, Clip, Joint, PoseColumns, Skeleton};
 use crate::db::format::{
     BLOCK, ClipRecord, Counts, Layout, RootColumn, SectionKind, StrideRecord, TRAJECTORY_COLUMNS,
     TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, align_up, clip_flags, dequantise,
@@ -399,15 +400,10 @@ fn with_mirror(
 /// of feet standing flat (a walk calibrates them better than a sprint on the toes), so
 /// every clip's footbases and the runtime's sole points agree.
 fn share_sole_points(clips: &mut [Imported]) {
-    let mut groups: Vec<(SkeletonKey, Vec<usize>)> = Vec::new();
-    for (i, c) in clips.iter().enumerate() {
-        let key = skeleton_key(&c.clip.clip.skeleton);
-        match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) => g.1.push(i),
-            None => groups.push((key, vec![i])),
-        }
-    }
-    for (_, members) in groups {
+    let (group_of, firsts) =
+        skeleton_groups(clips.iter().map(|c| (&c.clip.clip.skeleton, c.mirrored)));
+    for g in 0..firsts.len() {
+        let members: Vec<usize> = (0..clips.len()).filter(|&i| group_of[i] == g).collect();
         let score = |i: usize| -> usize {
             clips[i]
                 .clip
@@ -653,20 +649,46 @@ impl From<std::io::Error> for WriteError {
     }
 }
 
-/// What makes two skeletons the same: joint names, parents and exact rest offsets.
-type SkeletonKey = Vec<(String, Option<usize>, [u32; 3])>;
-
-fn skeleton_key(s: &Skeleton) -> SkeletonKey {
-    s.joints
-        .iter()
-        .map(|j| {
-            (
-                j.name.clone(),
-                j.parent,
-                j.offset.to_array().map(f32::to_bits),
-            )
+/// Whether two skeletons are one: the same joint names and parents, and the same rest
+/// offsets on every axis a position channel does not set (a channel replaces the offset,
+/// so a root's or a hip's offset is only where its take began).
+fn same_skeleton(a: &Skeleton, b: &Skeleton) -> bool {
+    let set = |j: &Joint, axis: Axis| j.channels.contains(&Channel::Position(axis));
+    a.joints.len() == b.joints.len()
+        && a.joints.iter().zip(&b.joints).all(|(ja, jb)| {
+            ja.name == jb.name
+                && ja.parent == jb.parent
+                && [Axis::X, Axis::Y, Axis::Z].into_iter().all(|axis| {
+                    set(ja, axis)
+                        || set(jb, axis)
+                        || ja.offset[axis.index()] == jb.offset[axis.index()]
+                })
         })
-        .collect()
+}
+
+/// The index of each clip's skeleton group (groups in order of first appearance) and each
+/// group's first clip, from the clips' skeletons and whether they are mirror images. A
+/// mirror image stays in a group of its own even when its skeleton is the original's (a
+/// symmetric rig): its sole points are the mirror of the original's, not the same.
+fn skeleton_groups<'a>(
+    clips: impl IntoIterator<Item = (&'a Skeleton, bool)>,
+) -> (Vec<usize>, Vec<usize>) {
+    let mut firsts: Vec<(usize, &Skeleton, bool)> = Vec::new();
+    let mut group_of = Vec::new();
+    for (i, (s, mirrored)) in clips.into_iter().enumerate() {
+        let g = match firsts
+            .iter()
+            .position(|&(_, f, m)| m == mirrored && same_skeleton(f, s))
+        {
+            Some(g) => g,
+            None => {
+                firsts.push((i, s, mirrored));
+                firsts.len() - 1
+            }
+        };
+        group_of.push(g);
+    }
+    (group_of, firsts.into_iter().map(|(i, ..)| i).collect())
 }
 
 /// A clip's poses as the file stores them, before the skeleton's animated-translation
@@ -799,23 +821,25 @@ fn leg_names(clips: &[Prepared]) -> Result<Vec<String>> {
 /// different skeletons are refused unless `allow_mixed`.
 fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<SkeletonInfo>)> {
     // Skeletons (deduplicated) and their animated-translation joints.
-    let mut skeleton_of: Vec<usize> = Vec::with_capacity(clips.len());
-    let mut skeletons: Vec<(&ImportedClip, Vec<bool>)> = Vec::new();
-    let mut keys: Vec<SkeletonKey> = Vec::new();
-    for c in clips {
-        let key = skeleton_key(&c.clip.clip.skeleton);
-        let idx = match keys.iter().position(|k| *k == key) {
-            Some(i) => i,
-            None => {
-                keys.push(key);
-                skeletons.push((&c.clip, vec![false; c.clip.clip.skeleton.joint_count()]));
-                keys.len() - 1
-            }
-        };
-        for (t, &mine) in skeletons[idx].1.iter_mut().zip(&c.poses.translated) {
-            *t |= mine;
+    let (skeleton_of, firsts) =
+        skeleton_groups(clips.iter().map(|c| (&c.clip.clip.skeleton, c.mirrored)));
+    let mut skeletons: Vec<(&ImportedClip, Vec<bool>)> = firsts
+        .iter()
+        .map(|&i| {
+            (
+                &clips[i].clip,
+                vec![false; clips[i].clip.clip.skeleton.joint_count()],
+            )
+        })
+        .collect();
+    for (c, &idx) in clips.iter().zip(&skeleton_of) {
+        let (first, translated) = &mut skeletons[idx];
+        for (j, (t, &mine)) in translated.iter_mut().zip(&c.poses.translated).enumerate() {
+            // A joint whose offset is not the skeleton's (one a channel sets) is stored
+            // frame by frame, where this clip writes its own offset.
+            *t |= mine
+                || c.clip.clip.skeleton.joints[j].offset != first.clip.skeleton.joints[j].offset;
         }
-        skeleton_of.push(idx);
     }
     let mut skeleton_infos: Vec<SkeletonInfo> = skeletons
         .iter()
