@@ -284,6 +284,7 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.last_ankle_offset = ctx.facing.inverse() * leg.ankle_offset;
         foot.yaw_blend = Spring::default();
         foot.last_yaw_turn = wrap_angle(fb.yaw - leg.anim.yaw);
+        foot.yaw_turn_rate = 0.0;
         foot.lock = None;
         foot.lock_shift = Spring::default();
         foot.short = Vec3::ZERO;

@@ -99,8 +99,22 @@ pub(super) fn ankle_goal(
     let raw = ctx.facing.inverse() * frame.ankle_offset;
     let last_offset = foot.last_ankle_offset;
     if ctx.transitioned {
-        foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + foot.last_yaw_turn - raw_turn);
-        foot.ankle_blend.value += foot.last_ankle_offset - raw;
+        let turned = foot.last_yaw_turn + foot.yaw_turn_rate * ctx.dt;
+        let turned = if turned.is_finite() {
+            turned
+        } else {
+            foot.last_yaw_turn
+        };
+        foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + turned - raw_turn);
+        // The offset goes on by its last step in this frame too (held, it stopped for a
+        // frame while the pose below the ankle went on, and a paw's sole point jumped).
+        let continued = foot.last_ankle_offset + foot.ankle_velocity * ctx.dt;
+        let continued = if continued.is_finite() {
+            continued
+        } else {
+            foot.last_ankle_offset
+        };
+        foot.ankle_blend.value += continued - raw;
         // The ankle goes on relative to its footbase at the speed it had: the new clip's
         // ankle offset one frame earlier gives its own speed.
         foot.ankle_blend.velocity = match new_clip_ankle_offset_before(ctx, pose, leg) {
@@ -114,7 +128,14 @@ pub(super) fn ankle_goal(
         foot.yaw_blend.decay(&ctx.decay);
         foot.ankle_blend.decay(&ctx.decay);
     }
+    let last_turn = foot.last_yaw_turn;
     foot.last_yaw_turn = raw_turn + foot.yaw_blend.value;
+    let rate = wrap_angle(foot.last_yaw_turn - last_turn) / ctx.dt;
+    foot.yaw_turn_rate = if rate.is_finite() && ctx.dt > 0.0 {
+        rate
+    } else {
+        0.0
+    };
     foot.last_ankle_offset = raw + foot.ankle_blend.value;
     let v = (foot.last_ankle_offset - last_offset) / ctx.dt;
     foot.ankle_velocity = if v.is_finite() && ctx.dt > 0.0 {

@@ -148,6 +148,8 @@ pub(super) struct Foot {
     pub(super) yaw_blend: Spring<f32>,
     /// The foot's yaw relative to the animated footbase used last frame.
     pub(super) last_yaw_turn: f32,
+    /// The rate of `last_yaw_turn`, radians per second.
+    pub(super) yaw_turn_rate: f32,
     /// The sole point a planted foot stands on, held still in the world.
     pub(super) lock: Option<SoleLock>,
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
