@@ -595,31 +595,54 @@ fn mixed_skeletons_are_refused_and_off_floor_frames_tagged() {
 
 /// Takes of one skeleton that began in different places (the MANN dog's captures differ
 /// only in the root's offset, which its position channels replace) are one skeleton, with
-/// one set of sole points; the mirror images are another; a bone of another length makes
-/// a skeleton of its own.
+/// one set of sole points, and each take replays from the file as it was; the mirror
+/// images are another skeleton; Bandai's takes, whose every joint has position channels,
+/// are one skeleton where their held bones agree, whatever their hips' offsets; a bone of
+/// another length makes a skeleton of its own.
 #[test]
 fn takes_differing_only_where_they_began_share_one_skeleton() {
-    let corpus = repo().join("../shared/corpus/mann_dog");
+    let corpus = repo().join("../shared/corpus");
     let inputs = [
-        corpus.join("D1_007_KAN01_001.bvh"),
-        corpus.join("D1_047z_KAN01_005.bvh"),
+        corpus.join("mann_dog/D1_007_KAN01_001.bvh"),
+        corpus.join("mann_dog/D1_047z_KAN01_005.bvh"),
     ];
-    let skeletons = |inputs: &[PathBuf], mirror: bool| {
+    let bake = |inputs: &[PathBuf], mirror: bool| {
         let config = BakeConfig {
             mirror,
             allow_mixed_skeletons: true,
             ..Default::default()
         };
         let (bytes, _) = bake_to_bytes(inputs, &config, &|| {}).unwrap();
-        let db = Database::from_bytes(&bytes).unwrap();
-        let of: Vec<u32> = db.clips().iter().map(|c| c.skeleton.get()).collect();
-        (db.schema().skeletons.clone(), of)
+        Database::from_bytes(&bytes).unwrap()
     };
-    let (one, of) = skeletons(&inputs, false);
-    assert_eq!((one.len(), of), (1, vec![0, 0]));
-    // The root moves in both takes: its translation is stored frame by frame.
-    assert!(one[0].joints[0].translated);
-    let (two, of) = skeletons(&inputs, true);
+    let skeletons =
+        |db: &Database| -> Vec<u32> { db.clips().iter().map(|c| c.skeleton.get()).collect() };
+    let db = bake(&inputs, false);
+    assert_eq!(
+        (db.schema().skeletons.len(), skeletons(&db)),
+        (1, vec![0, 0])
+    );
+    // The second take replays from the file where it was, not where the first began.
+    let original = import_bvh(&inputs[1], &ImportOptions::default()).unwrap();
+    let joints = original.clip.skeleton.joint_count();
+    let (mut r, mut t) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let mut local = footfall::anim::PoseColumns::identity(joints, original.clip.frames());
+    for f in 0..original.clip.frames() {
+        db.pose(1, f, &mut r, &mut t).unwrap();
+        for j in 0..joints {
+            local.set(j, f, r[j], t[j]);
+        }
+    }
+    let mut model = footfall::anim::PoseColumns::default();
+    footfall::anim::fk::forward_kinematics(&original.clip.skeleton, &local, &mut model);
+    let worst = (0..original.clip.frames())
+        .flat_map(|f| (0..joints).map(move |j| (f, j)))
+        .map(|(f, j)| (model.translation(j, f) - original.model.translation(j, f)).length())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 5e-4, "the second take replays {worst} m off");
+    let one = db.schema().skeletons.clone();
+    let mirrored = bake(&inputs, true);
+    let (two, of) = (&mirrored.schema().skeletons, skeletons(&mirrored));
     assert_eq!(two.len(), 2, "originals and mirror images");
     assert_eq!(of.iter().filter(|&&s| s == of[0]).count(), 2);
     assert_eq!(
@@ -633,6 +656,18 @@ fn takes_differing_only_where_they_began_share_one_skeleton() {
             .iter()
             .map(|l| l.toe_tip.offset)
             .collect::<Vec<_>>()
+    );
+    // Bandai: every joint has six channels; the hips' offsets of these takes are 4.5 m
+    // apart (where each take began), the bones they hold agree.
+    let bandai = corpus.join("bandai/dataset-1");
+    let pair = [
+        bandai.join("dataset-1_walk_normal_001.bvh"),
+        bandai.join("dataset-1_dash_active_001.bvh"),
+    ];
+    let db = bake(&pair, false);
+    assert_eq!(
+        (db.schema().skeletons.len(), skeletons(&db)),
+        (1, vec![0, 0])
     );
 
     // A forearm 1 cm longer in one take: two skeletons.
@@ -653,8 +688,35 @@ fn takes_differing_only_where_they_began_share_one_skeleton() {
         format!("{}{}{}", &text[..offset], longer, &text[end..]),
     )
     .unwrap();
-    let (apart, of) = skeletons(&[inputs[0].clone(), changed], false);
-    assert_eq!((apart.len(), of), (2, vec![0, 1]));
+    let apart = bake(&[inputs[0].clone(), changed], false);
+    assert_eq!(
+        (apart.schema().skeletons.len(), skeletons(&apart)),
+        (2, vec![0, 1])
+    );
+    // A shin 1 cm longer where position channels set it (every frame's value, not the
+    // offset): two skeletons too, although the channels replace every offset.
+    let text = std::fs::read_to_string(&pair[0]).unwrap();
+    let motion = text.find("Frame Time").unwrap();
+    let motion = motion + text[motion..].find('\n').unwrap() + 1;
+    let shin = 19 * 6; // LowerLeg_R's Xposition: the 20th joint, six channels each
+    let mut longer = text[..motion].to_string();
+    for line in text[motion..].lines().filter(|l| !l.trim().is_empty()) {
+        let mut values: Vec<f64> = line
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect();
+        values[shin] -= 1.0;
+        let row: Vec<String> = values.iter().map(|v| v.to_string()).collect();
+        longer.push_str(&row.join(" "));
+        longer.push('\n');
+    }
+    let changed = dir.join("longer_shin.bvh");
+    std::fs::write(&changed, longer).unwrap();
+    let apart = bake(&[pair[0].clone(), changed], false);
+    assert_eq!(
+        (apart.schema().skeletons.len(), skeletons(&apart)),
+        (2, vec![0, 1])
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 

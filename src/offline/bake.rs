@@ -15,8 +15,7 @@ use zerocopy::IntoBytes;
 use zerocopy::little_endian::{F32, I32, U32, U64};
 
 use crate::anim::fk::pose_to_model;
-use crate::anim::rotation::Axis;
-use crate::anim::{Channel, Clip, Joint, PoseColumns, Skeleton};
+use crate::anim::{Clip, PoseColumns, Skeleton};
 use crate::db::format::{
     BLOCK, ClipRecord, Counts, Layout, RootColumn, SectionKind, StrideRecord, TRAJECTORY_COLUMNS,
     TRAJECTORY_FLAGS, TRAJECTORY_STRIDE, TrajectoryColumn, align_up, clip_flags, dequantise,
@@ -141,6 +140,8 @@ struct Prepared {
     /// Per frame: which of [`FRAME_TAGS`] it has (bit `i` for `FRAME_TAGS[i]`).
     frame_tags: Vec<u8>,
     mirrored: bool,
+    /// Per joint, the bone it holds (see [`held_bones`]).
+    bones: Vec<Option<Vec3>>,
 }
 
 pub use crate::db::schema::{FRAME_TAGS, LOW_BODY, OFF_FLOOR};
@@ -329,6 +330,8 @@ struct Imported {
     clip: ImportedClip,
     tags: Vec<String>,
     mirrored: bool,
+    /// Per joint, the bone it holds (see [`held_bones`]).
+    bones: Vec<Option<Vec3>>,
 }
 
 /// The clip without its model-space poses: every imported clip is held until the bake
@@ -378,6 +381,7 @@ fn with_mirror(
         let mut mtags = tags.clone();
         mtags.push("mirror".into());
         Some(Imported {
+            bones: held_bones(&m.clip),
             clip: m,
             tags: mtags,
             mirrored: true,
@@ -386,6 +390,7 @@ fn with_mirror(
         None
     };
     let original = Imported {
+        bones: held_bones(&clip.clip),
         clip,
         tags,
         mirrored: false,
@@ -400,8 +405,11 @@ fn with_mirror(
 /// of feet standing flat (a walk calibrates them better than a sprint on the toes), so
 /// every clip's footbases and the runtime's sole points agree.
 fn share_sole_points(clips: &mut [Imported]) {
-    let (group_of, firsts) =
-        skeleton_groups(clips.iter().map(|c| (&c.clip.clip.skeleton, c.mirrored)));
+    let (group_of, firsts) = skeleton_groups(
+        clips
+            .iter()
+            .map(|c| (&c.clip.clip.skeleton, &c.bones[..], c.mirrored)),
+    );
     for g in 0..firsts.len() {
         let members: Vec<usize> = (0..clips.len()).filter(|&i| group_of[i] == g).collect();
         let score = |i: usize| -> usize {
@@ -488,6 +496,7 @@ fn prepare(c: Imported, config: &BakeConfig) -> Prepared {
         tags: c.tags,
         frame_tags,
         mirrored: c.mirrored,
+        bones: c.bones,
     }
 }
 
@@ -649,46 +658,88 @@ impl From<std::io::Error> for WriteError {
     }
 }
 
-/// Whether two skeletons are one: the same joint names and parents, and the same rest
-/// offsets on every axis a position channel does not set (a channel replaces the offset,
-/// so a root's or a hip's offset is only where its take began).
-fn same_skeleton(a: &Skeleton, b: &Skeleton) -> bool {
-    let set = |j: &Joint, axis: Axis| j.channels.contains(&Channel::Position(axis));
-    a.joints.len() == b.joints.len()
-        && a.joints.iter().zip(&b.joints).all(|(ja, jb)| {
-            ja.name == jb.name
-                && ja.parent == jb.parent
-                && [Axis::X, Axis::Y, Axis::Z].into_iter().all(|axis| {
-                    set(ja, axis)
-                        || set(jb, axis)
-                        || ja.offset[axis.index()] == jb.offset[axis.index()]
-                })
+/// Per joint of a clip, the bone it holds: its rest offset, for a joint no position
+/// channel sets; else its translation, when no frame moves it more than
+/// [`HELD_TRANSLATION`] from the first frame's (`None` for a joint the clip moves: a root
+/// or hips whose channels carry the take along).
+fn held_bones(clip: &Clip) -> Vec<Option<Vec3>> {
+    clip.skeleton
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(j, joint)| {
+            if !joint.has_position_channels() {
+                return Some(joint.offset);
+            }
+            let first = clip.local.translation(j, 0);
+            (0..clip.frames())
+                .all(|f| (clip.local.translation(j, f) - first).length() <= HELD_TRANSLATION)
+                .then_some(first)
         })
+        .collect()
 }
 
+/// How far a translation set by position channels may move, and two such held
+/// translations differ, and still be one bone, metres (a mirror image's are rebuilt from
+/// its mirrored model space, a few tenths of a micrometre apart from take to take).
+const HELD_TRANSLATION: f32 = 1e-5;
+
+/// Whether two clips' skeletons are one: the same joint names and parents, and the same
+/// bones (see [`held_bones`]; rest offsets exactly, held translations within
+/// [`HELD_TRANSLATION`]): a joint either clip moves is the same whatever its rest offset,
+/// which is then only where a take began (its position channels replace it; it is stored
+/// frame by frame). Every other difference makes another skeleton.
+fn same_skeleton(a: (&Skeleton, &[Option<Vec3>]), b: (&Skeleton, &[Option<Vec3>])) -> bool {
+    let ((sa, ba), (sb, bb)) = (a, b);
+    sa.joints.len() == sb.joints.len()
+        && ba.len() == sa.joints.len()
+        && bb.len() == sb.joints.len()
+        && sa
+            .joints
+            .iter()
+            .zip(&sb.joints)
+            .zip(ba.iter().zip(bb))
+            .all(|((ja, jb), bones)| {
+                ja.name == jb.name
+                    && ja.parent == jb.parent
+                    && match bones {
+                        (None, _) | (_, None) => true,
+                        (Some(x), Some(y))
+                            if ja.has_position_channels() || jb.has_position_channels() =>
+                        {
+                            (*x - *y).abs().max_element() <= HELD_TRANSLATION
+                        }
+                        (Some(x), Some(y)) => x == y,
+                    }
+            })
+}
+
+/// A clip as its skeleton group sees it: its skeleton, the bones it holds and whether it
+/// is a mirror image.
+type GroupKey<'a> = (&'a Skeleton, &'a [Option<Vec3>], bool);
+
 /// The index of each clip's skeleton group (groups in order of first appearance) and each
-/// group's first clip, from the clips' skeletons and whether they are mirror images. A
-/// mirror image stays in a group of its own even when its skeleton is the original's (a
-/// symmetric rig): its sole points are the mirror of the original's, not the same.
-fn skeleton_groups<'a>(
-    clips: impl IntoIterator<Item = (&'a Skeleton, bool)>,
-) -> (Vec<usize>, Vec<usize>) {
-    let mut firsts: Vec<(usize, &Skeleton, bool)> = Vec::new();
+/// group's first clip, from the clips' skeletons and held bones. A mirror image stays in a
+/// group of its own even when its skeleton is the original's (a symmetric rig): its sole
+/// points are the mirror of the original's, not the same.
+fn skeleton_groups<'a>(clips: impl IntoIterator<Item = GroupKey<'a>>) -> (Vec<usize>, Vec<usize>) {
+    let mut firsts: Vec<(usize, GroupKey<'a>)> = Vec::new();
     let mut group_of = Vec::new();
-    for (i, (s, mirrored)) in clips.into_iter().enumerate() {
+    for (i, clip) in clips.into_iter().enumerate() {
+        let (s, bones, mirrored) = clip;
         let g = match firsts
             .iter()
-            .position(|&(_, f, m)| m == mirrored && same_skeleton(f, s))
+            .position(|&(_, (fs, fb, fm))| fm == mirrored && same_skeleton((fs, fb), (s, bones)))
         {
             Some(g) => g,
             None => {
-                firsts.push((i, s, mirrored));
+                firsts.push((i, clip));
                 firsts.len() - 1
             }
         };
         group_of.push(g);
     }
-    (group_of, firsts.into_iter().map(|(i, ..)| i).collect())
+    (group_of, firsts.into_iter().map(|(i, _)| i).collect())
 }
 
 /// A clip's poses as the file stores them, before the skeleton's animated-translation
@@ -821,8 +872,11 @@ fn leg_names(clips: &[Prepared]) -> Result<Vec<String>> {
 /// different skeletons are refused unless `allow_mixed`.
 fn skeletons(clips: &[Prepared], allow_mixed: bool) -> Result<(Vec<usize>, Vec<SkeletonInfo>)> {
     // Skeletons (deduplicated) and their animated-translation joints.
-    let (skeleton_of, firsts) =
-        skeleton_groups(clips.iter().map(|c| (&c.clip.clip.skeleton, c.mirrored)));
+    let (skeleton_of, firsts) = skeleton_groups(
+        clips
+            .iter()
+            .map(|c| (&c.clip.clip.skeleton, &c.bones[..], c.mirrored)),
+    );
     let mut skeletons: Vec<(&ImportedClip, Vec<bool>)> = firsts
         .iter()
         .map(|&i| {

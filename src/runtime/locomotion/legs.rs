@@ -5,7 +5,7 @@
 
 use glam::{Quat, Vec3};
 
-use super::feet::{FrameCtx, LegFrame, clip_footbase, sample_at};
+use super::feet::{FrameCtx, LegFrame, clip_footbase, frame_step, sample_at};
 use super::state::{Body, CORRECTION_TIME, Foot, PoseBuffers, SoleLock};
 use crate::anim::rotation::{wrap_angle, yaw_quat};
 use crate::anim::stride::Footstep;
@@ -99,16 +99,17 @@ pub(super) fn ankle_goal(
     let raw = ctx.facing.inverse() * frame.ankle_offset;
     let last_offset = foot.last_ankle_offset;
     if ctx.transitioned {
-        let turned = foot.last_yaw_turn + foot.yaw_turn_rate * ctx.dt;
+        let turned = foot.last_yaw_turn + foot.yaw_turn_step;
         let turned = if turned.is_finite() {
             turned
         } else {
             foot.last_yaw_turn
         };
         foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + turned - raw_turn);
-        // The offset goes on by its last step in this frame too (held, it stopped for a
-        // frame while the pose below the ankle went on, and a paw's sole point jumped).
-        let continued = foot.last_ankle_offset + foot.ankle_velocity * ctx.dt;
+        // The offset goes on by its last step in this frame too, as the pose does (held,
+        // it stopped for a frame while the pose below the ankle went on, and a paw's sole
+        // point jumped).
+        let continued = foot.last_ankle_offset + foot.ankle_step;
         let continued = if continued.is_finite() {
             continued
         } else {
@@ -130,13 +131,10 @@ pub(super) fn ankle_goal(
     }
     let last_turn = foot.last_yaw_turn;
     foot.last_yaw_turn = raw_turn + foot.yaw_blend.value;
-    let rate = wrap_angle(foot.last_yaw_turn - last_turn) / ctx.dt;
-    foot.yaw_turn_rate = if rate.is_finite() && ctx.dt > 0.0 {
-        rate
-    } else {
-        0.0
-    };
+    let step = wrap_angle(foot.last_yaw_turn - last_turn);
+    foot.yaw_turn_step = if step.is_finite() { step } else { 0.0 };
     foot.last_ankle_offset = raw + foot.ankle_blend.value;
+    foot.ankle_step = frame_step(last_offset, foot.last_ankle_offset);
     let v = (foot.last_ankle_offset - last_offset) / ctx.dt;
     foot.ankle_velocity = if v.is_finite() && ctx.dt > 0.0 {
         v

@@ -148,14 +148,16 @@ pub(super) struct Foot {
     pub(super) yaw_blend: Spring<f32>,
     /// The foot's yaw relative to the animated footbase used last frame.
     pub(super) last_yaw_turn: f32,
-    /// The rate of `last_yaw_turn`, radians per second.
-    pub(super) yaw_turn_rate: f32,
+    /// The last frame's step of `last_yaw_turn`, radians.
+    pub(super) yaw_turn_step: f32,
     /// The sole point a planted foot stands on, held still in the world.
     pub(super) lock: Option<SoleLock>,
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
     pub(super) lock_shift: Spring<Vec3>,
     /// The velocity of `last_ankle_offset` (character space), metres per second.
     pub(super) ankle_velocity: Vec3,
+    /// The last frame's step of `last_ankle_offset` (character space).
+    pub(super) ankle_step: Vec3,
     /// The side the knee last clearly bent to (character space, unit; zero before the
     /// first clear bend).
     pub(super) knee_side: Vec3,
