@@ -358,6 +358,26 @@ fn channels_say_when_clips_stop_and_where_transitions_may_start() {
     assert!(db.frame_tags()[first] & (1 << walk_tag) != 0);
 }
 
+/// How far clip `clip` of `db`, decoded and posed on `original`'s skeleton, puts any joint
+/// of any frame from where `original` has it, metres.
+fn replay_error(db: &Database, clip: usize, original: &footfall::offline::ImportedClip) -> f32 {
+    let joints = original.clip.skeleton.joint_count();
+    let (mut r, mut t) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
+    let mut local = footfall::anim::PoseColumns::identity(joints, original.clip.frames());
+    for f in 0..original.clip.frames() {
+        db.pose(clip, f, &mut r, &mut t).unwrap();
+        for j in 0..joints {
+            local.set(j, f, r[j], t[j]);
+        }
+    }
+    let mut model = footfall::anim::PoseColumns::default();
+    footfall::anim::fk::forward_kinematics(&original.clip.skeleton, &local, &mut model);
+    (0..original.clip.frames())
+        .flat_map(|f| (0..joints).map(move |j| (f, j)))
+        .map(|(f, j)| (model.translation(j, f) - original.model.translation(j, f)).length())
+        .fold(0.0f32, f32::max)
+}
+
 #[test]
 fn stored_poses_replay_the_clip() {
     let path = repo().join("data/synth/turn_right_90.bvh");
@@ -366,26 +386,10 @@ fn stored_poses_replay_the_clip() {
     let db = Database::from_bytes(&bytes).unwrap();
     assert!(report.max_pose_error < 5e-4, "{}", report.max_pose_error);
     let original = import_bvh(&path, &ImportOptions::default()).unwrap();
-    let joints = original.clip.skeleton.joint_count();
-    let mut r = vec![Quat::IDENTITY; joints];
-    let mut t = vec![Vec3::ZERO; joints];
-    let mut local = footfall::anim::PoseColumns::identity(joints, original.clip.frames());
-    for f in 0..original.clip.frames() {
-        db.pose(0, f, &mut r, &mut t).unwrap();
-        for j in 0..joints {
-            local.set(j, f, r[j], t[j]);
-        }
-    }
-    let mut model = footfall::anim::PoseColumns::default();
-    footfall::anim::fk::forward_kinematics(&original.clip.skeleton, &local, &mut model);
-    let mut worst = 0.0f32;
-    for f in 0..original.clip.frames() {
-        for j in 0..joints {
-            worst =
-                worst.max((model.translation(j, f) - original.model.translation(j, f)).length());
-        }
-    }
+    let worst = replay_error(&db, 0, &original);
     assert!(worst < 5e-4, "replayed joints {worst} m off");
+    let joints = original.clip.skeleton.joint_count();
+    let (mut r, mut t) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
     assert!(db.pose(0, original.clip.frames(), &mut r, &mut t).is_err());
     assert!(db.pose(5, 0, &mut r, &mut t).is_err());
 }
@@ -624,21 +628,7 @@ fn takes_differing_only_where_they_began_share_one_skeleton() {
     );
     // The second take replays from the file where it was, not where the first began.
     let original = import_bvh(&inputs[1], &ImportOptions::default()).unwrap();
-    let joints = original.clip.skeleton.joint_count();
-    let (mut r, mut t) = (vec![Quat::IDENTITY; joints], vec![Vec3::ZERO; joints]);
-    let mut local = footfall::anim::PoseColumns::identity(joints, original.clip.frames());
-    for f in 0..original.clip.frames() {
-        db.pose(1, f, &mut r, &mut t).unwrap();
-        for j in 0..joints {
-            local.set(j, f, r[j], t[j]);
-        }
-    }
-    let mut model = footfall::anim::PoseColumns::default();
-    footfall::anim::fk::forward_kinematics(&original.clip.skeleton, &local, &mut model);
-    let worst = (0..original.clip.frames())
-        .flat_map(|f| (0..joints).map(move |j| (f, j)))
-        .map(|(f, j)| (model.translation(j, f) - original.model.translation(j, f)).length())
-        .fold(0.0f32, f32::max);
+    let worst = replay_error(&db, 1, &original);
     assert!(worst < 5e-4, "the second take replays {worst} m off");
     let one = db.schema().skeletons.clone();
     let mirrored = bake(&inputs, true);

@@ -692,8 +692,6 @@ const HELD_TRANSLATION: f32 = 1e-5;
 fn same_skeleton(a: (&Skeleton, &[Option<Vec3>]), b: (&Skeleton, &[Option<Vec3>])) -> bool {
     let ((sa, ba), (sb, bb)) = (a, b);
     sa.joints.len() == sb.joints.len()
-        && ba.len() == sa.joints.len()
-        && bb.len() == sb.joints.len()
         && sa
             .joints
             .iter()

@@ -282,7 +282,6 @@ pub(super) fn foot_state(ctx: &FrameCtx, body: &Body, leg: &LegFrame, foot: &mut
         foot.target_step = Vec3::ZERO;
         foot.ankle_blend = Spring::default();
         foot.last_ankle_offset = ctx.facing.inverse() * leg.ankle_offset;
-        foot.ankle_velocity = Vec3::ZERO;
         foot.ankle_step = Vec3::ZERO;
         foot.yaw_blend = Spring::default();
         foot.last_yaw_turn = wrap_angle(fb.yaw - leg.anim.yaw);

@@ -99,28 +99,17 @@ pub(super) fn ankle_goal(
     let raw = ctx.facing.inverse() * frame.ankle_offset;
     let last_offset = foot.last_ankle_offset;
     if ctx.transitioned {
+        // Both go on by their last step in this frame too, as the pose does (held, the
+        // offset stopped for a frame while the pose below the ankle went on, and a paw's
+        // sole point jumped).
         let turned = foot.last_yaw_turn + foot.yaw_turn_step;
-        let turned = if turned.is_finite() {
-            turned
-        } else {
-            foot.last_yaw_turn
-        };
         foot.yaw_blend.value = wrap_angle(foot.yaw_blend.value + turned - raw_turn);
-        // The offset goes on by its last step in this frame too, as the pose does (held,
-        // it stopped for a frame while the pose below the ankle went on, and a paw's sole
-        // point jumped).
-        let continued = foot.last_ankle_offset + foot.ankle_step;
-        let continued = if continued.is_finite() {
-            continued
-        } else {
-            foot.last_ankle_offset
-        };
-        foot.ankle_blend.value += continued - raw;
+        foot.ankle_blend.value += foot.last_ankle_offset + foot.ankle_step - raw;
         // The ankle goes on relative to its footbase at the speed it had: the new clip's
         // ankle offset one frame earlier gives its own speed.
         foot.ankle_blend.velocity = match new_clip_ankle_offset_before(ctx, pose, leg) {
             Some(before) if ctx.dt > 0.0 => {
-                let v = foot.ankle_velocity - (raw - before) / ctx.dt;
+                let v = (foot.ankle_step - (raw - before)) / ctx.dt;
                 if v.is_finite() { v } else { Vec3::ZERO }
             }
             _ => Vec3::ZERO,
@@ -135,12 +124,6 @@ pub(super) fn ankle_goal(
     foot.yaw_turn_step = if step.is_finite() { step } else { 0.0 };
     foot.last_ankle_offset = raw + foot.ankle_blend.value;
     foot.ankle_step = frame_step(last_offset, foot.last_ankle_offset);
-    let v = (foot.last_ankle_offset - last_offset) / ctx.dt;
-    foot.ankle_velocity = if v.is_finite() && ctx.dt > 0.0 {
-        v
-    } else {
-        Vec3::ZERO
-    };
     let yaw_turn = yaw_quat(foot.last_yaw_turn);
     // The ground's slope under the foot, damped, limited.
     let n = ctx

@@ -154,8 +154,6 @@ pub(super) struct Foot {
     pub(super) lock: Option<SoleLock>,
     /// How far the lock moves the foot horizontally (world); decays once the foot lifts.
     pub(super) lock_shift: Spring<Vec3>,
-    /// The velocity of `last_ankle_offset` (character space), metres per second.
-    pub(super) ankle_velocity: Vec3,
     /// The last frame's step of `last_ankle_offset` (character space).
     pub(super) ankle_step: Vec3,
     /// The side the knee last clearly bent to (character space, unit; zero before the
